@@ -1,0 +1,5 @@
+import sys
+
+from idopt.cli import main
+
+sys.exit(main())

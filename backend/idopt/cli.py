@@ -1,0 +1,247 @@
+"""The ``idopt`` command: run, replay and validate scenarios (and serve the dashboard)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+from rich.text import Text
+
+from idopt.engine import Run, RunError
+from idopt.engine.output import write_result
+from idopt.estimator import CovarianceError
+from idopt.scenario import ScenarioError, load_scenario
+from idopt.scenario.loader import resolved_dict
+from idopt.simulator.noise import RecordedNoiseError
+from idopt.simulator.plant import PlantFailure
+from idopt.simulator.replay import RecordedCycle, ReplayError, read_observations, write_observations
+
+ALGORITHMS = ("baseline", "ecm", "jsdr")
+#: errors that are the user's input, reported in one line each with exit code 2
+INPUT_ERRORS = (ScenarioError, RunError, ReplayError, RecordedNoiseError, CovarianceError)
+
+err = Console(stderr=True)
+
+
+def _progress(total: int) -> Progress:
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("{task.fields[state]}"), TimeElapsedColumn(), console=err,
+                    disable=not err.is_terminal, transient=False)
+
+
+def _step_all(run: Run, label: str) -> dict:
+    with _progress(run.horizon) as bar:
+        task = bar.add_task(label, total=run.horizon, state="")
+
+        def tick(rec: dict) -> None:
+            bar.update(task, advance=1, state=f"{rec.get('identified') or rec.get('plant_state')}")
+
+        return run.run(progress=tick)
+
+
+def _fmt(v, digits: int = 4) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def print_summary(result: dict, console: Console) -> None:
+    s = result["summary"]
+    table = Table(title=f"{result['scenario']}: {result['algorithm']} ({result['method']}, seed {result['seed']})")
+    for col in ("true state", "cycles", "most identified", "correct", "first correct", "held from"):
+        table.add_column(col)
+    for ph in s["phases"]:
+        frac = ph["fraction_correct"]
+        table.add_row(ph["state"], f"{ph['start']}-{ph['end']}", _fmt(ph["most_identified"]),
+                      "-" if frac is None else f"{frac:.0%}", _fmt(ph["first_correct_cycle"]),
+                      _fmt(ph["held_from_cycle"]))
+    console.print(table)
+    unit = s["objective_unit"]
+    lines = [f"operating cycles {s['operating_cycles']} of {s['cycles']}",
+             f"economic loss vs plant optimum: mean {_fmt(s['mean_economic_gap'])} {unit}/cycle, "
+             f"total {_fmt(s['total_economic_gap'])} {unit}"]
+    if s["total_production"] is not None:
+        lines.append(f"total production {_fmt(s['total_production'], 6)} {s['production_unit']}")
+    lines.append(f"shutdown cycle {_fmt(result['shutdown_cycle'])}; solver failures {s['solver_failures']}; "
+                 f"alarms raised {s['alarms_raised'] or 0}")
+    for line in lines:
+        console.print(line)
+
+
+def cmd_run(args) -> int:
+    scenario = load_scenario(args.scenario)
+    run = Run(scenario, algorithm=args.algorithm, seed=args.seed, noise_file=args.noise, cycles=args.cycles)
+    result = _step_all(run, f"{scenario.name} {run.algorithm.value}")
+    return _finish(args, run, result)
+
+
+def cmd_replay(args) -> int:
+    scenario = load_scenario(args.scenario)
+    from idopt.cases import get_case_class
+
+    case = get_case_class(scenario.case).from_parameters(scenario.plant)
+    observations = read_observations(args.observations, case)
+    run = Run(scenario, algorithm=args.algorithm, observations=observations, cycles=args.cycles)
+    result = _step_all(run, f"replay {scenario.name} {run.algorithm.value}")
+    result["observations"] = str(args.observations)
+    return _finish(args, run, result)
+
+
+def _finish(args, run: Run, result: dict) -> int:
+    if args.out:
+        write_result(args.out, result, drop_timings=args.no_timings)
+    if getattr(args, "observations_out", None):
+        cycles = [RecordedCycle(obs, label) for obs, label in run.observations_log]
+        write_observations(args.observations_out, run.case, cycles)
+    if not args.quiet:
+        print_summary(result, Console())
+    return 0
+
+
+def cmd_validate(args) -> int:
+    scenario = load_scenario(args.scenario)
+    if args.show:
+        import yaml
+
+        Console().print(yaml.safe_dump(resolved_dict(scenario), sort_keys=False))
+    Console().print(f"OK {scenario.name}: case {scenario.case}, method {scenario.method.value}, "
+                    f"{scenario.cycles} cycles, algorithm {scenario.algorithm.value}")
+    return 0
+
+
+def _seeds(text: str) -> list[int]:
+    """``10`` = seeds 1..10; ``3-7`` = seeds 3..7; ``1,4,9`` = those."""
+    if "," in text:
+        return [int(v) for v in text.split(",")]
+    if "-" in text:
+        first, last = (int(v) for v in text.split("-"))
+        return list(range(first, last + 1))
+    return list(range(1, int(text) + 1))
+
+
+def cmd_study(args) -> int:
+    import shlex
+    import time
+
+    from idopt.study import Study, Sweep, markdown_table, per_seed_table, write_outputs
+
+    algorithms = [a.strip() for a in args.algorithms.split(",")]
+    bad = [a for a in algorithms if a not in ALGORITHMS]
+    if bad:
+        raise RunError(f"--algorithms: unknown {bad}; expected some of {list(ALGORITHMS)}")
+    try:
+        seeds = _seeds(args.seeds)
+        sweep = Sweep.parse(args.sweep) if args.sweep else None
+    except ValueError as exc:
+        raise RunError(str(exc)) from None
+    study = Study(args.scenario, algorithms, seeds, args.out, sweep=sweep, settle=args.settle)
+    tasks = study.tasks()
+    started = time.perf_counter()
+    with _progress(len(tasks)) as bar:
+        job = bar.add_task(f"study {study.name}", total=len(tasks), state="")
+
+        reused_runs = []
+
+        def tick(row: dict, reused: bool) -> None:
+            reused_runs.append(reused)
+            bar.update(job, advance=1, state=f"{row['group']} seed {row['seed']}{' (stored)' if reused else ''}")
+
+        rows = study.run(workers=args.workers, scheduler=args.scheduler, progress=tick)
+    elapsed = time.perf_counter() - started
+    command = "idopt study " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["study"] \
+        else f"idopt study {args.scenario}"
+    summary = write_outputs(study.out_dir, f"Study of {study.name}", command, rows)
+    metrics = [m.strip() for m in args.metrics.split(",")] if args.metrics else None
+    Console().print(markdown_table(summary, metrics), markup=False, highlight=False, soft_wrap=True)
+    if args.per_seed:
+        Console().print(per_seed_table(rows, metrics), markup=False, highlight=False, soft_wrap=True)
+    stored = sum(reused_runs)
+    Console().print(f"{len(rows)} runs ({len(rows) - stored} run now, {stored} already stored) in {elapsed:.1f} s "
+                    f"wall-clock with {args.workers} workers; report: {study.out_dir / 'report.html'}")
+    return 0
+
+
+def cmd_serve(args) -> int:
+    from idopt.api.main import serve
+
+    return serve(host=args.host, port=args.port)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="idopt", description=__doc__)
+    p.add_argument("-v", "--verbose", action="store_true", help="log solver details")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp, needs_out=True):
+        sp.add_argument("scenario", help="scenario file, or the name of one in scenarios/")
+        sp.add_argument("--algorithm", choices=ALGORITHMS, help="default: the scenario's")
+        sp.add_argument("--cycles", type=int, help="horizon (default: the scenario's)")
+        if needs_out:
+            sp.add_argument("--out", help="write the run as JSON")
+            sp.add_argument("--no-timings", action="store_true",
+                            help="write null for wall-clock seconds (byte-identical files per seed)")
+            sp.add_argument("--quiet", action="store_true", help="no summary table")
+
+    r = sub.add_parser("run", help="simulate the plant and run an algorithm")
+    common(r)
+    r.add_argument("--seed", type=int, help="default: the scenario's")
+    r.add_argument("--noise", help="recorded standard normals (reference/noise format)")
+    r.add_argument("--observations-out", help="also write the observations as a replay CSV")
+    r.set_defaults(func=cmd_run)
+
+    rp = sub.add_parser("replay", help="run an algorithm on recorded observations (advisory)")
+    common(rp)
+    rp.add_argument("--observations", required=True, help="CSV: cycle, u:*, y:*, dydu:*:*, d:*, label")
+    rp.set_defaults(func=cmd_replay)
+
+    v = sub.add_parser("validate", help="check a scenario")
+    v.add_argument("scenario")
+    v.add_argument("--show", action="store_true", help="print the resolved scenario (presets made explicit)")
+    v.set_defaults(func=cmd_validate)
+
+    st = sub.add_parser("study", help="Monte Carlo study of the algorithms over seeds")
+    st.add_argument("scenario")
+    st.add_argument("--algorithms", default="baseline,ecm,jsdr", help="comma-separated")
+    st.add_argument("--seeds", default="10", help="N (seeds 1..N), A-B, or a comma list")
+    st.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1), help="local processes")
+    st.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786): run on the cluster")
+    st.add_argument("--out", default="out/study", help="results folder (resumes what is stored there)")
+    st.add_argument("--sweep", help="PATH=V1,V2,...: vary one scenario field, e.g. jsdr.divergence_weight=0.5,1,2")
+    st.add_argument("--settle", type=int, default=20, help="cycles excluded from the late identification fraction")
+    st.add_argument("--metrics", help="comma-separated metrics for the printed table (default: all)")
+    st.add_argument("--per-seed", action="store_true", help="also print every run's metrics")
+    st.set_defaults(func=cmd_study)
+
+    s = sub.add_parser("serve", help="start the operator service")
+    s.add_argument("--host", default=None)
+    s.add_argument("--port", type=int, default=None)
+    s.set_defaults(func=cmd_serve)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except INPUT_ERRORS as exc:
+        err.print(Text("error: ", style="red") + Text(str(exc)))
+        return 2
+    except PlantFailure as exc:
+        err.print(Text("plant failure: ", style="red") + Text(str(exc)))
+        return 1
+    except KeyboardInterrupt:
+        err.print("interrupted")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,145 @@
+"""The joint JSDR NLP (Eq. 15): all models at one common input, belief-weighted cost minus
+a weighted divergence between the models' predicted observations.
+
+Decision vector w = (u[n_u], then per model m: x_m[n_x], vec(S_m)[n_x n_u]) with S_m the
+steady-state sensitivity dx_m/du, constrained by the implicit-function equations
+(df_m/dx) S_m + df_m/du = 0. The predicted observation of model m is z_m = (H x_m, vec(H S_m)),
+the unmodified prediction that the belief update scores; each is Gaussian with covariance Sigma.
+
+Divergences (``divergence`` option):
+
+* ``js_variational`` - the Jensen-Shannon divergence of Eq. (13),
+  JS = sum_m rho_m KL(N_m || sum_n rho_n N_n), with the Gaussian-to-mixture KL replaced by its
+  variational approximation (Hershey & Olsen 2007, Eq. 2 for a one-component first argument):
+  KL(N_m || sum_n rho_n N_n) ~= -log sum_n rho_n exp(-KL(N_m || N_n)). With a shared covariance
+  KL(N_m || N_n) = 1/2 (z_m - z_n)^T Sigma^-1 (z_m - z_n). Like the true JS it lies in [0, H(rho)].
+* ``pairwise_kl`` - the original code's sum_m sum_n rho_m rho_n KL(N_m || N_n), an upper bound
+  of the JS term by convexity of KL in its second argument.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+import casadi as ca
+import numpy as np
+
+from idopt.cases import CaseStudy
+from idopt.controller.economic import constraint_rows, modified_outputs
+from idopt.controller.nlp import NlpResult, ParametricNlp
+from idopt.model import SteadyState, SteadyStateModel
+
+#: bound on every sensitivity variable (as in the original code; never active in either case)
+SENSITIVITY_BOUND = 100.0
+
+
+class Divergence(StrEnum):
+    js_variational = "js_variational"
+    pairwise_kl = "pairwise_kl"
+
+
+@dataclass(frozen=True)
+class JsdrSettings:
+    """Options of the joint NLP.
+
+    Attributes:
+        divergence: which divergence (see module docstring).
+        divergence_weight: w in  alpha * E[phi] / phi_scale - w (1 - alpha) * divergence.
+        cost_scale: phi_scale; 1 reproduces the original code, the case's nominal |phi| makes
+            the weight unit-free (1 nat of information against |phi_scale| of cost).
+        modifier_sign: -1 reproduces the CSTR code's sign error in the economic term.
+        sensitivity_sign: -1 reproduces the CSTR code's constraint (df/dx) S - df/du = 0.
+        output_bounds: apply the case's bounds on modified outputs to every model.
+    """
+
+    divergence: Divergence = Divergence.js_variational
+    divergence_weight: float = 1.0
+    cost_scale: float = 1.0
+    modifier_sign: float = 1.0
+    sensitivity_sign: float = 1.0
+    output_bounds: bool = True
+
+
+@dataclass(frozen=True)
+class JsdrSolution:
+    alpha: float
+    u: np.ndarray
+    value: float
+    result: NlpResult
+
+
+class JsdrProblem:
+    """Parameters p = (rho[M], alpha, u_k[n_u], per model: eps[n_y], vec(lam)[n_y n_u], theta)."""
+
+    def __init__(self, case: CaseStudy, models: list[SteadyStateModel], cholesky: np.ndarray,
+                 settings: JsdrSettings, rebuild: bool = False):
+        self.case, self.models, self.settings = case, models, settings
+        m0 = models[0]
+        n_x, n_u, n_y, n_th = m0.n_x, m0.n_u, m0.output_matrix.shape[0], m0.n_theta
+        self.n_x, self.n_u, self.n_y, self.n_th, self.n_m = n_x, n_u, n_y, n_th, len(models)
+        u = ca.SX.sym("u", n_u)
+        rho, alpha, u_k = ca.SX.sym("rho", self.n_m), ca.SX.sym("alpha"), ca.SX.sym("u_k", n_u)
+        w_parts, p_parts, g_rows, lbg, ubg, lbw, ubw = [u], [rho, alpha, u_k], [], [], [], [], []
+        lbw += list(case.u_lb)
+        ubw += list(case.u_ub)
+        l_inv = ca.DM(np.linalg.inv(cholesky))
+        costs, whitened = [], []
+        for i, model in enumerate(models):
+            x = ca.SX.sym(f"x{i}", n_x)
+            s = ca.SX.sym(f"s{i}", n_x, n_u)
+            eps, lam, theta = ca.SX.sym(f"eps{i}", n_y), ca.SX.sym(f"lam{i}", n_y, n_u), ca.SX.sym(f"th{i}", n_th)
+            w_parts += [x, ca.vec(s)]
+            p_parts += [eps, ca.vec(lam), theta]
+            lbw += list(model.x_lb) + [-SENSITIVITY_BOUND] * (n_x * n_u)
+            ubw += list(model.x_ub) + [SENSITIVITY_BOUND] * (n_x * n_u)
+            f = model.residual(x, u, theta)
+            sens = ca.mtimes(ca.jacobian(f, x), s) + settings.sensitivity_sign * ca.jacobian(f, u)
+            g_rows += [f, ca.vec(sens)]
+            lbg += [0.0] * (n_x + n_x * n_u)
+            ubg += [0.0] * (n_x + n_x * n_u)
+            y_ad = modified_outputs(model.output_matrix, x, u, u_k, eps, lam, settings.modifier_sign)
+            rows, lo, hi = constraint_rows(case, u, y_ad, settings.output_bounds)
+            g_rows += rows
+            lbg += lo
+            ubg += hi
+            costs.append(case.objective(u, y_ad))
+            h = ca.DM(model.output_matrix)
+            z = ca.vertcat(ca.mtimes(h, x), ca.vec(ca.mtimes(h, s)))
+            whitened.append(ca.mtimes(l_inv, z))
+        expected_cost = sum(rho[i] * costs[i] for i in range(self.n_m))
+        divergence = self._divergence(rho, whitened)
+        objective = (alpha * expected_cost / settings.cost_scale
+                     - settings.divergence_weight * (1 - alpha) * divergence)
+        w, p = ca.vertcat(*w_parts), ca.vertcat(*p_parts)
+        self.nlp = ParametricNlp("jsdr", w, p, objective, ca.vertcat(*g_rows), lbw, ubw, lbg, ubg,
+                                 rebuild=rebuild)
+        self.terms = ca.Function("jsdr_terms", [w, p], [expected_cost, divergence])
+
+    def _divergence(self, rho: ca.SX, whitened: list[ca.SX]) -> ca.SX:
+        n = self.n_m
+        kl = [[0.5 * ca.sumsqr(whitened[i] - whitened[j]) for j in range(n)] for i in range(n)]
+        if self.settings.divergence is Divergence.pairwise_kl:
+            return sum(rho[i] * rho[j] * kl[i][j] for i in range(n) for j in range(n) if i != j)
+        # The tiny constant keeps log finite for a model with zero belief (its term has weight 0).
+        return sum(
+            -rho[i] * ca.log(rho[i] + sum(rho[j] * ca.exp(-kl[i][j]) for j in range(n) if j != i) + 1e-300)
+            for i in range(n)
+        )
+
+    def solve(self, alpha: float, rho: np.ndarray, u_k: np.ndarray, thetas: np.ndarray,
+              eps: np.ndarray, lam: np.ndarray, start: list[SteadyState]) -> JsdrSolution:
+        """Solve at one alpha from u_k and the models' steady states at u_k.
+
+        Args:
+            thetas: (M, n_theta).  eps: (M, n_y).  lam: (M, n_y, n_u).
+            start: each model's steady state at u_k (its x and dx/du start the NLP).
+        """
+        p = [rho, [alpha], u_k]
+        w0 = [u_k]
+        for i in range(self.n_m):
+            p += [eps[i], lam[i].ravel(order="F"), thetas[i]]
+            # S starts at the true sensitivity (also with the as-coded flipped constraint, as coded).
+            w0 += [start[i].x, start[i].dxdu.ravel(order="F")]
+        res = self.nlp.solve(np.concatenate(w0), np.concatenate([np.ravel(v) for v in p]))
+        return JsdrSolution(alpha=alpha, u=res.w[: self.n_u], value=res.value, result=res)

@@ -1,0 +1,164 @@
+"""Steady-state models defined by residual equations f(x, u, theta) = 0.
+
+A :class:`SteadyStateModel` holds the CasADi residual of one candidate model (or of the
+plant) and solves it for the steady state x(u) and its exact sensitivity dx/du given by the
+implicit function theorem, dx/du = -(df/dx)^-1 df/du.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+#: Options shared by every IPOPT instance of the package: quiet, exact Hessian, default tolerances.
+IPOPT_OPTIONS: dict = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.tol": 1e-8,
+    "ipopt.max_iter": 3000,
+    "print_time": False,
+    # IPOPT backtracks from NaN trial points by itself; CasADi's warning about them is noise.
+    "show_eval_warnings": False,
+}
+
+
+#: largest residual (in each equation's own unit) of a converged Newton solve
+RESIDUAL_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """A solved steady state.
+
+    Attributes:
+        x: states, shape (n_x,).
+        y: outputs H x, shape (n_y,).
+        dxdu: state sensitivity, shape (n_x, n_u).
+        dydu: output sensitivity H dx/du, shape (n_y, n_u).
+        success: whether the root solve converged inside the state bounds.
+        status: solver status text.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    dxdu: np.ndarray
+    dydu: np.ndarray
+    success: bool
+    status: str
+
+
+@dataclass(eq=False)
+class SteadyStateModel:
+    """Residual equations of one steady-state map.
+
+    Args:
+        name: model name (e.g. ``"M13"`` or ``"plant"``).
+        residual: CasADi function ``(x[n_x], u[n_u], theta[n_theta]) -> f[n_x]``.
+        output_matrix: selection of measured outputs, shape (n_y, n_x).
+        x_lb, x_ub: state bounds, shape (n_x,); a steady state outside them is a failed solve.
+        nominal_guess: a second starting point, tried when the given guess fails (e.g. a state
+            that is infeasible after a disturbance step), shape (n_x,).
+    """
+
+    name: str
+    residual: ca.Function
+    output_matrix: np.ndarray
+    x_lb: np.ndarray
+    x_ub: np.ndarray
+    nominal_guess: np.ndarray | None = None
+    _rootfinder: ca.Function = field(init=False, repr=False)
+    _jacobians: ca.Function = field(init=False, repr=False)
+    _feasibility: ca.Function | None = field(init=False, repr=False, default=None)
+
+    def __post_init__(self) -> None:
+        x = ca.SX.sym("x", self.n_x)
+        u = ca.SX.sym("u", self.n_u)
+        theta = ca.SX.sym("theta", self.n_theta)
+        f = self.residual(x, u, theta)
+        residual_of_x = ca.Function("g", [x, ca.vertcat(u, theta)], [f])
+        self._rootfinder = ca.rootfinder(
+            f"{self.name}_root", "newton", residual_of_x,
+            {"error_on_fail": False, "max_iter": 100, "show_eval_warnings": False},
+        )
+        self._jacobians = ca.Function(
+            f"{self.name}_jac", [x, u, theta], [ca.jacobian(f, x), ca.jacobian(f, u)]
+        )
+        self._residual_of_x = residual_of_x
+
+    @property
+    def n_x(self) -> int:
+        return self.residual.size1_in(0)
+
+    @property
+    def n_u(self) -> int:
+        return self.residual.size1_in(1)
+
+    @property
+    def n_theta(self) -> int:
+        return self.residual.size1_in(2)
+
+    def solve(self, u: np.ndarray, theta: np.ndarray, x_guess: np.ndarray) -> SteadyState:
+        """Solve f(x, u, theta) = 0: Newton from ``x_guess``, then from ``nominal_guess``, then
+        IPOPT with the state bounds from each."""
+        u = np.asarray(u, dtype=float).reshape(self.n_u)
+        theta = np.asarray(theta, dtype=float).reshape(self.n_theta)
+        guesses = [np.asarray(x_guess, dtype=float)]
+        if self.nominal_guess is not None:
+            guesses.append(np.asarray(self.nominal_guess, dtype=float))
+        p = np.concatenate([u, theta])
+        for guess in guesses:
+            x = np.asarray(self._rootfinder(guess, p)).ravel()
+            if self._rootfinder.stats()["success"] and self._converged(x, p):
+                return self.at(x, u, theta, success=True, status="newton")
+        for guess in guesses:
+            x, ok, status = self._solve_feasibility(u, theta, guess)
+            if ok:
+                break
+        return self.at(x, u, theta, success=ok, status=status)
+
+    def _converged(self, x: np.ndarray, p: np.ndarray) -> bool:
+        # Newton can report success with the guess unchanged where the residual is NaN.
+        if not self._inside_bounds(x):
+            return False
+        f = np.asarray(self._residual_of_x(x, p)).ravel()
+        return bool(np.all(np.isfinite(f)) and np.max(np.abs(f)) < RESIDUAL_TOLERANCE)
+
+    def at(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray, success: bool = True,
+           status: str = "given") -> SteadyState:
+        """Outputs and sensitivities at a known steady state ``x``."""
+        jx, ju = (np.asarray(j) for j in self._jacobians(x, u, theta))
+        try:
+            dxdu = -np.linalg.solve(jx, ju)
+        except np.linalg.LinAlgError:
+            dxdu = np.full((self.n_x, self.n_u), np.nan)
+            success, status = False, "singular_jacobian"
+        if not np.all(np.isfinite(x)) or not np.all(np.isfinite(dxdu)):
+            success, status = False, "non_finite"
+        h = self.output_matrix
+        return SteadyState(x=x, y=h @ x, dxdu=dxdu, dydu=h @ dxdu, success=success, status=status)
+
+    def _inside_bounds(self, x: np.ndarray) -> bool:
+        return bool(np.all(np.isfinite(x)) and np.all(x >= self.x_lb) and np.all(x <= self.x_ub))
+
+    def _solve_feasibility(self, u, theta, x_guess) -> tuple[np.ndarray, bool, str]:
+        if self._feasibility is None:
+            x = ca.SX.sym("x", self.n_x)
+            p = ca.SX.sym("p", self.n_u + self.n_theta)
+            f = self.residual(x, p[: self.n_u], p[self.n_u:])
+            self._feasibility = ca.nlpsol(
+                f"{self.name}_feasibility", "ipopt", {"x": x, "p": p, "f": 0, "g": f}, IPOPT_OPTIONS
+            )
+        solver = self._feasibility
+        guess = np.clip(np.asarray(x_guess, dtype=float), self.x_lb, self.x_ub)
+        try:
+            sol = solver(x0=guess, p=np.concatenate([u, theta]), lbx=self.x_lb, ubx=self.x_ub, lbg=0, ubg=0)
+        except RuntimeError as exc:  # evaluation errors inside IPOPT (NaN in residual)
+            log.warning("steady-state solve of %s failed: %s", self.name, exc)
+            return np.full(self.n_x, np.nan), False, "evaluation_error"
+        stats = solver.stats()
+        return np.asarray(sol["x"]).ravel(), bool(stats["success"]), str(stats["return_status"])

@@ -1,0 +1,139 @@
+"""Reading scenarios: YAML/JSON, method presets, validation with one message per bad field."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+from pydantic import TypeAdapter, ValidationError
+
+from idopt.cases import get_case_class
+from idopt.scenario.presets import deep_merge, preset
+from idopt.scenario.schema import Method, Scenario
+
+_ADAPTER: TypeAdapter = TypeAdapter(Scenario)
+#: where the repository's scenarios live when the package is used from a checkout
+_REPO_ROOT = Path(__file__).resolve().parents[3]
+
+
+def scenarios_dir() -> Path:
+    """Folder of named scenarios: ``IDOPT_SCENARIOS_DIR``, else ``scenarios/`` of the repository."""
+    return Path(os.environ.get("IDOPT_SCENARIOS_DIR", _REPO_ROOT / "scenarios"))
+
+
+def reference_dir() -> Path:
+    """Folder of the original code's recorded runs: ``IDOPT_REFERENCE_DIR``, else
+    ``../shared/reference`` beside the repository."""
+    return Path(os.environ.get("IDOPT_REFERENCE_DIR", _REPO_ROOT.parent / "shared" / "reference"))
+
+
+@dataclass(frozen=True)
+class ScenarioProblem:
+    """One bad field: where it is and what was expected."""
+
+    loc: str
+    message: str
+
+
+class ScenarioError(ValueError):
+    """A scenario that does not validate; ``problems`` has one entry per bad field."""
+
+    def __init__(self, source: str, problems: list[ScenarioProblem]):
+        self.source = source
+        self.problems = problems
+        super().__init__("\n".join(f"{source}: {p.loc or '(top level)'}: {p.message}" for p in problems))
+
+
+def _loc(parts) -> str:
+    # Drop pydantic's union tag (the case name) so paths read as in the file.
+    parts = [p for i, p in enumerate(parts) if not (i == 0 and p in ("cstr", "subsea"))]
+    return ".".join(str(p) for p in parts)
+
+
+def _case_checks(sc) -> list[ScenarioProblem]:
+    """Checks that need the case study: names of inputs and models, bounds."""
+    case_cls = get_case_class(sc.case)
+    case = case_cls.from_parameters(sc.plant)
+    out = []
+    inputs = {v.name: v for v in case.inputs}
+    if set(sc.initial_input) != set(inputs):
+        out.append(ScenarioProblem("initial_input", f"expected exactly the inputs {sorted(inputs)}, "
+                                                    f"got {sorted(sc.initial_input)}"))
+    for name, value in sc.initial_input.items():
+        v = inputs.get(name)
+        if v is not None and not v.lower <= value <= v.upper:
+            out.append(ScenarioProblem(f"initial_input.{name}", f"must lie in [{v.lower}, {v.upper}] {v.unit}"))
+    if isinstance(sc.probe_step, dict) and set(sc.probe_step) != set(inputs):
+        out.append(ScenarioProblem("probe_step", f"expected a step for each input {sorted(inputs)}"))
+    models = list(case.model_names)
+    if isinstance(sc.belief.prior, dict) and set(sc.belief.prior) != set(models):
+        out.append(ScenarioProblem("belief.prior", f"expected a probability for each model {models}"))
+    tr = sc.belief.transition
+    if tr is not None and tr.matrix is not None and (
+            len(tr.matrix) != len(models) or any(len(r) != len(models) for r in tr.matrix)):
+        out.append(ScenarioProblem("belief.transition.matrix", f"must be {len(models)} x {len(models)}"))
+    if sc.shutdown is not None and sc.shutdown.model not in models:
+        out.append(ScenarioProblem("shutdown.model", f"must be one of {models}"))
+    m = sc.maintenance
+    if m.after_shutdown is not None and not m.replace_and_continue:
+        out.append(ScenarioProblem("maintenance.after_shutdown", "needs replace_and_continue: true"))
+    out += [ScenarioProblem(f"plant.{loc}", msg) for loc, msg in case.check_parameters()]
+    return out
+
+
+def parse_scenario(data: object, source: str = "<scenario>", base_dir: str | Path = ".") -> Scenario:
+    """Validate scenario data (a mapping) with its method presets; raise :class:`ScenarioError`."""
+    if not isinstance(data, dict):
+        raise ScenarioError(source, [ScenarioProblem("", "a scenario must be a mapping of fields")])
+    case, method = data.get("case"), data.get("method", Method.paper.value)
+    merged = deep_merge(preset(str(case), str(method)), data) if isinstance(case, str) else data
+    context = {"base_dir": Path(base_dir), "reference_dir": reference_dir()}
+    try:
+        sc = _ADAPTER.validate_python(merged, context=context)
+    except ValidationError as exc:
+        problems = [ScenarioProblem(_loc(e["loc"]), e["msg"].removeprefix("Value error, "))
+                    for e in exc.errors()]
+        raise ScenarioError(source, problems) from None
+    problems = _case_checks(sc)
+    if problems:
+        raise ScenarioError(source, problems)
+    return sc
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """A path as given if it exists, else ``<scenarios_dir>/<name>.yaml``."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    for suffix in (".yaml", ".yml", ".json"):
+        candidate = scenarios_dir() / f"{name_or_path}{suffix}"
+        if candidate.is_file():
+            return candidate
+    raise ScenarioError(str(name_or_path), [ScenarioProblem("", f"no scenario file or named scenario "
+                                                                f"in {scenarios_dir()}")])
+
+
+def read_scenario_text(text: str, source: str) -> object:
+    """Parse YAML (a superset of JSON) text; a syntax error becomes a ScenarioError."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        raise ScenarioError(source, [ScenarioProblem("", f"{where}not valid YAML: "
+                                                         f"{getattr(exc, 'problem', exc)}")]) from None
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a scenario file (YAML or JSON) or a named scenario of :func:`scenarios_dir`."""
+    path = resolve_scenario_path(name_or_path)
+    data = read_scenario_text(path.read_text(), str(path))
+    return parse_scenario(data, str(path), path.parent)
+
+
+def resolved_dict(sc) -> dict:
+    """The fully resolved scenario as JSON-ready data (every preset made explicit)."""
+    return json.loads(sc.model_dump_json())

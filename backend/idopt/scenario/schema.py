@@ -1,0 +1,239 @@
+"""Pydantic models of a scenario: everything that defines a run, together with a seed.
+
+A scenario names a case study and a method. The method (``paper`` or ``as_coded``) supplies
+defaults for every decision point (see ``presets.py`` and ``docs/method.md``); any field written
+in the scenario overrides its preset.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from idopt.cases.cstr import CstrParameters
+from idopt.cases.subsea import SubseaParameters
+from idopt.controller.algorithms import AlphaRule, TotalModifier
+from idopt.controller.jsdr import Divergence
+
+
+class Method(StrEnum):
+    paper = "paper"
+    as_coded = "as_coded"
+
+
+class AlgorithmName(StrEnum):
+    baseline = "baseline"
+    ecm = "ecm"
+    jsdr = "jsdr"
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | None:
+    """Resolve ``reference:<rel>`` against the reference folder and other relative paths against
+    the scenario's folder; the file must exist."""
+    if value is None:
+        return None
+    ctx = info.context or {}
+    text = str(value)
+    if text.startswith("reference:"):
+        base = Path(ctx["reference_dir"])
+        path = base / text.removeprefix("reference:")
+        hint = " (the reference folder is set by IDOPT_REFERENCE_DIR)"
+    else:
+        path = Path(text)
+        if not path.is_absolute():
+            path = Path(ctx.get("base_dir", ".")) / path
+        hint = ""
+    if not path.is_file():
+        raise ValueError(f"file not found: {path}{hint}")
+    return str(path.resolve())
+
+
+DataFile = Annotated[str | None, Field(description="a file: absolute, relative to the scenario, or 'reference:<path>'")]
+
+
+class NoiseSettings(Strict):
+    sigma: float = Field(gt=0, description="measurement noise standard deviation (output units), "
+                                           "or a fraction of |y| when relative")
+    relative: bool = Field(default=False, description="sigma is a fraction of the current |y|")
+    recorded: DataFile = Field(default=None, description="recorded standard normals; replaces the seeded noise")
+
+    _resolve = field_validator("recorded", mode="after")(resolve_data_file)
+
+
+class FilterSettings(Strict):
+    k_eps: float = Field(gt=0, le=1, description="zeroth-order modifier filter gain")
+    k_lambda: float = Field(gt=0, le=1, description="first-order modifier filter gain")
+    k_u: float = Field(gt=0, le=1, description="input filter gain")
+
+
+class CovarianceEstimate(Strict):
+    observations: int = Field(ge=2, description="independent plant observations at the initial input")
+
+
+class CovarianceSettings(Strict):
+    """Sigma of the observation f = (y, dy/du): a file, or estimated at start-up."""
+
+    file: DataFile = None
+    estimate: CovarianceEstimate | None = None
+
+    _resolve = field_validator("file", mode="after")(resolve_data_file)
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> CovarianceSettings:
+        if (self.file is None) == (self.estimate is None):
+            raise ValueError("give exactly one of 'file' or 'estimate'")
+        return self
+
+
+class TransitionKind(StrEnum):
+    #: stay with probability 1 - p, move to each other model with p / (M - 1)
+    sticky = "sticky"
+    #: models in order are successive degradation states: move to the next with probability p
+    left_to_right = "left_to_right"
+    #: an explicit matrix T[i][j] = P(j at k | i at k-1)
+    matrix = "matrix"
+
+
+class TransitionSettings(Strict):
+    kind: TransitionKind
+    probability: float | None = Field(default=None, ge=0, le=1)
+    matrix: list[list[float]] | None = None
+
+    @model_validator(mode="after")
+    def _complete(self) -> TransitionSettings:
+        if self.kind is TransitionKind.matrix:
+            if self.matrix is None:
+                raise ValueError("kind 'matrix' needs 'matrix'")
+            for i, row in enumerate(self.matrix):
+                if any(v < 0 for v in row) or abs(sum(row) - 1) > 1e-9:
+                    raise ValueError(f"matrix row {i} must be non-negative and sum to 1")
+        elif self.probability is None:
+            raise ValueError(f"kind '{self.kind}' needs 'probability'")
+        return self
+
+
+class SkipSettings(Strict):
+    threshold: float = Field(gt=0)
+    scale: float = Field(gt=0)
+
+
+class BeliefSettings(Strict):
+    prior: Literal["uniform"] | dict[str, float] = "uniform"
+    floor: float | None = Field(default=None, ge=0, lt=1, description="lower limit on every probability")
+    transition: TransitionSettings | None = None
+    skip: SkipSettings | None = Field(default=None, description="as-coded subsea skip rule")
+
+    @field_validator("prior")
+    @classmethod
+    def _prior(cls, v):
+        if isinstance(v, dict):
+            if any(p <= 0 for p in v.values()):
+                raise ValueError("prior probabilities must be positive")
+            if abs(sum(v.values()) - 1) > 1e-6:
+                raise ValueError("prior probabilities must sum to 1")
+        return v
+
+
+class BaselineSettings(Strict):
+    total_modifier: TotalModifier
+
+
+class AlphaScenario(Strict):
+    rule: AlphaRule
+    values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
+    strata: int = Field(default=0, ge=0, le=100)
+    band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _some_candidate(self) -> AlphaScenario:
+        if not self.values and not self.strata:
+            raise ValueError("give candidate 'values' or 'strata' > 0")
+        return self
+
+
+class JsdrScenario(Strict):
+    divergence: Divergence
+    divergence_weight: float = Field(gt=0)
+    cost_scale: float | Literal["case"] = Field(description="phi scale; 'case' = the case's nominal |phi|")
+    modifier_sign: Literal[1, -1]
+    sensitivity_sign: Literal[1, -1]
+    output_bounds: bool
+    alpha: AlphaScenario
+
+
+class AlarmSettings(Strict):
+    outside_model_set_p_value: float = Field(default=1e-3, gt=0, lt=1,
+                                             description="chi-square level below which no model explains f")
+    constraint_deadband_sigmas: float = Field(default=3.0, ge=0,
+                                              description="violation only beyond this many noise sigmas")
+
+
+class ShutdownSettings(Strict):
+    model: str = Field(description="the identified model that counts towards a shutdown")
+    consecutive: int = Field(ge=1, description="consecutive identifications that shut the plant down")
+
+
+class MaintenanceSettings(Strict):
+    cycle: int | None = Field(default=None, ge=1, description="scheduled maintenance: ends the run "
+                                                              "unless replace_and_continue")
+    replace_and_continue: bool = Field(default=False, description="maintenance replaces the degraded "
+                                                                  "unit and the run goes on")
+    after_shutdown: int | None = Field(default=None, ge=1,
+                                       description="cycles from a shutdown to its repair (replace_and_continue)")
+
+
+class ScenarioBase(Strict):
+    name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    method: Method = Method.paper
+    algorithm: AlgorithmName = AlgorithmName.ecm
+    seed: int = Field(default=0, ge=0, lt=2**63)
+    cycles: int = Field(ge=1, le=100_000)
+    initial_input: dict[str, float]
+    noise: NoiseSettings
+    probe_step: float | dict[str, float] = Field(description="finite-difference step h per input")
+    filters: FilterSettings
+    covariance: CovarianceSettings
+    belief: BeliefSettings = Field(default_factory=BeliefSettings)
+    baseline: BaselineSettings
+    jsdr: JsdrScenario
+    feedforward_disturbance: bool = Field(
+        default=True, description="optimize u_{k+1} for the known disturbance of cycle k+1 (else that of cycle k)")
+    alarms: AlarmSettings = Field(default_factory=AlarmSettings)
+    shutdown: ShutdownSettings | None = None
+    maintenance: MaintenanceSettings = Field(default_factory=MaintenanceSettings)
+
+    @field_validator("probe_step")
+    @classmethod
+    def _positive_step(cls, v):
+        values = v.values() if isinstance(v, dict) else [v]
+        if any(h <= 0 for h in values):
+            raise ValueError("probe steps must be positive")
+        return v
+
+
+class CstrScenario(ScenarioBase):
+    case: Literal["cstr"]
+    plant: CstrParameters = Field(default_factory=CstrParameters)
+
+
+class SubseaScenario(ScenarioBase):
+    case: Literal["subsea"]
+    plant: SubseaParameters
+
+
+Scenario = Annotated[CstrScenario | SubseaScenario, Field(discriminator="case")]

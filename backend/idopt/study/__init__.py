@@ -1,0 +1,8 @@
+"""Monte Carlo studies of the algorithms: runner (local processes or Dask), metrics, report."""
+
+from idopt.study.metrics import aggregate, mean_ci, run_metrics
+from idopt.study.report import markdown_table, per_seed_table, write_outputs
+from idopt.study.runner import Study, Sweep, Task, execute
+
+__all__ = ["Study", "Sweep", "Task", "aggregate", "execute", "markdown_table", "mean_ci", "per_seed_table",
+           "run_metrics", "write_outputs"]

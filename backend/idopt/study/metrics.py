@@ -1,0 +1,120 @@
+"""Metrics of one run, and their aggregation across seeds with 95% confidence intervals.
+
+Identification is scored against the plant's true state (``true_state`` of each cycle: a model
+name, or ``"A->B"`` while the plant blends from A to B). A *state change* to S starts at the
+first cycle whose true state is S or a blend towards S; its *identification delay* is the
+number of cycles from that onset to the first cycle S is identified. An identification is
+*false* when the identified model is neither the true state nor an end of the current blend.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats
+
+#: a constraint counts as violated beyond this fraction of its bound
+VIOLATION_TOLERANCE = 0.01
+#: metrics that measure wall-clock time; everything else is a function of scenario and seed
+TIMING_METRICS = frozenset({"seconds_per_cycle"})
+
+
+def _allowed(label: str) -> set[str]:
+    return set(label.split("->"))
+
+
+def _target(label: str) -> str:
+    return label.split("->")[-1]
+
+
+def state_changes(cycles: list[dict]) -> list[tuple[str, int]]:
+    """(state S, onset cycle) for each change of the true state after the first cycle."""
+    out, current = [], None
+    for c in cycles:
+        label = c.get("true_state")
+        if c.get("plant_state") != "running" or label is None:
+            continue
+        target = _target(label)
+        if current is None:
+            current = target
+        elif target != current:
+            out.append((target, c["cycle"]))
+            current = target
+    return out
+
+
+def run_metrics(result: dict, settle: int = 20) -> dict:
+    """Deterministic metrics of one run result (plus ``seconds_per_cycle``).
+
+    Args:
+        result: the JSON data of a run (``Run.result()``).
+        settle: cycles excluded from ``fraction_correct_after_settle``.
+    """
+    cycles = result["cycles"]
+    running = [c for c in cycles if c.get("plant_state") == "running"]
+    pure = [c for c in running if c.get("true_state") in result["models"]]
+    correct = [c["identified"] == c["true_state"] for c in pure]
+    late = [c["identified"] == c["true_state"] for c in pure if c["cycle"] > settle]
+    m: dict = {
+        "fraction_correct": float(np.mean(correct)) if correct else math.nan,
+        "fraction_correct_after_settle": float(np.mean(late)) if late else math.nan,
+        "false_identifications": sum(
+            1 for c in running if c.get("identified") is not None and c.get("true_state") is not None
+            and c["identified"] not in _allowed(c["true_state"])),
+    }
+    # The cycle from which the final true state is identified to the end of the operating cycles.
+    if running and running[-1].get("true_state") in result["models"]:
+        target, held = running[-1]["true_state"], None
+        for c in reversed(running):
+            if c.get("identified") != target:
+                break
+            held = c["cycle"]
+        m["held_from_cycle"] = held if held is not None else math.nan
+    for state, onset in state_changes(cycles):
+        first = next((c["cycle"] for c in running if c["cycle"] >= onset and c.get("identified") == state), None)
+        m[f"delay_{state}"] = (first - onset) if first is not None else math.nan
+    shutdown = result.get("shutdown_cycle")
+    m["shutdown_cycle"] = shutdown if shutdown is not None else math.nan
+    if result.get("shutdown_model") is not None:
+        # A false shutdown: the plant was not really in the shutdown state (a blend towards it counts).
+        label = next((c.get("true_state") for c in cycles if c["cycle"] == shutdown), None)
+        m["false_shutdown"] = float(shutdown is not None and label != result["shutdown_model"])
+    gaps = [c["economic_gap"] for c in running if c.get("economic_gap") is not None]
+    m["mean_economic_gap"] = float(np.mean(gaps)) if gaps else math.nan
+    production = [c["production_true"] for c in cycles if c.get("production_true") is not None]
+    if production:
+        m["total_production"] = float(np.sum(production))
+    margins = [c["constraint_margins_true"] for c in running if c.get("constraint_margins_true")]
+    if margins:
+        # Material violations only: beyond 1 % of the bound (noise keeps an active constraint at +-0).
+        tol = {c["name"]: VIOLATION_TOLERANCE * min(abs(b) for b in (c["lower"], c["upper"]) if math.isfinite(b))
+               for c in result.get("constraints", [])}
+        m["constraint_violation_cycles"] = sum(any(v < -tol.get(k, 0.0) for k, v in mg.items()) for mg in margins)
+        m["worst_constraint_violation"] = max(0.0, max(-min(mg.values()) for mg in margins))
+    m["solver_failures"] = sum(1 for c in running if c.get("solver", {}).get("status") != "ok")
+    seconds = [c["seconds"] for c in cycles if c.get("seconds") is not None]
+    m["seconds_per_cycle"] = float(np.mean(seconds)) if seconds else math.nan
+    return m
+
+
+def mean_ci(values: list[float]) -> dict:
+    """Mean, 95% t-interval half-width and count of the finite values (NaN = event absent)."""
+    v = np.array([x for x in values if x is not None and not math.isnan(x)], dtype=float)
+    n = len(v)
+    if n == 0:
+        return {"mean": math.nan, "ci95": math.nan, "n": 0, "of": len(values)}
+    half = float(stats.t.ppf(0.975, n - 1) * v.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    return {"mean": float(v.mean()), "ci95": half, "n": n, "of": len(values)}
+
+
+def aggregate(rows: list[dict]) -> dict[str, dict[str, dict]]:
+    """Per group (``group`` key of each row) and metric: :func:`mean_ci` over the rows."""
+    groups: dict[str, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(row["group"], []).append(row["metrics"])
+    out = {}
+    for group, metrics in groups.items():
+        names = sorted({k for m in metrics for k in m})
+        out[group] = {k: mean_ci([m.get(k, math.nan) for m in metrics]) for k in names}
+    return out

@@ -1,0 +1,216 @@
+"""Monte Carlo studies: every algorithm on N seeds with common random numbers, in parallel.
+
+A study is a list of independent tasks (scenario data, algorithm, seed). Each task runs in a
+local worker process or on a Dask cluster and its result is written to ``<out>/runs/<key>.json``
+as soon as it finishes, so an interrupted study resumes without redoing finished runs. The
+measurement noise of a seed does not depend on the algorithm (its own random stream), so every
+algorithm sees the same noise at a given seed.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import os
+import re
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import yaml
+
+from idopt import __version__
+from idopt.engine import Run
+from idopt.engine.output import sanitize
+from idopt.scenario import parse_scenario
+from idopt.scenario.loader import read_scenario_text, resolve_scenario_path
+from idopt.study.metrics import run_metrics
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """One scenario field (dotted path into the scenario data) and the values it takes."""
+
+    path: str
+    values: tuple
+
+    @classmethod
+    def parse(cls, text: str) -> Sweep:
+        """``path=v1,v2,...``; each value is YAML (``[0.1, 0.9]`` is a list; commas inside brackets stay)."""
+        if "=" not in text:
+            raise ValueError(f"sweep {text!r}: expected PATH=V1,V2,...")
+        path, raw = text.split("=", 1)
+        parts = [p for p in re.split(r",(?![^\[]*\])", raw) if p.strip()]
+        if not path.strip() or not parts:
+            raise ValueError(f"sweep {text!r}: expected PATH=V1,V2,...")
+        return cls(path.strip(), tuple(yaml.safe_load(p) for p in parts))
+
+
+def set_path(data: dict, path: str, value) -> dict:
+    """A copy of ``data`` with the dotted ``path`` set to ``value`` (creating mappings on the way)."""
+    out = copy.deepcopy(data)
+    node = out
+    keys = path.split(".")
+    for key in keys[:-1]:
+        node = node.setdefault(key, {})
+        if not isinstance(node, dict):
+            raise ValueError(f"sweep path {path!r}: {key!r} is not a mapping")
+    node[keys[-1]] = value
+    return out
+
+
+@dataclass(frozen=True)
+class Task:
+    scenario: dict
+    base_dir: str
+    algorithm: str
+    seed: int
+    group: str
+    sweep_value: object
+    settle: int
+
+    @property
+    def key(self) -> str:
+        slug = re.sub(r"[^A-Za-z0-9_.=-]+", "_", self.group).strip("_")
+        return f"{slug}__seed{self.seed}"
+
+    @property
+    def fingerprint(self) -> str:
+        text = json.dumps([asdict(self), __version__], sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def compact_trajectory(result: dict) -> dict:
+    """The per-cycle series the report draws (belief, identification, inputs, economics)."""
+    cycles = result["cycles"]
+    return {
+        "cycle": [c["cycle"] for c in cycles],
+        "true_state": [c.get("true_state") for c in cycles],
+        "identified": [c.get("identified") for c in cycles],
+        "belief": {m: [(c["belief"] or {}).get(m) if c.get("belief") else None for c in cycles]
+                   for m in result["models"]},
+        "u_applied": {i: [c["u_applied"][i] for c in cycles] for i in result["inputs"]},
+        "economic_gap": [c.get("economic_gap") for c in cycles],
+        "production": [c.get("production_true", c.get("production")) for c in cycles],
+    }
+
+
+def execute(task: Task) -> dict:
+    """Run one task (in a worker) and return its row: identity, metrics and trajectory."""
+    scenario = parse_scenario(task.scenario, f"study task {task.key}", task.base_dir)
+    result = Run(scenario, algorithm=task.algorithm, seed=task.seed).run()
+    return sanitize({
+        "key": task.key, "fingerprint": task.fingerprint, "group": task.group, "algorithm": task.algorithm,
+        "seed": task.seed, "sweep_value": task.sweep_value, "scenario": scenario.name,
+        "metrics": run_metrics(result, task.settle), "trajectory": compact_trajectory(result),
+        "models": result["models"],
+    })
+
+
+class Study:
+    """Tasks of a study and where their results go.
+
+    Args:
+        scenario: scenario file or name.
+        algorithms: policies to compare.
+        seeds: the seeds (common random numbers across algorithms).
+        out_dir: results folder (``runs/`` per task, metrics CSV, summary, report).
+        sweep: optional scenario field to vary; one group per (algorithm, value).
+        settle: cycles excluded from the late identification fraction.
+    """
+
+    def __init__(self, scenario: str | Path, algorithms: Iterable[str], seeds: Iterable[int],
+                 out_dir: str | Path, sweep: Sweep | None = None, settle: int = 20):
+        path = resolve_scenario_path(scenario)
+        self.base_dir = str(path.parent.resolve())
+        self.data = read_scenario_text(path.read_text(), str(path))
+        self.algorithms = list(algorithms)
+        self.seeds = list(seeds)
+        self.sweep = sweep
+        self.settle = settle
+        self.out_dir = Path(out_dir)
+        self.name = parse_scenario(self.data, str(path), self.base_dir).name  # fail fast on a bad scenario
+
+    def tasks(self) -> list[Task]:
+        variants = [(None, self.data)]
+        if self.sweep is not None:
+            variants = [(v, set_path(self.data, self.sweep.path, v)) for v in self.sweep.values]
+        out = []
+        for value, data in variants:
+            parse_scenario(data, f"sweep {self.sweep.path}={value}" if self.sweep else "scenario", self.base_dir)
+            for alg in self.algorithms:
+                group = alg if self.sweep is None else f"{alg} {self.sweep.path}={json.dumps(value)}"
+                out += [Task(data, self.base_dir, alg, s, group, value, self.settle) for s in self.seeds]
+        return out
+
+    def _path(self, task: Task) -> Path:
+        return self.out_dir / "runs" / f"{task.key}.json"
+
+    def finished(self, task: Task) -> dict | None:
+        path = self._path(task)
+        if not path.is_file():
+            return None
+        try:
+            row = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            return None  # a torn file from an interruption: redo it
+        return row if row.get("fingerprint") == task.fingerprint else None
+
+    def _store(self, task: Task, row: dict) -> None:
+        path = self._path(task)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(row))
+        os.replace(tmp, path)  # atomic: a run is either fully stored or absent
+
+    def run(self, workers: int = 1, scheduler: str | None = None,
+            progress: Callable[[dict, bool], None] | None = None) -> list[dict]:
+        """Execute the missing tasks; return every row sorted by (group, seed).
+
+        ``progress(row, reused)`` is called once per task.
+        """
+        tasks = self.tasks()
+        rows, todo = {}, []
+        for task in tasks:
+            row = self.finished(task)
+            if row is None:
+                todo.append(task)
+            else:
+                rows[task.key] = row
+                if progress:
+                    progress(row, True)
+
+        def done(task: Task, row: dict) -> None:
+            self._store(task, row)
+            rows[task.key] = row
+            if progress:
+                progress(row, False)
+
+        if scheduler:
+            self._run_dask(todo, scheduler, done)
+        elif workers <= 1:
+            for task in todo:
+                done(task, execute(task))
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                futures = {pool.submit(execute, t): t for t in todo}
+                for fut in as_completed(futures):
+                    done(futures[fut], fut.result())
+        order = {t.key: i for i, t in enumerate(tasks)}
+        return sorted(rows.values(), key=lambda r: order[r["key"]])
+
+    @staticmethod
+    def _run_dask(todo: list[Task], scheduler, done) -> None:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+
+        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        try:
+            futures = {client.submit(execute, t, key=f"idopt-{t.fingerprint}", pure=True): t for t in todo}
+            for fut in dask_completed(list(futures)):
+                done(futures[fut], fut.result())
+        finally:
+            if client is not scheduler:
+                client.close()

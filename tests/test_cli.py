@@ -1,0 +1,77 @@
+"""The idopt command (cli.py)."""
+
+import json
+
+import pytest
+
+from idopt.cli import main
+
+from .conftest import SCENARIOS
+
+SMALL = ["--cycles", "4", "--quiet"]
+
+
+def test_run_writes_the_documented_json(tmp_path):
+    out = tmp_path / "run.json"
+    assert main(["run", str(SCENARIOS / "cstr_paper.yaml"), "--algorithm", "ecm", "--seed", "3",
+                 "--out", str(out), *SMALL]) == 0
+    data = json.loads(out.read_text())
+    assert {"scenario", "algorithm", "method", "seed", "models", "cycles", "shutdown_cycle"} <= set(data)
+    assert (data["scenario"], data["algorithm"], data["method"], data["seed"]) == ("cstr_paper", "ecm", "paper", 3)
+    c = data["cycles"][0]
+    assert {"cycle", "u_applied", "y_measured", "belief", "identified", "u_next", "phi", "solver", "alarms"} <= set(c)
+    assert set(c["solver"]) >= {"status", "seconds"} and c["solver"]["seconds"] > 0
+    assert set(c["belief"]) == set(data["models"]) and len(data["cycles"]) == 4
+
+
+def test_same_seed_gives_a_byte_identical_file(tmp_path):
+    files = []
+    for i in range(2):
+        files.append(tmp_path / f"{i}.json")
+        assert main(["run", "cstr_paper", "--algorithm", "jsdr", "--seed", "7", "--no-timings",
+                     "--out", str(files[-1]), *SMALL]) == 0
+    assert files[0].read_bytes() == files[1].read_bytes()
+
+
+def test_invalid_scenario_exits_2_and_names_the_field(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\ncase: cstr\ncycles: -3\n")
+    assert main(["validate", str(bad)]) == 2
+    assert main(["run", str(bad), "--out", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err
+    assert "cycles" in err and "bad.yaml" in err
+    assert not (tmp_path / "x.json").exists()  # nothing ran
+
+
+def test_validate_shows_the_resolved_scenario(capsys):
+    assert main(["validate", "cstr_paper", "--show"]) == 0
+    out = capsys.readouterr().out
+    assert "js_variational" in out and "OK cstr_paper" in out
+
+
+def test_replay_round_trip(tmp_path, capsys):
+    cov = tmp_path / "cov.json"
+    obs = tmp_path / "obs.csv"
+    run_json, replay_json = tmp_path / "run.json", tmp_path / "replay.json"
+    from idopt import Run, load_scenario
+    from idopt.estimator.likelihood import observation_order
+
+    r = Run(load_scenario("cstr_paper"), seed=2)
+    cov.write_text(json.dumps({"order": observation_order(r.outputs, r.inputs),
+                               "matrix": r.observation_model.covariance.tolist()}))
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(f"name: s\ncase: cstr\nalgorithm: baseline\ncovariance: {{file: {cov}}}\n")
+    assert main(["run", str(scenario), "--seed", "2", "--out", str(run_json), "--observations-out", str(obs),
+                 *SMALL]) == 0
+    assert obs.read_text().splitlines()[0].startswith("cycle,u:F1,y:Cb,y:Cc,y:Cd,dydu:Cb:F1")
+    assert main(["replay", str(scenario), "--observations", str(obs), "--out", str(replay_json), "--quiet"]) == 0
+    live, replay = (json.loads(p.read_text())["cycles"] for p in (run_json, replay_json))
+    assert [c["u_next"]["F1"] for c in replay] == pytest.approx([c["u_next"]["F1"] for c in live])
+
+
+def test_replay_rejects_a_bad_csv(tmp_path, capsys):
+    csv = tmp_path / "obs.csv"
+    csv.write_text("cycle,u:F1,y:Cb\n1,5,0.1\n")
+    assert main(["replay", str(SCENARIOS / "cstr_paper.yaml"),
+                 "--observations", str(csv)]) == 2
+    assert "missing columns" in capsys.readouterr().err
