@@ -21,7 +21,7 @@ def test_plant_steady_state_at_f1_10():
 
 
 def test_plant_optimum():
-    opt = PlantOptimum(CASE).solve(np.zeros(1), GUESS, np.array([10.0]))
+    opt = PlantOptimum(CASE).solve(np.zeros(1))
     assert opt.result.success
     assert opt.u[0] == pytest.approx(4.71806, abs=1e-5)
     assert -opt.phi == pytest.approx(0.554134, abs=1e-5)

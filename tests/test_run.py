@@ -176,3 +176,19 @@ def test_known_pressure_step_is_fed_forward_with_the_whole_move():
     assert records[False][5]["u_next"]["v_ch"] < before["u_next"]["v_ch"] - 0.1
     margin = {ff: records[ff][6]["constraint_margins_true"]["P_co_min"] for ff in (True, False)}
     assert margin[True] > -0.2 > margin[False]  # MPa below the 10 MPa flow-assurance minimum
+
+
+@pytest.mark.parametrize(("case", "algorithm"), [("cstr", "jsdr"), ("subsea", "ecm")])
+def test_restoring_the_state_continues_the_same_trajectory(case, algorithm):
+    sc = cstr(cycles=10) if case == "cstr" else subsea(cycles=12, shutdown={"model": "D2", "consecutive": 2},
+                                                        plant={"degradation": [{"cycles": [1, 4], "model": "H"},
+                                                                               {"cycles": [5, None], "model": "D2"}]})
+    whole = Run(sc, algorithm=algorithm, seed=3).run()["cycles"]
+    first = Run(sc, algorithm=algorithm, seed=3)
+    for _ in range(5):
+        first.step()
+    saved = json.loads(json.dumps(first.state()))  # through JSON, as the service stores it
+    second = Run(sc, algorithm=algorithm, seed=3)
+    second.restore(saved, first.records)
+    rest = second.run()["cycles"]
+    assert dumps(rest, drop_timings=True) == dumps(whole, drop_timings=True)

@@ -31,8 +31,7 @@ def test_healthy_steady_state_check_values():
 ])
 def test_plant_optimum(p_res, weights, u_star, ratio):
     c = case()
-    x0 = c.plant_model().solve(np.array([0.8, 0.9]), HEALTHY, c.initial_state_guess(None)).x
-    opt = PlantOptimum(c).solve(np.array([p_res, *weights]), x0, np.array([0.8, 0.9]))
+    opt = PlantOptimum(c).solve(np.array([p_res, *weights]))
     assert opt.result.success
     np.testing.assert_allclose(opt.u, u_star, atol=1e-4)
     assert -opt.phi == pytest.approx(ratio, rel=1e-5)

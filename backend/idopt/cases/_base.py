@@ -57,6 +57,13 @@ class ModelParameterEstimator(ABC):
                truth: PlantTruth | None) -> np.ndarray:
         """Return theta for this cycle, shape (n_theta,)."""
 
+    def state(self) -> dict:
+        """What :meth:`restore` needs to continue exactly (JSON-ready)."""
+        return {}
+
+    def restore(self, state: dict) -> None:  # noqa: B027 - stateless estimators need nothing
+        """Continue from :meth:`state`."""
+
     def with_disturbance(self, theta: np.ndarray, disturbance: np.ndarray) -> np.ndarray:
         """theta of this cycle with the known disturbance replaced (for the next cycle's optimization)."""
         return theta
@@ -134,6 +141,10 @@ class CaseStudy(ABC):
     @abstractmethod
     def plant_label(self, cycle: int) -> str:
         """The true state of the plant at a cycle: a model name, or e.g. ``"H->D1"`` in a blend."""
+
+    def plant_health(self, cycle: int) -> dict[str, float]:
+        """Weight of each candidate model in the plant at a plant age (1 for the plant's own model)."""
+        return {self.plant_label(cycle): 1.0}
 
     def plant_models(self, cycle: int) -> tuple[str, ...]:
         """Model names that count as a correct identification at ``cycle``."""

@@ -174,6 +174,12 @@ class ImpurityEstimator(ModelParameterEstimator):
         self.f2 = f2
         self._estimates: list[float] = []
 
+    def state(self) -> dict:
+        return {"estimates": list(self._estimates)}
+
+    def restore(self, state: dict) -> None:
+        self._estimates = [float(v) for v in state.get("estimates", [])]
+
     def update(self, observation, disturbance, truth) -> np.ndarray:
         if self.mode is Impurity.true_plant:
             if truth is None:

@@ -189,7 +189,7 @@ class SubseaCase(CaseStudy):
         ("W_p", "kW", 1e-12, 1e3)))
     disturbances = (Variable("P_res", "MPa", description="reservoir pressure"),)
     model_names = MODEL_NAMES
-    objective_unit = "-(m3/s)/kW"
+    objective_unit = "-(m3/s)/(10 W)"  # phi = -q_ci / (1e3 W_c) in the scaled units: W_c in 10 W
     #: |phi| at the healthy plant optimum at 11 MPa
     objective_scale = 2.3164e-3
     production_unit = "m3/h"
@@ -239,6 +239,9 @@ class SubseaCase(CaseStudy):
             plant_cycle = seg.cycles[1]
         w = seg.weights(plant_cycle)
         return np.array([w.get(name, 0.0) for name in MODEL_NAMES])
+
+    def plant_health(self, cycle: int) -> dict[str, float]:
+        return dict(zip(MODEL_NAMES, self.health_weights(cycle).tolist(), strict=True))
 
     def plant_theta(self, cycle: int, disturbance: np.ndarray) -> np.ndarray:
         return np.concatenate([[disturbance[0] / 10.0], self.health_weights(cycle)])

@@ -78,23 +78,28 @@ class EconomicProblem:
 
 
 class PlantOptimum:
-    """The true plant optimum at given plant parameters (for benchmarking, never for control)."""
+    """The true plant optimum at given plant parameters (for benchmarking, never for control).
+
+    A pure function of the plant parameters: fixed starting points, so the figure does not depend
+    on the run's history (a restored run reports the same optimum to the last digit).
+    """
 
     def __init__(self, case: CaseStudy):
         self.case = case
         self.model = case.plant_model()
         self.problem = EconomicProblem(case, self.model, output_bounds=False)
-        self._cache: dict[tuple, EconomicSolution] = {}
+        self._cache: dict[tuple, EconomicSolution | None] = {}
 
-    def solve(self, plant_theta: np.ndarray, x_guess: np.ndarray,
-              u_guess: np.ndarray) -> EconomicSolution | None:
-        key = tuple(np.round(plant_theta, 12))
+    def solve(self, plant_theta: np.ndarray) -> EconomicSolution | None:
+        """The best of several starts (the plant map can have local optima, spec subsea.md 15);
+        the last failed solution if none succeeds, None if no start has a steady state."""
+        key = tuple(np.asarray(plant_theta, dtype=float).tolist())
         if key not in self._cache:
+            lb, ub = self.case.u_lb, self.case.u_ub
             n_y, n_u = self.problem.n_y, self.problem.n_u
             best = failed = None
-            # Several starts: the plant map can have local optima (subsea spec section 15).
-            for u0 in (u_guess, self.case.u_lb, self.case.u_ub, 0.5 * (self.case.u_lb + self.case.u_ub)):
-                ss = self.model.solve(u0, plant_theta, x_guess)
+            for u0 in (0.5 * (lb + ub), lb, ub):
+                ss = self.model.solve(u0, plant_theta, self.case.initial_state_guess(u0))
                 if not ss.success:
                     continue
                 sol = self.problem.solve(u0, plant_theta, np.zeros(n_y), np.zeros((n_y, n_u)), ss.x)
@@ -102,7 +107,5 @@ class PlantOptimum:
                     failed = sol
                 elif best is None or sol.phi < best.phi - 1e-12:
                     best = sol
-            if best is None:
-                return failed  # None when no start had a steady state; the caller records it
-            self._cache[key] = best
+            self._cache[key] = best if best is not None else failed
         return self._cache[key]

@@ -45,6 +45,13 @@ class AlarmTracker:
         self.active: dict[tuple[str, str], dict] = {}
         self.next_id = 1
 
+    def state(self) -> dict:
+        return {"active": list(self.active.values()), "next_id": self.next_id}
+
+    def restore(self, state: dict) -> None:
+        self.active = {(r["kind"], r["source"]): r for r in state["active"]}
+        self.next_id = int(state["next_id"])
+
     def evaluate(self, cycle: int, conditions: list[Condition]) -> list[dict]:
         """Events of this cycle: ``raised`` for new conditions, ``cleared`` for ended ones."""
         events = []

@@ -12,6 +12,7 @@ The sequence of one cycle k (spec section 8, common to all algorithms):
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -321,7 +322,7 @@ class Run:
             rec["phi_true"] = case.phi(obs.u, truth.y)
             rec["constraint_margins_true"] = case.constraint_margins(obs.u, truth.y)
             rec["production_true"] = case.production(obs.u, truth.y)
-            opt = self.optimum.solve(case.plant_theta(self.plant_cycle, obs.disturbance), truth.x, obs.u)
+            opt = self.optimum.solve(case.plant_theta(self.plant_cycle, obs.disturbance))
             if opt is not None and opt.result.success:
                 rec["u_optimum"] = _named(ins, opt.u)
                 rec["phi_optimum"] = opt.phi
@@ -419,6 +420,41 @@ class Run:
                                          f"{name} outside [{c.lower}, {c.upper}] {c.unit} by {-margin:.4g}",
                                          {"margin": margin, "deadband": deadband * s}, source=name))
         return out
+
+    # --- persistence ----------------------------------------------------------------------------
+    def state(self) -> dict:
+        """The engine state after the last cycle, JSON-ready; :meth:`restore` continues from it
+        exactly (the noise and the random alphas are per-cycle streams, so no generator state)."""
+
+        def finite(a) -> list:
+            return [None if not np.isfinite(v) else float(v) for v in np.ravel(a)]
+
+        return {
+            "cycle": self.cycle, "finished": self.finished, "u": self.u.tolist(),
+            "plant_x": self.plant.x.tolist() if self.plant is not None else None,
+            "model_x": [np.asarray(x).tolist() for x in self._model_x],
+            "belief_log_p": finite(self.belief.log_p),
+            "epsilon": self.modifiers.epsilon.tolist(), "lam": self.modifiers.lam.tolist(),
+            "estimator": self.estimator.state(), "alarms": self.alarms.state(),
+            "status": dataclasses.asdict(self.status), "shutdown_cycles": list(self.shutdown_cycles),
+        }
+
+    def restore(self, state: dict, records: list[dict]) -> None:
+        """Continue after the cycle of ``state``; ``records`` are the cycle records so far."""
+        self.cycle = int(state["cycle"])
+        self.finished = bool(state["finished"])
+        self.u = np.array(state["u"], dtype=float)
+        if self.plant is not None and state["plant_x"] is not None:
+            self.plant.x = np.array(state["plant_x"], dtype=float)
+        self._model_x = [np.array(x, dtype=float) for x in state["model_x"]]
+        self.belief.log_p = np.array([-np.inf if v is None else v for v in state["belief_log_p"]])
+        self.modifiers.epsilon = np.array(state["epsilon"], dtype=float)
+        self.modifiers.lam = np.array(state["lam"], dtype=float)
+        self.estimator.restore(state["estimator"])
+        self.alarms.restore(state["alarms"])
+        self.status = PlantStatus(**state["status"])
+        self.shutdown_cycles = list(state["shutdown_cycles"])
+        self.records = list(records)
 
     # --- whole runs ---------------------------------------------------------------------------
     def run(self, progress=None) -> dict:

@@ -28,7 +28,7 @@ DESCRIPTIONS = {
     "false_shutdown": "shutdown while the plant was not really in the shutdown state",
     "mean_economic_gap": "mean phi_true - phi* per operating cycle",
     "total_production": "total production (true, per SS period)",
-    "constraint_violation_cycles": "cycles with a true constraint margin below zero",
+    "constraint_violation_cycles": "cycles with a true constraint violated by more than 1 % of its bound",
     "worst_constraint_violation": "largest true constraint violation",
     "solver_failures": "cycles whose solves failed (input held)",
     "seconds_per_cycle": "wall-clock seconds per cycle (not deterministic)",
@@ -120,14 +120,17 @@ def _belief_figure(rows: list[dict]) -> go.Figure:
 
 
 def _box_figure(rows: list[dict], metrics: list[str], title: str, unit: str) -> go.Figure:
+    """One box per (metric, group), coloured and named by group, every seed shown as a point."""
     fig = go.Figure()
-    for i, metric in enumerate(metrics):
-        for group in dict.fromkeys(r["group"] for r in rows):
+    for g, group in enumerate(dict.fromkeys(r["group"] for r in rows)):
+        xs, ys = [], []
+        for metric in metrics:
             vals = [r["metrics"].get(metric) for r in rows if r["group"] == group]
             vals = [v for v in vals if v is not None and not (isinstance(v, float) and math.isnan(v))]
-            fig.add_trace(go.Box(y=vals, name=group, x=[metric] * len(vals), marker_color=COLORS[i % len(COLORS)],
-                                 boxpoints="all", showlegend=False))
-    fig.update_layout(title=title, boxmode="group", yaxis_title=unit)
+            xs += [metric] * len(vals)
+            ys += vals
+        fig.add_trace(go.Box(x=xs, y=ys, name=group, marker_color=COLORS[g % len(COLORS)], boxpoints="all"))
+    fig.update_layout(title=title, boxmode="group", yaxis_title=unit, legend_title_text="group")
     return fig
 
 

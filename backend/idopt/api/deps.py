@@ -1,0 +1,81 @@
+"""Dependencies of the routes, in one place: services, settings and access control."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request, WebSocket, status
+
+from idopt.api.config import Role, Settings
+from idopt.api.services.alarms import AlarmService
+from idopt.api.services.runs import RunService
+from idopt.api.services.scenarios import ScenarioService
+
+
+@dataclass(frozen=True)
+class Principal:
+    role: Role
+    token_configured: bool
+
+    @property
+    def name(self) -> str:
+        return self.role.name if self.token_configured else "local"
+
+
+def get_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_runs(request: Request) -> RunService:
+    return request.app.state.runs
+
+
+def get_alarms(request: Request) -> AlarmService:
+    return request.app.state.alarms
+
+
+def get_scenarios(request: Request) -> ScenarioService:
+    return request.app.state.scenarios
+
+
+def principal_for(settings: Settings, token: str | None) -> Principal | None:
+    """The caller of a token; None if tokens are configured and this one is not among them."""
+    if not settings.tokens:
+        return Principal(Role.engineer, False)  # no tokens: loopback only, everything allowed
+    role = settings.tokens.get(token or "")
+    return Principal(role, True) if role is not None else None
+
+
+def require(minimum: Role):
+    """A dependency that admits bearer tokens with at least ``minimum``."""
+
+    def check(request: Request) -> Principal:
+        settings: Settings = request.app.state.settings
+        scheme, _, token = request.headers.get("authorization", "").partition(" ")
+        who = principal_for(settings, token if scheme.lower() == "bearer" else None)
+        if who is None:
+            raise HTTPException(status.HTTP_401_UNAUTHORIZED, "a valid bearer token is required",
+                                headers={"WWW-Authenticate": "Bearer"})
+        if who.role < minimum:
+            raise HTTPException(status.HTTP_403_FORBIDDEN, f"this needs the {minimum.name} role; "
+                                                           f"the token has {who.role.name}")
+        return who
+
+    return check
+
+
+async def websocket_principal(ws: WebSocket) -> Principal | None:
+    """Browsers cannot set headers on a websocket: the token comes as ``?token=`` (or the header)."""
+    settings: Settings = ws.app.state.settings
+    scheme, _, token = ws.headers.get("authorization", "").partition(" ")
+    token = token if scheme.lower() == "bearer" else ws.query_params.get("token")
+    return principal_for(settings, token)
+
+
+Runs = Annotated[RunService, Depends(get_runs)]
+Alarms = Annotated[AlarmService, Depends(get_alarms)]
+Scenarios = Annotated[ScenarioService, Depends(get_scenarios)]
+Viewer = Annotated[Principal, Depends(require(Role.viewer))]
+Operator = Annotated[Principal, Depends(require(Role.operator))]
+Engineer = Annotated[Principal, Depends(require(Role.engineer))]

@@ -1,0 +1,131 @@
+"""The FastAPI application and ``idopt serve``."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import ipaddress
+import logging
+import secrets
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from idopt import __version__
+from idopt.api import logs
+from idopt.api.config import Role, Settings, get_settings
+from idopt.api.db import Database
+from idopt.api.routes import alarms, frontend, groups, health, runs, scenarios, ws
+from idopt.api.services.alarms import AlarmService
+from idopt.api.services.runs import Conflict, InvalidInput, NotFound, RunService
+from idopt.api.services.scenarios import ScenarioService
+from idopt.api.services.stream import Broadcaster
+
+log = logging.getLogger("idopt.api")
+REPO_FRONTEND = Path(__file__).resolve().parents[3] / "frontend"
+DESCRIPTION = """Operator service of **idopt**: modifier adaptation over candidate models with a Bayesian
+belief. Create runs from scenarios (or comparison groups of the three algorithms), control them,
+stream their cycles over `/ws/runs/{id}`, and manage their alarms (ISA-18.2 life cycle).
+With tokens configured, send `Authorization: Bearer <token>` (websockets: `?token=`)."""
+
+
+def _problem_response(status: int, problems) -> JSONResponse:
+    return JSONResponse({"detail": [{"loc": list(loc), "msg": msg, "type": "value_error"} for loc, msg in problems]},
+                        status_code=status)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI):
+        if settings.database_url is None:
+            settings.data_dir.mkdir(parents=True, exist_ok=True)
+        db = Database(settings.url)
+        broadcaster = Broadcaster(asyncio.get_running_loop(), settings.websocket_queue)
+        app.state.db = db
+        app.state.broadcaster = broadcaster
+        app.state.scenarios = ScenarioService(db)
+        app.state.alarms = AlarmService(db, broadcaster)
+        app.state.runs = RunService(db, broadcaster, app.state.scenarios, settings)
+        app.state.runs.recover()
+
+        async def expire_shelves() -> None:
+            while True:
+                await asyncio.sleep(1.0)
+                with contextlib.suppress(Exception):
+                    await asyncio.to_thread(app.state.alarms.expire)
+
+        task = asyncio.create_task(expire_shelves())
+        try:
+            yield
+        finally:
+            task.cancel()
+            await asyncio.to_thread(app.state.runs.close)
+            db.dispose()
+
+    app = FastAPI(title="idopt", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app.state.settings = settings
+    app.state.frontend_dir = settings.frontend_dir or REPO_FRONTEND
+    if settings.cors_origins:
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_credentials=False,
+                           allow_methods=["GET", "POST", "PATCH"], allow_headers=["Authorization", "Content-Type"])
+
+    @app.exception_handler(NotFound)
+    async def not_found(_: Request, exc: NotFound):
+        return JSONResponse({"detail": str(exc)}, status_code=404)
+
+    @app.exception_handler(Conflict)
+    async def conflict(_: Request, exc: Conflict):
+        return JSONResponse({"detail": str(exc)}, status_code=409)
+
+    @app.exception_handler(InvalidInput)
+    async def invalid(_: Request, exc: InvalidInput):
+        return _problem_response(422, exc.problems)
+
+    @app.exception_handler(RequestValidationError)
+    async def request_invalid(_: Request, exc: RequestValidationError):
+        return _problem_response(422, [(e["loc"], e["msg"]) for e in exc.errors()])
+
+    @app.exception_handler(ValueError)
+    async def value_error(_: Request, exc: ValueError):
+        return JSONResponse({"detail": str(exc)}, status_code=422)
+
+    for router in (health.router, scenarios.router, runs.router, groups.router, alarms.router, ws.router,
+                   frontend.router):
+        app.include_router(router)
+    if app.state.frontend_dir.is_dir():
+        app.mount("/static", StaticFiles(directory=app.state.frontend_dir), name="static")
+    return app
+
+
+def _loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
+def serve(host: str | None = None, port: int | None = None) -> int:
+    """Run the service with uvicorn. Without tokens it listens on loopback only; asked to listen
+    elsewhere without tokens, it makes one engineer token and prints the URL that carries it."""
+    import uvicorn
+
+    settings = get_settings()
+    logs.configure(settings.log_json)
+    host = host or settings.host
+    port = port or settings.port
+    if not settings.tokens:
+        if _loopback(host):
+            log.warning("no tokens configured (IDOPT_TOKENS): listening on %s only; every request is allowed", host)
+        else:
+            token = secrets.token_urlsafe(24)
+            settings = settings.model_copy(update={"tokens": {token: Role.engineer}})
+            log.warning("no tokens configured and listening on %s: generated an engineer token for this process; "
+                        "open http://<this host>:%d/#token=%s", host, port, token)
+    uvicorn.run(create_app(settings), host=host, port=port, log_config=None, ws="websockets-sansio")
+    return 0

@@ -1,0 +1,1 @@
+"""REST and websocket routes of the service."""

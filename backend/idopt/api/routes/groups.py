@@ -1,0 +1,47 @@
+"""Comparison groups: baseline, ECM and JSDR on the same scenario and noise."""
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path
+from fastapi.concurrency import run_in_threadpool
+
+from idopt.api.deps import Operator, Runs, Viewer
+from idopt.api.routes.runs import ERRORS, out
+from idopt.api.schemas import Control, GroupCreate, GroupOut
+from idopt.api.services.runs import Conflict
+
+router = APIRouter(prefix="/api/groups", tags=["runs"])
+GroupId = Annotated[int, Path(ge=1, le=2**62)]
+
+
+def group_out(runs, group, rows) -> dict:
+    return {"id": group.id, "scenario": group.scenario, "seed": group.seed,
+            "runs": [out(runs, r, with_info=True) for r in rows]}
+
+
+@router.post("", status_code=201, response_model=GroupOut, responses=ERRORS,
+             summary="Start baseline, ECM and JSDR side by side on one scenario and seed")
+async def create_group(spec: GroupCreate, runs: Runs, _: Operator):
+    group, rows = await run_in_threadpool(runs.create_group, spec)
+    return group_out(runs, group, rows)
+
+
+@router.get("/{group_id}", response_model=GroupOut, responses=ERRORS, summary="A comparison group")
+def get_group(group_id: GroupId, runs: Runs, _: Viewer):
+    return group_out(runs, *runs.group(group_id))
+
+
+@router.post("/{group_id}/{action}", response_model=GroupOut, responses=ERRORS,
+             summary="Control every run of a group (runs for which the action does not apply are left)")
+def control_group(group_id: GroupId, action: Control, runs: Runs, _: Operator):
+    _, rows = runs.group(group_id)
+    applied = 0
+    for row in rows:
+        try:
+            runs.control(row.id, action)
+            applied += 1
+        except Conflict:
+            continue
+    if not applied:
+        raise Conflict(f"cannot {action} any run of group {group_id}")
+    return group_out(runs, *runs.group(group_id))

@@ -1,0 +1,218 @@
+"""Request and response models of the REST API (with the examples shown in the OpenAPI docs)."""
+
+from __future__ import annotations
+
+import math
+from datetime import UTC, datetime
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
+
+
+def _utc(v):
+    # SQLite returns naive datetimes; every time the service stores is UTC.
+    if isinstance(v, datetime) and v.tzinfo is None:
+        return v.replace(tzinfo=UTC)
+    return v
+
+
+Time = Annotated[datetime, BeforeValidator(_utc)]
+Algorithm = Literal["baseline", "ecm", "jsdr"]
+RunStatus = Literal["created", "running", "paused", "advisory", "finished", "stopped", "failed"]
+Control = Literal["start", "pause", "resume", "step", "stop"]
+Name = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class RunCreate(Strict):
+    """A run of a named scenario, or of an inline scenario (YAML text)."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"scenario": "cstr_paper", "algorithm": "jsdr", "seed": 3, "pace": 2.0, "start": True},
+        {"scenario": "subsea_paper", "algorithm": "ecm", "advisory": True},
+    ]})
+    scenario: str | None = Field(default=None, min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$",
+                                 description="name of a built-in or uploaded scenario")
+    scenario_text: str | None = Field(default=None, max_length=262144, description="an inline scenario (YAML)")
+    algorithm: Algorithm | None = Field(default=None, description="default: the scenario's")
+    seed: int | None = Field(default=None, ge=0, lt=2**63)
+    pace: float | None = Field(default=None, gt=0, le=1000, description="cycles per second; null: as fast as possible")
+    as_fast_as_possible: bool = False
+    advisory: bool = Field(default=False, description="an external plant: observations are POSTed per cycle")
+    start: bool = False
+
+
+class GroupCreate(Strict):
+    """Baseline, ECM and JSDR on the same scenario and noise (the same seed), side by side."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"scenario": "subsea_paper", "seed": 1, "pace": 5.0, "start": True}]})
+    scenario: str = Name
+    seed: int | None = Field(default=None, ge=0, lt=2**63)
+    pace: float | None = Field(default=None, gt=0, le=1000)
+    as_fast_as_possible: bool = False
+    start: bool = False
+
+
+class RunUpdate(Strict):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"pace": 10.0}]})
+    pace: float | None = Field(default=None, gt=0, le=1000)
+    as_fast_as_possible: bool = False
+
+
+class VariableOut(BaseModel):
+    name: str
+    unit: str
+    lower: float | None
+    upper: float | None
+    description: str = ""
+
+    @field_validator("lower", "upper", mode="before")
+    @classmethod
+    def _finite(cls, v):
+        return None if v is None or not math.isfinite(v) else v
+
+
+class CaseInfo(BaseModel):
+    case: str
+    method: str
+    inputs: list[VariableOut]
+    outputs: list[VariableOut]
+    disturbances: list[VariableOut]
+    models: list[str]
+    constraints: list[VariableOut]
+    objective_unit: str
+    production_unit: str | None
+    degraded: dict[str, str] = Field(description="alarm priority of each degraded model")
+    schedule: list[dict] = Field(description="per cycle: the plant's true state and health weights (simulated)")
+
+
+class RunOut(BaseModel):
+    id: int
+    scenario: str
+    algorithm: str
+    seed: int
+    status: RunStatus
+    pace: float | None
+    group_id: int | None
+    advisory: bool
+    horizon: int
+    cycles: int
+    last_seq: int
+    shutdown_cycle: int | None
+    error: str | None
+    created_at: Time
+    updated_at: Time
+    info: CaseInfo | None = None
+
+
+class GroupOut(BaseModel):
+    id: int
+    scenario: str
+    seed: int
+    runs: list[RunOut]
+
+
+class ScenarioSummary(BaseModel):
+    name: str
+    source: Literal["builtin", "uploaded"]
+    valid: bool
+    case: str | None = None
+    method: str | None = None
+    description: str = ""
+    algorithm: str | None = None
+    cycles: int | None = None
+    problems: list[str] = Field(default_factory=list, description="why the scenario cannot run here")
+
+
+class ScenarioOut(ScenarioSummary):
+    text: str
+    resolved: dict | None
+
+
+class ValidationOut(BaseModel):
+    valid: bool
+    name: str
+    resolved: dict
+
+
+class Observation(Strict):
+    """One cycle of an external plant, as in a replay CSV row."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{
+        "cycle": 1, "u": {"F1": 8.0}, "y": {"Cb": 0.023, "Cc": 0.49, "Cd": 0.031},
+        "dydu": {"Cb": {"F1": -0.0015}, "Cc": {"F1": -0.021}, "Cd": {"F1": -0.0046}}, "d": {}}]})
+    cycle: int = Field(ge=1, le=10**7)
+    u: dict[str, float]
+    y: dict[str, float]
+    dydu: dict[str, dict[str, float]]
+    d: dict[str, float] = Field(default_factory=dict)
+    label: str | None = Field(default=None, max_length=100, description="the true model, for scoring only")
+
+
+class Acknowledge(Strict):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"operator": "A. Operator", "comment": "compressor inspection requested"}]})
+    operator: str = Field(min_length=1, max_length=100)
+    comment: str = Field(min_length=1, max_length=2000)
+
+
+class Shelve(Acknowledge):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"operator": "A. Operator", "comment": "known during maintenance", "minutes": 60}]})
+    minutes: float = Field(gt=0, le=7 * 24 * 60, description="shelved for this long, then it annunciates again")
+
+
+class Unshelve(Strict):
+    operator: str = Field(min_length=1, max_length=100)
+    comment: str | None = Field(default=None, max_length=2000)
+
+
+class AlarmOut(BaseModel):
+    id: int
+    run_id: int
+    kind: str
+    source: str
+    priority: str
+    state: str
+    active: bool
+    message: str
+    values: dict
+    raised_cycle: int
+    cleared_cycle: int | None
+    acked_by: str | None
+    ack_comment: str | None
+    acked_at: Time | None
+    shelved_until: Time | None
+    created_at: Time
+    updated_at: Time
+
+    model_config = ConfigDict(from_attributes=True)
+
+
+class AuditOut(BaseModel):
+    id: int
+    at: Time
+    actor: str
+    role: str
+    action: str
+    alarm_id: int
+    run_id: int
+    from_state: str | None
+    to_state: str
+    comment: str | None
+
+    model_config = ConfigDict(from_attributes=True)
+
+
+class Problem(BaseModel):
+    loc: list[str | int]
+    msg: str
+    type: str = "value_error"
+
+
+class ErrorOut(BaseModel):
+    detail: str | list[Problem]

@@ -1,0 +1,95 @@
+"""Scenarios for the service: the built-in files of the scenarios folder and uploaded ones (in the database)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from sqlalchemy import select
+
+from idopt.api.db import Database, ScenarioRow
+from idopt.scenario import ScenarioError, parse_scenario, scenarios_dir
+from idopt.scenario.loader import read_scenario_text, resolved_dict
+
+
+class ScenarioNotFound(KeyError):
+    pass
+
+
+class ScenarioConflict(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class ScenarioSource:
+    name: str
+    text: str
+    source: str  # builtin | uploaded
+    base_dir: str
+
+
+class ScenarioService:
+    def __init__(self, db: Database):
+        self.db = db
+
+    @property
+    def folder(self) -> Path:
+        return scenarios_dir()
+
+    def _builtin(self) -> dict[str, Path]:
+        return {p.stem: p for p in sorted(self.folder.glob("*.yaml"))}
+
+    def names(self) -> list[ScenarioSource]:
+        out = [ScenarioSource(n, p.read_text(), "builtin", str(self.folder)) for n, p in self._builtin().items()]
+        with self.db.sessions() as s:
+            out += [ScenarioSource(r.name, r.text, "uploaded", str(self.folder))
+                    for r in s.scalars(select(ScenarioRow).order_by(ScenarioRow.name))]
+        return out
+
+    def get(self, name: str) -> ScenarioSource:
+        path = self._builtin().get(name)
+        if path is not None:
+            return ScenarioSource(name, path.read_text(), "builtin", str(self.folder))
+        with self.db.sessions() as s:
+            row = s.scalar(select(ScenarioRow).where(ScenarioRow.name == name))
+        if row is None:
+            raise ScenarioNotFound(name)
+        return ScenarioSource(row.name, row.text, "uploaded", str(self.folder))
+
+    def data(self, text: str, source: str) -> dict:
+        data = read_scenario_text(text, source)
+        if not isinstance(data, dict):
+            from idopt.scenario import ScenarioProblem
+
+            raise ScenarioError(source, [ScenarioProblem("", "a scenario must be a mapping of fields")])
+        return data
+
+    def parse(self, text: str, source: str = "upload"):
+        """Validated scenario from text; raises ScenarioError."""
+        return parse_scenario(self.data(text, source), source, self.folder)
+
+    def describe(self, src: ScenarioSource) -> dict:
+        """Summary fields; an invalid scenario (e.g. missing reference files) says why."""
+        try:
+            sc = self.parse(src.text, src.name)
+        except ScenarioError as exc:
+            return {"name": src.name, "source": src.source, "valid": False,
+                    "problems": [f"{p.loc or '(top level)'}: {p.message}" for p in exc.problems]}
+        return {"name": src.name, "source": src.source, "valid": True, "case": sc.case, "method": sc.method.value,
+                "description": sc.description, "algorithm": sc.algorithm.value, "cycles": sc.cycles,
+                "resolved": resolved_dict(sc)}
+
+    def upload(self, text: str, replace: bool = False) -> ScenarioSource:
+        """Validate, then store; nothing is stored from a rejected upload."""
+        sc = self.parse(text, "upload")
+        if sc.name in self._builtin():
+            raise ScenarioConflict(f"{sc.name!r} is a built-in scenario; choose another name")
+        with self.db.write_lock, self.db.sessions.begin() as s:
+            row = s.scalar(select(ScenarioRow).where(ScenarioRow.name == sc.name))
+            if row is not None and not replace:
+                raise ScenarioConflict(f"scenario {sc.name!r} exists; upload with replace=true to overwrite it")
+            if row is None:
+                s.add(ScenarioRow(name=sc.name, text=text))
+            else:
+                row.text = text
+        return ScenarioSource(sc.name, text, "uploaded", str(self.folder))

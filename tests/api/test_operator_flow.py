@@ -1,0 +1,53 @@
+"""The full operator flow: load a scenario, start a comparison group, stream cycles, see the
+shutdown alarm, acknowledge it, find it in the audit trail."""
+
+from .conftest import SUBSEA_QUICK, upload, wait_for
+
+
+def test_comparison_group_to_shutdown_and_acknowledgement(client):
+    assert upload(client, SUBSEA_QUICK)["name"] == "subsea_quick"
+    r = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 1, "as_fast_as_possible": True,
+                                         "start": True})
+    assert r.status_code == 201, r.text
+    group = r.json()
+    assert [run["algorithm"] for run in group["runs"]] == ["baseline", "ecm", "jsdr"]
+    assert len({run["seed"] for run in group["runs"]}) == 1
+    jsdr = group["runs"][2]
+    assert jsdr["info"]["models"] == ["H", "D1", "D2"] and jsdr["info"]["schedule"][6]["state"] == "D2"
+
+    with client.websocket_connect(f"/ws/runs/{jsdr['id']}") as ws:
+        hello = ws.receive_json()
+        assert hello["type"] == "hello"
+        snapshot = ws.receive_json()
+        assert snapshot["type"] == "snapshot" and snapshot["run"]["id"] == jsdr["id"]
+        seqs = [snapshot["seq"]]
+        shutdown = None
+        while shutdown is None:
+            msg = ws.receive_json()
+            seqs.append(msg["seq"])
+            if msg["type"] == "cycle":
+                data = msg["data"]
+                assert set(data["belief"]) == {"H", "D1", "D2"} and "u_next" in data and "phi" in data
+                shutdown = next((a for a in msg["alarms"] if a["kind"] == "shutdown"), None)
+        assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # one message per seq, in order
+    assert shutdown["priority"] == "critical" and shutdown["state"] == "unacknowledged"
+
+    listed = client.get("/api/alarms", params={"run_id": jsdr["id"], "state": "unacknowledged"}).json()
+    assert listed[0]["id"] == shutdown["id"]  # critical first
+    body = {"operator": "A. Operator", "comment": "shutdown confirmed, vessel booked"}
+    acked = client.post(f"/api/alarms/{shutdown['id']}/acknowledge", json=body)
+    assert acked.status_code == 200 and acked.json()["state"] == "acknowledged"
+    again = client.post(f"/api/alarms/{shutdown['id']}/acknowledge", json=body)
+    assert again.status_code == 200 and again.json()["acked_at"] == acked.json()["acked_at"]  # idempotent
+
+    trail = client.get("/api/alarms/audit", params={"alarm_id": shutdown["id"]}).json()
+    assert [(e["action"], e["actor"]) for e in trail] == [("activate", "engine"), ("acknowledge", "A. Operator")]
+    assert trail[1]["comment"] == body["comment"] and trail[1]["to_state"] == "acknowledged"
+
+    runs = wait_for(lambda: (rs := client.get("/api/runs", params={"group_id": group["id"]}).json())
+                    and all(r["status"] == "finished" for r in rs) and rs)
+    assert all(r["shutdown_cycle"] is not None for r in runs)
+    cycles = client.get(f"/api/runs/{jsdr['id']}/cycles").json()
+    assert len(cycles) == 40 and cycles[-1]["plant_state"] == "shutdown"
+    ecm_cycles = client.get(f"/api/runs/{runs[1]['id']}/cycles").json()
+    assert cycles[0]["y_measured"] == ecm_cycles[0]["y_measured"]  # the same noise for every algorithm

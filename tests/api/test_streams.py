@@ -1,0 +1,106 @@
+"""Websocket streams: reconnecting with resume_from misses nothing and repeats nothing; a slow
+client is dropped without slowing the run; the alarm stream."""
+
+import pytest
+
+from .conftest import CSTR_SHORT, SUBSEA_QUICK, upload, wait_for
+
+
+def cycles_of(messages):
+    return [m["cycle"] for m in messages if m["type"] == "cycle"]
+
+
+def test_reconnect_with_resume_from_misses_no_cycle_and_repeats_none(client):
+    upload(client, CSTR_SHORT)
+    run = client.post("/api/runs", json={"scenario": "cstr_short", "algorithm": "baseline", "pace": 20,
+                                         "start": True}).json()
+    seen = []
+    with client.websocket_connect(f"/ws/runs/{run['id']}") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        snapshot = ws.receive_json()
+        seen += [c["cycle"] for c in snapshot["cycles"]]
+        last = snapshot["seq"]
+        while len(cycles_of_seen := seen) < 4:
+            msg = ws.receive_json()
+            last = msg["seq"]
+            if msg["type"] == "cycle":
+                seen.append(msg["cycle"])
+    # The client is gone while the run goes on.
+    wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["cycles"] >= len(cycles_of_seen) + 3)
+    with client.websocket_connect(f"/ws/runs/{run['id']}?resume_from={last}") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        msgs = []
+        while not any(m.get("status") == "finished" for m in msgs):
+            msgs.append(ws.receive_json())
+    assert [m["seq"] for m in msgs] == list(range(last + 1, last + 1 + len(msgs)))
+    seen += cycles_of(msgs)
+    assert seen == list(range(1, 13))
+
+
+def test_a_full_queue_drops_only_that_subscriber():
+    import asyncio
+
+    from idopt.api.services.stream import DROPPED, Broadcaster
+
+    async def scenario():
+        b = Broadcaster(asyncio.get_running_loop(), queue_size=4)
+        slow, fast = b.subscribe("run:1"), b.subscribe("run:1")
+        for seq in range(1, 11):
+            b.publish("run:1", {"seq": seq})  # returns at once: never waits for a client
+            await asyncio.sleep(0)
+            if not fast.queue.empty():
+                fast.queue.get_nowait()
+        assert slow.dropped and slow.queue.get_nowait() is DROPPED and slow.queue.empty()
+        assert not fast.dropped
+
+    asyncio.run(scenario())
+
+
+def test_a_slow_client_is_closed_and_the_run_goes_on(tmp_path, monkeypatch):
+    """Sending to this client takes 50 ms a message (a slow link); the run makes one every few ms.
+    Its queue of 8 overflows: it is closed with 4008 while the run finishes, every cycle committed."""
+    import asyncio
+
+    from fastapi.testclient import TestClient
+    from starlette.websockets import WebSocket, WebSocketDisconnect
+
+    from idopt.api import create_app
+
+    from .conftest import make_settings
+
+    send = WebSocket.send_json
+
+    async def slow_send(self, data, mode="text"):
+        await asyncio.sleep(0.05)
+        await send(self, data, mode)
+
+    monkeypatch.setattr(WebSocket, "send_json", slow_send)
+    with TestClient(create_app(make_settings(tmp_path, websocket_queue=8))) as client:
+        upload(client, CSTR_SHORT.replace("cycles: 12", "cycles: 60"))
+        run = client.post("/api/runs", json={"scenario": "cstr_short", "algorithm": "baseline",
+                                             "as_fast_as_possible": True}).json()
+        with client.websocket_connect(f"/ws/runs/{run['id']}") as ws:
+            ws.receive_json()
+            ws.receive_json()
+            client.post(f"/api/runs/{run['id']}/start")
+            received = []
+            with pytest.raises(WebSocketDisconnect) as closed:
+                while True:
+                    received.append(ws.receive_json())
+        assert closed.value.code == 4008
+        assert len(received) < 60
+        wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished")
+        assert len(client.get(f"/api/runs/{run['id']}/cycles").json()) == 60
+
+
+def test_alarm_stream_snapshot_and_changes(client):
+    upload(client, SUBSEA_QUICK)
+    with client.websocket_connect("/ws/alarms") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        snap = ws.receive_json()
+        assert snap["type"] == "snapshot" and snap["alarms"] == []
+        client.post("/api/runs", json={"scenario": "subsea_quick", "algorithm": "baseline",
+                                       "as_fast_as_possible": True, "start": True})
+        msg = ws.receive_json()
+        assert msg["type"] == "alarm" and msg["seq"] > snap["seq"] and msg["alarm"]["state"] in (
+            "unacknowledged", "suppressed")
