@@ -80,7 +80,7 @@ def test_yaml_syntax_error_names_the_line(tmp_path):
         load_scenario(path)
 
 
-@pytest.mark.parametrize("name", ["cstr_paper", "cstr_as_coded", "subsea_paper", "subsea_as_coded"])
+@pytest.mark.parametrize("name", ["cstr_paper", "cstr_as_coded", "subsea_paper", "subsea_as_coded", "subsea_repairs"])
 def test_shipped_scenarios_validate(scenario, name):
     sc = scenario(name)
     assert sc.name == name

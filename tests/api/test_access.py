@@ -49,9 +49,10 @@ def test_roles(secured):
 
 
 def test_websocket_needs_a_token(secured):
-    with pytest.raises(WebSocketDisconnect) as exc, secured.websocket_connect("/ws/alarms"):
-        pass
-    assert exc.value.code == 4401
+    for path in ("/ws/alarms", "/ws/runs/1"):
+        with pytest.raises(WebSocketDisconnect) as exc, secured.websocket_connect(path) as ws:
+            ws.receive_json()  # accepted, then closed with the reason's code
+        assert exc.value.code == 4401
     with secured.websocket_connect("/ws/alarms?token=v-token") as ws:
         assert ws.receive_json()["type"] == "hello"
 

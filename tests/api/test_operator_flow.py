@@ -51,3 +51,25 @@ def test_comparison_group_to_shutdown_and_acknowledgement(client):
     assert len(cycles) == 40 and cycles[-1]["plant_state"] == "shutdown"
     ecm_cycles = client.get(f"/api/runs/{runs[1]['id']}/cycles").json()
     assert cycles[0]["y_measured"] == ecm_cycles[0]["y_measured"]  # the same noise for every algorithm
+
+
+def test_group_list_records_and_case_rules(client):
+    upload(client, SUBSEA_QUICK)
+    group = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 2, "as_fast_as_possible": True,
+                                             "start": True}).json()
+    info = group["runs"][0]["info"]
+    assert info["shutdown"] == {"model": "D2", "consecutive": 5} and info["maintenance"]["cycle"] == 40
+    listed = client.get("/api/groups").json()
+    assert [g["id"] for g in listed] == [group["id"]] and len(listed[0]["runs"]) == 3
+    runs = wait_for(lambda: (rs := client.get("/api/runs", params={"group_id": group["id"]}).json())
+                    and all(r["status"] == "finished" for r in rs) and rs)
+    base, ecm = (client.get(f"/api/runs/{r['id']}/cycles").json() for r in runs[:2])
+    # phi minus the baseline's phi at the same cycle, stored with the record once the baseline had it
+    diffs = [(e["phi_vs_baseline"], e["phi"] - b["phi"]) for e, b in zip(ecm, base, strict=True)
+             if e.get("phi_vs_baseline") is not None]
+    assert diffs and all(abs(d - expected) < 1e-12 for d, expected in diffs)
+    assert all(c["phi_vs_baseline"] is None for c in base)
+    with client.websocket_connect("/ws/alarms?resume_from=0") as ws:
+        ws.receive_json()
+        msg = ws.receive_json()
+        assert msg["type"] == "alarm" and msg["audit"]["actor"] == "engine"

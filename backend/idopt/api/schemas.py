@@ -88,6 +88,8 @@ class CaseInfo(BaseModel):
     production_unit: str | None
     degraded: dict[str, str] = Field(description="alarm priority of each degraded model")
     schedule: list[dict] = Field(description="per cycle: the plant's true state and health weights (simulated)")
+    shutdown: dict | None = Field(default=None, description="the shutdown rule: {model, consecutive}")
+    maintenance: dict = Field(default_factory=dict, description="{cycle, replace_and_continue, after_shutdown}")
 
 
 class RunOut(BaseModel):

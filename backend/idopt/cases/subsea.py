@@ -189,7 +189,7 @@ class SubseaCase(CaseStudy):
         ("W_p", "kW", 1e-12, 1e3)))
     disturbances = (Variable("P_res", "MPa", description="reservoir pressure"),)
     model_names = MODEL_NAMES
-    objective_unit = "-(m3/s)/(10 W)"  # phi = -q_ci / (1e3 W_c) in the scaled units: W_c in 10 W
+    objective_unit = "(m3/s)/(10 W)"  # phi = -q_ci / (1e3 W_c) in the scaled units: W_c in 10 W
     #: |phi| at the healthy plant optimum at 11 MPa
     objective_scale = 2.3164e-3
     production_unit = "m3/h"

@@ -92,6 +92,9 @@ def run_metrics(result: dict, settle: int = 20) -> dict:
                for c in result.get("constraints", [])}
         m["constraint_violation_cycles"] = sum(any(v < -tol.get(k, 0.0) for k, v in mg.items()) for mg in margins)
         m["worst_constraint_violation"] = max(0.0, max(-min(mg.values()) for mg in margins))
+    alphas = [c["alpha"] for c in running if c.get("alpha") is not None]
+    if alphas:
+        m["exploration_cycles"] = sum(a < 0.5 for a in alphas)  # JSDR applied an alpha favouring the divergence
     m["solver_failures"] = sum(1 for c in running if c.get("solver", {}).get("status") != "ok")
     seconds = [c["seconds"] for c in cycles if c.get("seconds") is not None]
     m["seconds_per_cycle"] = float(np.mean(seconds)) if seconds else math.nan

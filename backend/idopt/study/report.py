@@ -31,6 +31,7 @@ DESCRIPTIONS = {
     "constraint_violation_cycles": "cycles with a true constraint violated by more than 1 % of its bound",
     "worst_constraint_violation": "largest true constraint violation",
     "solver_failures": "cycles whose solves failed (input held)",
+    "exploration_cycles": "JSDR cycles whose applied alpha is below 0.5 (exploring)",
     "seconds_per_cycle": "wall-clock seconds per cycle (not deterministic)",
 }
 

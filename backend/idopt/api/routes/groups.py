@@ -26,6 +26,11 @@ async def create_group(spec: GroupCreate, runs: Runs, _: Operator):
     return group_out(runs, group, rows)
 
 
+@router.get("", response_model=list[GroupOut], summary="Every comparison group with its runs")
+def list_groups(runs: Runs, _: Viewer):
+    return [group_out(runs, g, rows) for g, rows in runs.groups()]
+
+
 @router.get("/{group_id}", response_model=GroupOut, responses=ERRORS, summary="A comparison group")
 def get_group(group_id: GroupId, runs: Runs, _: Viewer):
     return group_out(runs, *runs.group(group_id))

@@ -89,6 +89,9 @@ async def _pump(ws: WebSocket, sub, last: int, backlog) -> None:
 
 @router.websocket("/ws/runs/{run_id}")
 async def run_stream(ws: WebSocket, run_id: int, resume_from: int | None = None):
+    # Accept first, then refuse with a code: a browser sees the code (4401, 4404) and can tell a
+    # refusal from a server that is down.
+    await ws.accept()
     if await websocket_principal(ws) is None:
         await ws.close(code=UNAUTHORIZED, reason="a valid token is required (?token=)")
         return
@@ -98,7 +101,6 @@ async def run_stream(ws: WebSocket, run_id: int, resume_from: int | None = None)
     except NotFound:
         await ws.close(code=NOT_FOUND, reason=f"run {run_id} not found")
         return
-    await ws.accept()
     sub = app.state.broadcaster.subscribe(f"run:{run_id}")  # before reading: nothing falls between
     try:
         row = app.state.runs.get(run_id)
@@ -122,11 +124,11 @@ async def run_stream(ws: WebSocket, run_id: int, resume_from: int | None = None)
 
 @router.websocket("/ws/alarms")
 async def alarm_stream(ws: WebSocket, resume_from: int | None = None):
+    await ws.accept()
     if await websocket_principal(ws) is None:
         await ws.close(code=UNAUTHORIZED, reason="a valid token is required (?token=)")
         return
     app = ws.app
-    await ws.accept()
     sub = app.state.broadcaster.subscribe("alarms")
     try:
         await ws.send_json({"type": "hello", "server_time": time.time()})

@@ -146,7 +146,9 @@ class RunService:
                 constraints=[{"name": c.name, "unit": c.unit, "lower": c.lower, "upper": c.upper}
                              for c in case.constraints()],
                 objective_unit=case.objective_unit, production_unit=case.production_unit,
-                degraded=case.model_alarm_priority(), schedule=schedule).model_dump(mode="json")
+                degraded=case.model_alarm_priority(), schedule=schedule,
+                shutdown=sc.shutdown.model_dump() if sc.shutdown else None,
+                maintenance=sc.maintenance.model_dump()).model_dump(mode="json")
         return self._info[row.id]
 
     # --- creating ------------------------------------------------------------------------------
@@ -207,6 +209,11 @@ class RunService:
         if spec.start:
             runs = [self.control(r.id, "start") for r in runs]
         return group, runs
+
+    def groups(self) -> list[tuple[GroupRow, list[RunRow]]]:
+        with self.db.sessions() as s:
+            rows = list(s.scalars(select(GroupRow).order_by(GroupRow.id)))
+        return [(g, self.list(group_id=g.id)) for g in rows]
 
     def group(self, group_id: int) -> tuple[GroupRow, list[RunRow]]:
         with self.db.sessions() as s:
@@ -341,6 +348,7 @@ class RunService:
         record = sanitize(record)
         with self.db.write_lock, self.db.sessions.begin() as s:
             row = s.get(RunRow, run_id, with_for_update=True)
+            record["phi_vs_baseline"] = self._phi_vs_baseline(s, row, record)
             s.add(CycleRow(run_id=run_id, cycle=record["cycle"], record=record, state=sanitize(engine.state())))
             changes = alarm_rules.apply_engine_events(s, run_id, record.get("alarms", []),
                                                       plant_running=record.get("plant_state") == "running")
@@ -348,11 +356,10 @@ class RunService:
             if engine.shutdown_cycles and row.shutdown_cycle is None:
                 row.shutdown_cycle = engine.shutdown_cycles[0]
             data = {k: v for k, v in record.items() if k not in NOT_STREAMED}
-            data["phi_vs_baseline"] = self._phi_vs_baseline(s, row, record)
             msg = self._message(s, row, {"type": "cycle", "cycle": record["cycle"], "data": data,
                                          "alarms": [alarm_out(a) for a, _ in changes]})
-            alarm_msgs = [{"type": "alarm", "seq": audit.id, "action": audit.action, "alarm": alarm_out(a)}
-                          for a, audit in changes]
+            alarm_msgs = [{"type": "alarm", "seq": audit.id, "action": audit.action, "alarm": alarm_out(a),
+                           "audit": audit_out(audit)} for a, audit in changes]
         committed_at = time.time()
         self.broadcaster.publish(f"run:{run_id}", {**msg, "committed_at": committed_at})
         for m in alarm_msgs:

@@ -1,0 +1,127 @@
+// REST access: the bearer token (from #token=..., kept in sessionStorage), JSON requests and
+// API errors rendered in words.
+
+const TOKEN_KEY = "idopt.token";
+
+/** Take a token from the URL fragment (#token=...), keep it for this tab, and remove it from the
+ * address bar. Returns the token in use (or null: loopback mode, nothing is sent). */
+export function initToken() {
+  const hash = new URLSearchParams(location.hash.replace(/^#/, ""));
+  const fromUrl = hash.get("token");
+  if (fromUrl) {
+    sessionStorage.setItem(TOKEN_KEY, fromUrl);
+    hash.delete("token");
+    const rest = hash.toString();
+    history.replaceState(history.state, "", location.pathname + location.search + (rest ? `#${rest}` : ""));
+  }
+  return token();
+}
+
+export function token() {
+  return sessionStorage.getItem(TOKEN_KEY);
+}
+
+/** An error from the API (non-2xx) or from the network, with a readable message. */
+export class ApiError extends Error {
+  constructor(status, detail, lines) {
+    super(lines.join("\n"));
+    this.status = status;
+    this.detail = detail;
+    this.lines = lines;
+  }
+}
+
+/** The lines an operator reads for a `detail`: a string as is, a 422 list as "field.path: message". */
+export function detailLines(detail) {
+  if (detail == null) return [];
+  if (typeof detail === "string") return [detail];
+  if (Array.isArray(detail)) {
+    return detail.map((p) => {
+      if (p && typeof p === "object") {
+        let loc = Array.isArray(p.loc) ? [...p.loc] : [];
+        if (loc.length > 1 && (loc[0] === "body" || loc[0] === "query" || loc[0] === "path")) loc = loc.slice(1);
+        const where = loc.join(".");
+        return where ? `${where}: ${p.msg}` : String(p.msg);
+      }
+      return String(p);
+    });
+  }
+  if (typeof detail === "object" && detail.msg) return [String(detail.msg)];
+  return [JSON.stringify(detail)];
+}
+
+/** JSON request to the service; throws ApiError with words for every failure. */
+export async function api(method, path, body) {
+  const headers = { Accept: "application/json" };
+  const t = token();
+  if (t) headers.Authorization = `Bearer ${t}`;
+  const init = { method, headers, cache: "no-store" };
+  if (body !== undefined) {
+    headers["Content-Type"] = "application/json";
+    init.body = JSON.stringify(body);
+  }
+  let response;
+  try {
+    response = await fetch(path, init);
+  } catch (exc) {
+    throw new ApiError(0, null, [`the service cannot be reached (${exc.message || exc})`]);
+  }
+  let data = null;
+  const text = await response.text();
+  if (text) {
+    try {
+      data = JSON.parse(text);
+    } catch {
+      data = null;
+    }
+  }
+  if (!response.ok) {
+    let lines = detailLines(data && data.detail);
+    if (!lines.length) lines = [text ? text.slice(0, 300) : response.statusText || "request failed"];
+    if (response.status === 401) lines.push("Open the page with the URL the service printed (…/#token=…).");
+    throw new ApiError(response.status, data && data.detail, lines);
+  }
+  return data;
+}
+
+/** The websocket URL of a stream path, with the token when there is one. */
+export function wsUrl(path, params = {}) {
+  const q = new URLSearchParams();
+  for (const [k, v] of Object.entries(params)) if (v !== null && v !== undefined) q.set(k, String(v));
+  const t = token();
+  if (t) q.set("token", t);
+  const proto = location.protocol === "https:" ? "wss:" : "ws:";
+  const qs = q.toString();
+  return `${proto}//${location.host}${path}${qs ? `?${qs}` : ""}`;
+}
+
+/** Show an error (or clear it) in a control group's aria-live region. */
+export function showError(region, error, prefix) {
+  if (!region) return;
+  region.replaceChildren();
+  if (!error) {
+    region.classList.remove("shown");
+    return;
+  }
+  const lines = error instanceof ApiError ? error.lines : [String(error.message || error)];
+  const head = document.createElement("p");
+  head.className = "error-head";
+  head.textContent = `${prefix || "Refused"}${error.status ? ` (HTTP ${error.status})` : ""}:`;
+  region.append(head);
+  const list = document.createElement("ul");
+  for (const line of lines) {
+    const li = document.createElement("li");
+    li.textContent = line;
+    list.append(li);
+  }
+  region.append(list);
+  region.classList.add("shown");
+}
+
+/** Fields named by a 422 detail list (e.g. "seed"), to mark as invalid. */
+export function fieldsOf(error) {
+  if (!(error instanceof ApiError) || !Array.isArray(error.detail)) return [];
+  return error.detail
+    .map((p) => (p && Array.isArray(p.loc) ? p.loc.filter((x) => x !== "body")[0] : null))
+    .filter((x) => typeof x === "string");
+}

@@ -1,0 +1,418 @@
+"""The operator page in a real browser (headless Chromium via Playwright) against a real service.
+
+Each test fails on any JavaScript error on the page and on any request that leaves 127.0.0.1
+(see conftest.Guard), and saves a full-page screenshot to artifacts/screenshots/.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+
+import httpx
+import pytest
+
+from tests.api.server import Server
+
+from .conftest import new_ui
+
+pytestmark = pytest.mark.slow
+
+#: Chromium's own console line for a response the test provokes on purpose
+HTTP_ERROR_LINE = r"Failed to load resource: the server responded with a status of {}"
+
+
+def expect():
+    from playwright.sync_api import expect as _expect
+
+    return _expect
+
+
+def tid(name: str) -> str:
+    return f'[data-testid="{name}"]'
+
+
+def open_page(ui) -> None:
+    ui.page.goto(ui.server.url + "/")
+    ui.page.wait_for_function("() => window.idoptPage && document.querySelector('#scenario option')")
+
+
+def choose(ui, *, scenario: str, algorithm: str | None = None, group: bool = False, seed: int | None = None,
+           pace: float | None = None) -> None:
+    page = ui.page
+    page.check(tid("mode-group") if group else tid("mode-run"))
+    page.select_option(tid("scenario-select"), scenario)
+    if algorithm is not None:
+        page.select_option(tid("algorithm-select"), algorithm)
+    page.fill(tid("seed-input"), "" if seed is None else str(seed))
+    if pace is None:
+        page.check(tid("fast-checkbox"))
+    else:
+        page.uncheck(tid("fast-checkbox"))
+        page.fill(tid("pace-input"), str(pace))
+
+
+def wait_state(ui, predicate_js: str, arg=None, timeout: float = 60_000):
+    """Wait until ``predicate_js(state, arg)`` holds for window.idoptPage.state()."""
+    ui.page.wait_for_function(f"([arg]) => {{ const s = window.idoptPage.state(); return ({predicate_js})(s, arg); }}",
+                              arg=[arg], timeout=timeout)
+    return ui.state()
+
+
+def plotly_points(ui) -> list[dict]:
+    """What Plotly holds and draws in each belief chart, read from the DOM."""
+    return ui.page.evaluate("""() => [...document.querySelectorAll('[data-testid="belief-chart"]')].map(fig => {
+        const gd = fig.querySelector('.plot');
+        const areas = gd.data.filter(t => t.stackgroup);
+        const svgTraces = gd.querySelectorAll('.scatterlayer .trace').length;
+        const fills = [...gd.querySelectorAll('.scatterlayer .trace path.js-fill')]
+            .map(p => (p.getAttribute('d') || '').length);
+        const markers = gd.querySelectorAll('.scatterlayer .trace .points path.point').length;
+        return {run: fig.dataset.runId, algorithm: fig.dataset.algorithm, points: areas.map(t => t.x.length),
+                svgTraces, fillLength: Math.max(0, ...fills), markers,
+                yTitle: gd._fullLayout.yaxis.title.text, xTitle: gd._fullLayout.xaxis.title.text};
+    })""")
+
+
+def axis_titles(ui, testid: str) -> list[str]:
+    return ui.page.evaluate("""(testid) => {
+        const gd = document.querySelector(`[data-testid="${testid}"] .plot`);
+        return Object.keys(gd._fullLayout).filter(k => /^[xy]axis\\d*$/.test(k))
+            .map(k => gd._fullLayout[k].title.text);
+    }""", testid)
+
+
+def test_comparison_group_fills_three_belief_charts(ui):
+    open_page(ui)
+    choose(ui, scenario="cstr_paper", group=True, seed=2)
+    ui.page.click(tid("start-button"))
+
+    state = wait_state(ui, "s => s.view && s.view.kind === 'group'")
+    assert re.search(r"[?&]group=\d+", ui.page.url), ui.page.url
+    assert sorted(r["algorithm"] for r in state["runs"]) == ["baseline", "ecm", "jsdr"]
+    expect()(ui.page.locator(tid("belief-chart"))).to_have_count(3)
+    # The three charts fill with points as cycles arrive; cstr_paper has 50 cycles.
+    state = wait_state(ui, "s => { const v = Object.values(s.beliefPoints);"
+                           " return v.length === 3 && v.every(n => n >= 50); }", timeout=120_000)
+    assert set(state["beliefPoints"].values()) == {50}
+    assert all(r["connection"] == "open" for r in state["runs"])
+    wait_state(ui, "s => s.runs.every(r => r.status === 'finished')")
+
+    charts = plotly_points(ui)
+    assert [c["algorithm"] for c in charts] == ["baseline", "ecm", "jsdr"]
+    for c in charts:
+        assert c["points"] == [50] * 9, c  # one stacked area per candidate model M11..M33, 50 cycles each
+        assert c["svgTraces"] >= 9 and c["fillLength"] > 200 and c["markers"] >= 40, c
+        assert "belief" in c["yTitle"] and "cycle" in c["xTitle"]
+    # Shared-axis comparison charts, the three algorithms overlaid, with units on every axis.
+    inputs = axis_titles(ui, "inputs-chart")
+    assert "F1 (L/min)" in inputs
+    economics = axis_titles(ui, "economics-chart")
+    assert any("mol/L" in t and "baseline" in t for t in economics), economics
+    names = ui.page.evaluate("""() => document.querySelector('[data-testid="inputs-chart"] .plot').data
+        .map(t => t.name)""")
+    assert {"baseline", "ECM", "JSDR", "plant optimum"} <= set(names)
+    rows = ui.page.locator(tid("status-row"))
+    expect()(rows).to_have_count(3)
+    expect()(rows.first.locator('[data-field="cycle"]')).to_have_text("50 / 50")
+    ui.screenshot("01_comparison_group_cstr")
+
+    # A reload comes back to the group (?group=) with the three charts back-filled.
+    group_id = state["view"]["id"]
+    ui.page.reload()
+    state = wait_state(ui, "(s, arg) => s.view && s.view.kind === 'group' && s.view.id === arg[0]"
+                           " && Object.values(s.beliefPoints).length === 3"
+                           " && Object.values(s.beliefPoints).every(n => n === 50)", [group_id])
+    assert all(r["snapshots"] == 1 for r in state["runs"])
+
+
+def test_subsea_shutdown_alarm_is_acknowledged_from_the_page(ui):
+    page = ui.page
+    open_page(ui)
+    choose(ui, scenario="subsea_quick", algorithm="baseline", seed=1)
+    page.click(tid("start-button"))
+    run_id = wait_state(ui, "s => s.view && s.view.kind === 'run'")["view"]["id"]
+    assert f"run={run_id}" in page.url
+
+    row = page.locator(f'{tid("alarm-row")}[data-run-id="{run_id}"][data-kind="shutdown"]')
+    expect()(row).to_have_count(1, timeout=120_000)
+    expect()(row).to_have_attribute("data-state", "unacknowledged")
+    expect()(row).to_have_attribute("data-priority", "critical")
+    expect()(row.locator(tid("alarm-priority"))).to_contain_text("CRIT")
+    marker = row.locator(tid("unack-marker"))
+    expect()(marker).to_be_visible()
+    assert marker.locator(".blink").evaluate("e => getComputedStyle(e).animationName") == "blink"
+    # Unacknowledged first, then by priority: the critical shutdown heads the panel.
+    expect()(page.locator(tid("alarm-row")).first).to_have_attribute("data-kind", "shutdown")
+    expect()(page.locator(f'{tid("status-row")} [data-field="plant"]')).to_contain_text("SHUT DOWN")
+    alarm_id = row.get_attribute("data-alarm-id")
+
+    # Escape cancels the dialog and changes nothing; focus goes back to the button.
+    ack = row.get_by_role("button", name=re.compile("^Acknowledge"))
+    ack.click()
+    dialog = page.locator(tid("alarm-dialog"))
+    expect()(dialog).to_be_visible()
+    assert page.evaluate("document.activeElement.id") in ("dialog-operator", "dialog-comment")
+    page.keyboard.press("Escape")
+    expect()(dialog).to_be_hidden()
+    expect()(row).to_have_attribute("data-state", "unacknowledged")
+    assert page.evaluate("document.activeElement.dataset.focusKey") == f"acknowledge-{alarm_id}"
+
+    # A comment is required: the dialog says so in words and stays open.
+    page.keyboard.press("Enter")  # the focused Acknowledge button opens the dialog again
+    expect()(dialog).to_be_visible()
+    page.fill(tid("dialog-operator"), "A. Operator")
+    page.fill(tid("dialog-comment"), "")
+    page.click(tid("dialog-confirm"))
+    expect()(page.locator(tid("dialog-error"))).to_contain_text("comment")
+    expect()(dialog).to_be_visible()
+
+    page.fill(tid("dialog-comment"), "compressor inspection requested")
+    page.click(tid("dialog-confirm"))
+    expect()(dialog).to_be_hidden()
+    expect()(row).to_have_attribute("data-state", "acknowledged")
+    expect()(row.locator(tid("unack-marker"))).to_have_count(0)
+    expect()(row).to_contain_text("acknowledged by A. Operator")
+    audit = page.locator(f'{tid("audit-row")}[data-alarm-id="{alarm_id}"][data-action="acknowledge"]')
+    expect()(audit).to_have_count(1)
+    expect()(audit).to_have_attribute("data-to-state", "acknowledged")
+    expect()(audit).to_contain_text("A. Operator")
+    expect()(audit).to_contain_text("compressor inspection requested")
+    with httpx.Client(base_url=ui.server.url, timeout=10) as client:
+        alarm = client.get(f"/api/alarms/{alarm_id}").json()
+    assert alarm["state"] == "acknowledged" and alarm["acked_by"] == "A. Operator"
+
+    # The subsea charts: the true degradation schedule behind the belief, P_co against 10 MPa.
+    wait_state(ui, "s => s.runs[0].status === 'finished'", timeout=120_000)
+    shapes = page.evaluate("""() => document.querySelector('[data-testid="belief-chart"] .plot')
+        ._fullLayout.shapes.map(s => s.label && s.label.text).filter(Boolean)""")
+    assert "H" in shapes and "D2" in shapes and "plant shut down" in shapes, shapes
+    constraints = axis_titles(ui, "constraints-chart")
+    assert "P_co (MPa)" in constraints, constraints
+    limit = page.evaluate("""() => document.querySelector('[data-testid="constraints-chart"] .plot')
+        ._fullLayout.shapes.filter(s => s.type === 'line' && s.y0 === 10 && s.y1 === 10).length""")
+    assert limit == 1
+    assert any("production" in t for t in axis_titles(ui, "economics-chart"))
+    page.locator(tid("alarm-panel")).scroll_into_view_if_needed()
+    ui.screenshot("02_subsea_shutdown_acknowledged")
+
+    # With reduced motion the unacknowledged marker does not blink: a strong static one instead.
+    page.emulate_media(reduced_motion="reduce")
+    other = page.locator(f'{tid("alarm-row")}[data-run-id="{run_id}"][data-state="rtn_unacknowledged"]').first
+    expect()(other.locator(".static-marker")).to_be_visible()
+    expect()(other.locator(".blink")).to_be_hidden()
+
+    # Shelve it (operator, comment, minutes), then unshelve: it returned to normal, so it leaves the panel.
+    other_id = other.get_attribute("data-alarm-id")
+    other = page.locator(f'{tid("alarm-row")}[data-alarm-id="{other_id}"]')
+    other.get_by_role("button", name=re.compile("^Shelve")).click()
+    expect()(page.locator(tid("dialog-minutes"))).to_be_visible()
+    page.fill(tid("dialog-comment"), "known: the unit is shut down")
+    page.fill(tid("dialog-minutes"), "30")
+    page.click(tid("dialog-confirm"))
+    expect()(other).to_have_attribute("data-state", "shelved")
+    expect()(page.locator(f'{tid("audit-row")}[data-alarm-id="{other_id}"][data-action="shelve"]')).to_have_count(1)
+    other.get_by_role("button", name=re.compile("^Unshelve")).click()
+    expect()(page.locator(tid("dialog-minutes"))).to_be_hidden()
+    page.click(tid("dialog-confirm"))  # the operator name is remembered; the comment is optional here
+    expect()(other).to_have_count(0)
+    expect()(page.locator(f'{tid("audit-row")}[data-alarm-id="{other_id}"][data-action="unshelve"]')).to_have_count(1)
+
+
+def test_reload_mid_run_back_fills_the_charts(ui):
+    page = ui.page
+    open_page(ui)
+    choose(ui, scenario="cstr_paper", algorithm="baseline", seed=3, pace=4)
+    page.click(tid("start-button"))
+    state = wait_state(ui, "s => s.view && Object.values(s.beliefPoints)[0] >= 6")
+    run_id = state["view"]["id"]
+    assert state["runs"][0]["status"] == "running"
+
+    # The operator zooms the belief chart with the mouse; the zoom survives the cycles that arrive.
+    drag = page.locator(f'{tid("belief-chart")} .nsewdrag').first
+    box = drag.bounding_box()
+    page.mouse.move(box["x"] + box["width"] * 0.05, box["y"] + box["height"] * 0.5)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] * 0.2, box["y"] + box["height"] * 0.5, steps=8)
+    page.mouse.up()
+    zoom_js = f"""() => document.querySelector('{tid("belief-chart")} .plot')._fullLayout.xaxis.range"""
+    zoomed = page.evaluate(zoom_js)
+    assert zoomed[1] - zoomed[0] < 20, zoomed  # the full axis is 0.5 .. 51.5
+    now = ui.state()["beliefPoints"][str(run_id)]
+    wait_state(ui, "(s, arg) => s.beliefPoints[arg[0]] >= arg[1] + 3", [run_id, now])
+    assert page.evaluate(zoom_js) == pytest.approx(zoomed)
+    before = ui.state()["beliefPoints"][str(run_id)]
+
+    page.reload()
+    # The page comes back to the same run (from ?run=) and back-fills from the snapshot ...
+    after = wait_state(ui, "(s, arg) => s.view && s.view.id === arg[0] && s.beliefPoints[arg[0]] >= arg[1]",
+                       [run_id, before])
+    assert f"run={run_id}" in page.url
+    points = after["beliefPoints"][str(run_id)]
+    assert points >= before
+    assert after["runs"][0]["snapshots"] == 1
+    # ... and then keeps growing from the live stream.
+    wait_state(ui, "(s, arg) => s.beliefPoints[arg[0]] > arg[1]", [run_id, points])
+    # every record received is drawn (the chart catches up within a render)
+    grown = wait_state(ui, "(s, arg) => s.runs[0].records === s.beliefPoints[arg[0]]", [run_id])
+    assert grown["connection"] == "open"
+    ui.screenshot("03_reload_back_filled")
+    page.click(tid("stop-button"))
+    wait_state(ui, "s => s.runs[0].status === 'stopped'")
+
+
+def test_api_errors_are_shown_in_words_next_to_the_control(ui):
+    page = ui.page
+    ui.guard.allow(HTTP_ERROR_LINE.format("(422|409)"))
+    open_page(ui)
+    choose(ui, scenario="cstr_paper", algorithm="baseline", seed=-1, pace=4)
+    page.click(tid("start-button"))
+    region = page.locator(tid("new-run-error"))
+    expect()(region).to_contain_text("seed: Input should be greater than or equal to 0")
+    expect()(region).to_contain_text("HTTP 422")
+    assert region.get_attribute("aria-live") == "polite"
+    expect()(page.locator(tid("seed-input"))).to_have_attribute("aria-invalid", "true")
+    assert ui.state()["view"] is None
+    ui.screenshot("04a_bad_seed_refused_in_words")
+
+    # An illegal action: resuming a run that was created paused (409) is explained by the run controls.
+    page.fill(tid("seed-input"), "1")
+    page.click(tid("create-button"))
+    wait_state(ui, "s => s.view && s.runs[0].status === 'created'")
+    expect()(region).to_be_empty()
+    page.click(tid("resume-button"))
+    control = page.locator(tid("control-error"))
+    expect()(control).to_contain_text(re.compile(r"cannot resume run \d+: it is created"))
+    expect()(control).to_contain_text("HTTP 409")
+    # Step works from 'created': one cycle, then paused; the error goes away.
+    page.click(tid("step-button"))
+    wait_state(ui, "s => s.runs[0].status === 'paused' && Object.values(s.beliefPoints)[0] === 1")
+    expect()(control).to_be_empty()
+    # A bad pace is refused with the field named.
+    page.fill(tid("pace-change-input"), "0")
+    page.click(tid("pace-apply-button"))
+    expect()(page.locator(tid("pace-error"))).to_contain_text("pace: Input should be greater than 0")
+    page.click(tid("stop-button"))
+    wait_state(ui, "s => s.runs[0].status === 'stopped'")
+    ui.screenshot("04b_bad_pace_refused_in_words")
+
+
+def test_reconnects_after_a_server_restart_and_back_fills(chromium, tmp_path):
+    """The service dies (SIGKILL) mid-run and comes back on the same port: the page reconnects by
+    itself with resume_from, gets what it missed, and goes on when the run is resumed."""
+    srv = Server(tmp_path / "data").start()
+    context, ui = new_ui(chromium, srv)
+    # While the service is down Chromium logs each refused websocket attempt (and fetch) itself.
+    ui.guard.allow(r"WebSocket connection to 'ws://127\.0\.0\.1:\d+/ws/.*' failed")
+    ui.guard.allow(r"net::ERR_CONNECTION_REFUSED")
+    try:
+        page = ui.page
+        open_page(ui)
+        choose(ui, scenario="cstr_paper", algorithm="baseline", seed=4, pace=4)
+        page.click(tid("start-button"))
+        state = wait_state(ui, "s => s.view && Object.values(s.beliefPoints)[0] >= 5")
+        run_id = state["view"]["id"]
+        srv.kill()
+        wait_state(ui, "s => s.connection === 'reconnecting'", timeout=15_000)
+        expect()(page.locator(tid("status-connection"))).to_have_attribute("data-state", "reconnecting")
+        down = ui.state()["beliefPoints"][str(run_id)]
+
+        srv = Server(tmp_path / "data", port=srv.port).start()
+        # Back: the run was paused by the restart at its last committed cycle.
+        state = wait_state(ui, "s => s.connection === 'open' && s.runs[0].status === 'paused'", timeout=30_000)
+        assert state["runs"][0]["reconnects"] >= 1
+        assert state["runs"][0]["snapshots"] == 1  # resumed from the last seq, not reloaded
+        with httpx.Client(base_url=srv.url, timeout=10) as client:
+            committed = client.get(f"/api/runs/{run_id}").json()["cycles"]
+        state = wait_state(ui, "(s, arg) => s.beliefPoints[arg[0]] === arg[1]", [run_id, committed])
+        assert committed >= down
+        page.click(tid("resume-button"))
+        wait_state(ui, "(s, arg) => s.beliefPoints[arg[0]] > arg[1]", [run_id, committed])
+        wait_state(ui, "(s, arg) => s.runs[0].records === s.beliefPoints[arg[0]]", [run_id])
+        ui.screenshot("05_reconnected_after_restart")
+        page.click(tid("stop-button"))
+        wait_state(ui, "s => s.runs[0].status === 'stopped'")
+        ui.guard.check()
+    finally:
+        context.close()
+        srv.stop()
+
+
+def test_token_from_the_fragment_is_kept_and_sent(chromium, tmp_path):
+    """With tokens configured, the page takes #token=... from the address, removes it from the address
+    bar, keeps it in sessionStorage (a reload still works) and sends it on REST and websockets."""
+    srv = Server(tmp_path / "data", env={"IDOPT_TOKENS": json.dumps({"op-s3cret": "operator"})}).start()
+    context, ui = new_ui(chromium, srv)
+    try:
+        page = ui.page
+        sent = []
+        page.on("request", lambda req: sent.append((req.url, req.headers.get("authorization"))))
+        page.goto(f"{srv.url}/#token=op-s3cret")
+        page.wait_for_function("() => document.querySelector('#scenario option')")
+        assert "token" not in page.url and "#" not in page.url
+        assert page.evaluate("sessionStorage.getItem('idopt.token')") == "op-s3cret"
+        expect()(page.locator(tid("alarm-connection"))).to_have_attribute("data-state", "open")
+        page.reload()
+        page.wait_for_function("() => document.querySelector('#scenario option')")
+        choose(ui, scenario="cstr_paper", algorithm="baseline", seed=5, pace=None)
+        page.click(tid("start-button"))
+        wait_state(ui, "s => s.view && s.connection === 'open' && Object.values(s.beliefPoints)[0] >= 3")
+        api_calls = [(u, a) for u, a in sent if "/api/" in u]
+        assert api_calls and all(a == "Bearer op-s3cret" for _, a in api_calls), api_calls
+        sockets = [u for u in ui.guard.urls if u.startswith("ws:")]
+        assert sockets and all("token=op-s3cret" in u for u in sockets), sockets
+        ui.guard.check()
+    finally:
+        context.close()
+        srv.stop()
+
+
+STREAM_SCRIPT = """async () => {
+    // A stand-in for WebSocket, so the test decides what the "server" says and when it drops.
+    const made = [];
+    class FakeSocket {
+        constructor(url) { this.url = url; made.push(this); setTimeout(() => this.onopen && this.onopen(), 0); }
+        close() { this.closed = true; }
+        send() {}
+    }
+    const real = window.WebSocket;
+    window.WebSocket = FakeSocket;
+    try {
+        const { Stream } = await import('/static/stream.js');
+        const got = [], states = [];
+        const stream = new Stream('/ws/runs/99', {
+            onSnapshot: (m) => got.push(['snapshot', m.seq]),
+            onMessage: (m) => got.push([m.type, m.seq]),
+            onState: (s) => states.push(s),
+        }).open();
+        const say = (ws, m) => ws.onmessage({ data: JSON.stringify(m) });
+        const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+        await sleep(10);
+        say(made[0], { type: 'hello', seq: 5 });
+        say(made[0], { type: 'snapshot', seq: 5, run: {}, cycles: [], alarms: [] });
+        say(made[0], { type: 'cycle', seq: 6 });
+        say(made[0], { type: 'cycle', seq: 6 });          // a repeat: ignored
+        made[0].onclose({ code: 4008, reason: 'too slow' }); // dropped: reconnect with resume_from=6
+        await sleep(600);
+        say(made[1], { type: 'hello', seq: 9 });
+        say(made[1], { type: 'status', seq: 7 });
+        say(made[1], { type: 'cycle', seq: 9 });          // seq 8 is missing: a fresh snapshot instead
+        await sleep(10);
+        say(made[2], { type: 'hello', seq: 9 });
+        say(made[2], { type: 'snapshot', seq: 9, run: {}, cycles: [], alarms: [] });
+        made[2].onclose({ code: 4404, reason: 'run 99 not found' }); // final: no more attempts
+        await sleep(600);
+        return { urls: made.map((w) => w.url.replace(location.host, 'HOST')), got, states,
+                 state: stream.state, lastSeq: stream.lastSeq };
+    } finally {
+        window.WebSocket = real;
+    }
+}"""
+
+
+def test_stream_resumes_after_a_drop_and_reloads_on_a_gap(ui):
+    open_page(ui)
+    out = ui.page.evaluate(STREAM_SCRIPT)
+    assert out["urls"] == ["ws://HOST/ws/runs/99", "ws://HOST/ws/runs/99?resume_from=6", "ws://HOST/ws/runs/99"]
+    assert out["got"] == [["snapshot", 5], ["cycle", 6], ["status", 7], ["snapshot", 9]]
+    assert "reconnecting" in out["states"] and out["state"] == "failed" and out["lastSeq"] == 9
