@@ -75,3 +75,17 @@ def test_replay_rejects_a_bad_csv(tmp_path, capsys):
     assert main(["replay", str(SCENARIOS / "cstr_paper.yaml"),
                  "--observations", str(csv)]) == 2
     assert "missing columns" in capsys.readouterr().err
+
+
+def test_study_sweep_writes_a_report_per_value(tmp_path, capsys):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("name: s\ncase: cstr\ncycles: 6\ncovariance: {estimate: {observations: 30}}\n")
+    out = tmp_path / "study"
+    assert main(["study", str(scenario), "--algorithms", "baseline", "--seeds", "2", "--workers", "1",
+                 "--sweep", "filters.k_u=0.25,0.5", "--out", str(out), "--metrics", "mean_economic_gap"]) == 0
+    printed = capsys.readouterr().out
+    assert "baseline filters.k_u=0.25" in printed and "baseline filters.k_u=0.5" in printed
+    for value in ("0.25", "0.5"):
+        folder = out / f"filters.k_u={value}"
+        assert (folder / "report.html").is_file() and len((folder / "metrics.csv").read_text().splitlines()) == 3
+    assert len((out / "metrics.csv").read_text().splitlines()) == 5

@@ -6,10 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from idopt import Run, RunError, parse_scenario
+from idopt import Run, RunError, load_scenario, parse_scenario
 from idopt.controller.nlp import NlpResult
 from idopt.engine.output import dumps
 from idopt.simulator.replay import RecordedCycle
+
+from .conftest import SCENARIOS
 
 CSTR = {"name": "t_cstr", "case": "cstr", "method": "paper", "cycles": 8,
         "covariance": {"estimate": {"observations": 40}}}
@@ -192,3 +194,14 @@ def test_restoring_the_state_continues_the_same_trajectory(case, algorithm):
     second.restore(saved, first.records)
     rest = second.run()["cycles"]
     assert dumps(rest, drop_timings=True) == dumps(whole, drop_timings=True)
+
+
+def test_jsdr_constraints_hold_for_the_models_that_matter():
+    """Found by a 50-seed study: at cycle 1 of seed 32 the impurity models (belief ~1e-11) have a
+    modified output below its bound at every input; requiring it for them at the common input
+    made the joint NLP infeasible. Their constraints are relaxed below jsdr.constraint_belief."""
+    paper = Run(load_scenario(SCENARIOS / "cstr_paper.yaml"), algorithm="jsdr", seed=32).step()
+    assert paper["solver"]["status"] == "ok"
+    sc = load_scenario(SCENARIOS / "cstr_paper.yaml")
+    every_model = sc.model_copy(update={"jsdr": sc.jsdr.model_copy(update={"constraint_belief": 0.0})})
+    assert Run(every_model, algorithm="jsdr", seed=32).step()["solver"]["status"] == "Infeasible_Problem_Detected"

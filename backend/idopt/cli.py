@@ -130,7 +130,7 @@ def cmd_study(args) -> int:
     import shlex
     import time
 
-    from idopt.study import Study, Sweep, markdown_table, per_seed_table, write_outputs
+    from idopt.study import Study, Sweep, markdown_table, per_seed_table, sweep_folder, write_outputs
 
     algorithms = [a.strip() for a in args.algorithms.split(",")]
     bad = [a for a in algorithms if a not in ALGORITHMS]
@@ -158,6 +158,11 @@ def cmd_study(args) -> int:
     command = "idopt study " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["study"] \
         else f"idopt study {args.scenario}"
     summary = write_outputs(study.out_dir, f"Study of {study.name}", command, rows)
+    if sweep is not None:  # the same report for each value, beside the combined one
+        for value in sweep.values:
+            subset = [r for r in rows if r["sweep_value"] == value]
+            write_outputs(study.out_dir / sweep_folder(sweep.path, value),
+                          f"Study of {study.name}, {sweep.path} = {value}", command, subset)
     metrics = [m.strip() for m in args.metrics.split(",")] if args.metrics else None
     Console().print(markdown_table(summary, metrics), markup=False, highlight=False, soft_wrap=True)
     if args.per_seed:

@@ -19,6 +19,7 @@ Divergences (``divergence`` option):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -51,6 +52,9 @@ class JsdrSettings:
         modifier_sign: -1 reproduces the CSTR code's sign error in the economic term.
         sensitivity_sign: -1 reproduces the CSTR code's constraint (df/dx) S - df/du = 0.
         output_bounds: apply the case's bounds on modified outputs to every model.
+        constraint_belief: the constraints of a model hold only while its belief is at least
+            this (0: every model, as coded). A model the belief has excluded can have modified
+            outputs outside their bounds at every input, which would make the joint NLP infeasible.
     """
 
     divergence: Divergence = Divergence.js_variational
@@ -59,6 +63,7 @@ class JsdrSettings:
     modifier_sign: float = 1.0
     sensitivity_sign: float = 1.0
     output_bounds: bool = True
+    constraint_belief: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -69,8 +74,18 @@ class JsdrSolution:
     result: NlpResult
 
 
+def _relaxable(rows: list[ca.SX], lower: list[float], upper: list[float], active: ca.SX) -> ca.SX:
+    """The rows while ``active`` is 1; a feasible constant while it is 0 (a parameter, so the NLP
+    is built once for every pattern of enforced models)."""
+    r = ca.vertcat(*rows)
+    inside = [lo + 1.0 if math.isinf(hi) else hi - 1.0 if math.isinf(lo) else 0.5 * (lo + hi)
+              for lo, hi in zip(lower, upper, strict=True)]
+    return active * r + (1 - active) * ca.DM(inside)
+
+
 class JsdrProblem:
-    """Parameters p = (rho[M], alpha, u_k[n_u], per model: eps[n_y], vec(lam)[n_y n_u], theta)."""
+    """Parameters p = (rho[M], alpha, u_k[n_u], active[M], per model: eps[n_y], vec(lam)[n_y n_u], theta);
+    ``active`` tells which models' constraints hold."""
 
     def __init__(self, case: CaseStudy, models: list[SteadyStateModel], cholesky: np.ndarray,
                  settings: JsdrSettings, rebuild: bool = False):
@@ -80,7 +95,8 @@ class JsdrProblem:
         self.n_x, self.n_u, self.n_y, self.n_th, self.n_m = n_x, n_u, n_y, n_th, len(models)
         u = ca.SX.sym("u", n_u)
         rho, alpha, u_k = ca.SX.sym("rho", self.n_m), ca.SX.sym("alpha"), ca.SX.sym("u_k", n_u)
-        w_parts, p_parts, g_rows, lbg, ubg, lbw, ubw = [u], [rho, alpha, u_k], [], [], [], [], []
+        active = ca.SX.sym("active", self.n_m)
+        w_parts, p_parts, g_rows, lbg, ubg, lbw, ubw = [u], [rho, alpha, u_k, active], [], [], [], [], []
         lbw += list(case.u_lb)
         ubw += list(case.u_ub)
         l_inv = ca.DM(np.linalg.inv(cholesky))
@@ -100,9 +116,10 @@ class JsdrProblem:
             ubg += [0.0] * (n_x + n_x * n_u)
             y_ad = modified_outputs(model.output_matrix, x, u, u_k, eps, lam, settings.modifier_sign)
             rows, lo, hi = constraint_rows(case, u, y_ad, settings.output_bounds)
-            g_rows += rows
-            lbg += lo
-            ubg += hi
+            if rows:
+                g_rows.append(_relaxable(rows, lo, hi, active[i]))
+                lbg += lo
+                ubg += hi
             costs.append(case.objective(u, y_ad))
             h = ca.DM(model.output_matrix)
             z = ca.vertcat(ca.mtimes(h, x), ca.vec(ca.mtimes(h, s)))
@@ -135,7 +152,9 @@ class JsdrProblem:
             thetas: (M, n_theta).  eps: (M, n_y).  lam: (M, n_y, n_u).
             start: each model's steady state at u_k (its x and dx/du start the NLP).
         """
-        p = [rho, [alpha], u_k]
+        # The constraints of the most probable model always hold.
+        active = (rho >= self.settings.constraint_belief) | (np.arange(self.n_m) == np.argmax(rho))
+        p = [rho, [alpha], u_k, active.astype(float)]
         w0 = [u_k]
         for i in range(self.n_m):
             p += [eps[i], lam[i].ravel(order="F"), thetas[i]]

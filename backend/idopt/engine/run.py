@@ -183,7 +183,7 @@ class Run:
             divergence=j.divergence, divergence_weight=j.divergence_weight,
             cost_scale=case.objective_scale if j.cost_scale == "case" else float(j.cost_scale),
             modifier_sign=float(j.modifier_sign), sensitivity_sign=float(j.sensitivity_sign),
-            output_bounds=j.output_bounds,
+            output_bounds=j.output_bounds, constraint_belief=j.constraint_belief,
         )
         problem = JsdrProblem(case, self.models, self.observation_model.cholesky, settings, rebuild)
         alpha = AlphaSettings(rule=j.alpha.rule, values=tuple(j.alpha.values), strata=j.alpha.strata,

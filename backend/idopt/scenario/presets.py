@@ -17,6 +17,7 @@ METHOD_PRESETS: dict[str, dict] = {
             "modifier_sign": 1,
             "sensitivity_sign": 1,
             "output_bounds": True,
+            "constraint_belief": 1e-3,
             # Eq. (16): the alpha whose optimal regularized cost is least, over [0.05, 0.95].
             # V*(alpha) is concave, so the two ends decide: solving them is exact.
             "alpha": {"rule": "min_value", "values": [0.05, 0.95]},
@@ -32,6 +33,7 @@ METHOD_PRESETS: dict[str, dict] = {
             "modifier_sign": 1,
             "sensitivity_sign": 1,
             "output_bounds": False,
+            "constraint_belief": 0.0,
             "alpha": {"rule": "min_value", "strata": 10, "band_only": [0.0, 1.0]},
         },
     },

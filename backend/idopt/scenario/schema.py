@@ -172,6 +172,8 @@ class JsdrScenario(Strict):
     modifier_sign: Literal[1, -1]
     sensitivity_sign: Literal[1, -1]
     output_bounds: bool
+    constraint_belief: float = Field(ge=0, le=1, description="a model's constraints hold while its belief is at "
+                                                             "least this (0: every model)")
     alpha: AlphaScenario
 
 

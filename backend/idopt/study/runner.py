@@ -48,6 +48,11 @@ class Sweep:
         return cls(path.strip(), tuple(yaml.safe_load(p) for p in parts))
 
 
+def sweep_folder(path: str, value) -> str:
+    """A folder name for one value of a sweep, e.g. ``jsdr.divergence_weight=10``."""
+    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", f"{path}={json.dumps(value)}").strip("_")
+
+
 def set_path(data: dict, path: str, value) -> dict:
     """A copy of ``data`` with the dotted ``path`` set to ``value`` (creating mappings on the way)."""
     out = copy.deepcopy(data)

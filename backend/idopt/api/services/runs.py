@@ -348,7 +348,8 @@ class RunService:
         record = sanitize(record)
         with self.db.write_lock, self.db.sessions.begin() as s:
             row = s.get(RunRow, run_id, with_for_update=True)
-            record["phi_vs_baseline"] = self._phi_vs_baseline(s, row, record)
+            if row.group_id is not None:  # the service's annotation; the engine record is left as it is
+                record["phi_vs_baseline"] = self._phi_vs_baseline(s, row, record)
             s.add(CycleRow(run_id=run_id, cycle=record["cycle"], record=record, state=sanitize(engine.state())))
             changes = alarm_rules.apply_engine_events(s, run_id, record.get("alarms", []),
                                                       plant_running=record.get("plant_state") == "running")
