@@ -17,6 +17,7 @@ from urllib.parse import urlsplit
 import httpx
 import pytest
 
+from tests.api.conftest import SUBSEA_QUICK
 from tests.api.server import Server
 
 REPO = Path(__file__).resolve().parents[2]
@@ -27,22 +28,6 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networki
 LOCAL_HOSTS = {"127.0.0.1"}
 #: schemes that never leave the browser
 INTERNAL_SCHEMES = {"data", "blob", "about", "chrome", "chrome-error"}
-
-#: a subsea plant that is D2 from cycle 6: shut down after 5 consecutive D2 identifications
-SUBSEA_QUICK = """\
-name: subsea_quick
-case: subsea
-method: paper
-cycles: 40
-covariance: {estimate: {observations: 60}}
-shutdown: {model: D2, consecutive: 5}
-maintenance: {cycle: 40}
-plant:
-  degradation:
-    - {cycles: [1, 5], model: H}
-    - {cycles: [6, null], model: D2}
-"""
-
 
 def _unavailable(reason: str):
     if os.environ.get("IDOPT_REQUIRE_BROWSER") == "1":
