@@ -187,18 +187,37 @@ function sinceLastChange(records) {
   return { from: records[i].cycle, cycles: last.cycle - records[i].cycle + 1, start: i === 0 };
 }
 
+/** How close the shutdown rule is, and when maintenance is due (from the run's info). */
+function ruleText(rv, last) {
+  const info = rv.run.info || {};
+  const parts = [];
+  const rule = info.shutdown;
+  if (rule) {
+    let streak = 0;
+    for (let i = rv.records.length - 1; i >= 0 && rv.records[i].identified === rule.model; i -= 1) streak += 1;
+    parts.push(`${rule.model} ${streak} of ${rule.consecutive} in a row`);
+  }
+  const m = info.maintenance || {};
+  if (num(m.cycle) !== null && num(last.plant_cycle) !== null) {
+    parts.push(`maintenance due at cycle ${last.cycle + (m.cycle - last.plant_cycle)}`);
+  }
+  return parts.length ? ` · ${parts.join(" · ")}` : "";
+}
+
 function plantText(rv) {
   const last = rv.records[rv.records.length - 1];
   const ended = ["finished", "stopped", "failed"].includes(rv.run.status);
   if (!last) return { text: "—", state: "unknown" };
   if (last.plant_state === "shutdown") {
     const at = rv.run.shutdown_cycle ?? "?";
-    return { text: `■ SHUT DOWN at cycle ${at} — ${ended ? "run ended" : "awaiting maintenance"}`, state: "shutdown" };
+    const after = (rv.run.info?.maintenance || {}).after_shutdown;
+    const waiting = num(after) !== null && num(at) !== null ? `repair at cycle ${at + after}` : "awaiting maintenance";
+    return { text: `■ SHUT DOWN at cycle ${at} — ${ended ? "run ended" : waiting}`, state: "shutdown" };
   }
   const repairedAt = num(last.plant_cycle) !== null && last.plant_cycle !== last.cycle ? last.cycle - last.plant_cycle : null;
   const repaired = repairedAt !== null ? ` (unit replaced at cycle ${repairedAt})` : "";
   if (ended) return { text: `run ${rv.run.status} at cycle ${last.cycle}; plant was running${repaired}`, state: "ended" };
-  return { text: `▶ running${repaired}`, state: "running" };
+  return { text: `▶ running${repaired}${ruleText(rv, last)}`, state: "running" };
 }
 
 function cell(text, field, cls) {

@@ -219,6 +219,22 @@ def test_subsea_shutdown_alarm_is_acknowledged_from_the_page(ui):
     expect()(page.locator(f'{tid("audit-row")}[data-alarm-id="{other_id}"][data-action="unshelve"]')).to_have_count(1)
 
 
+def test_status_strip_counts_towards_the_shutdown_and_shows_maintenance(ui):
+    """Stepping a subsea run from the page: the strip says how many D2 identifications in a row the
+    shutdown rule has seen (of 5) and when the scheduled maintenance is due (cycle 40)."""
+    page = ui.page
+    open_page(ui)
+    choose(ui, scenario="subsea_quick", algorithm="baseline", seed=1, pace=4)
+    page.click(tid("create-button"))
+    wait_state(ui, "s => s.view && s.runs[0].status === 'created'")
+    plant = page.locator(f'{tid("status-row")} [data-field="plant"]')
+    for n in range(1, 9):
+        page.click(tid("step-button"))
+        wait_state(ui, "(s, n) => Object.values(s.beliefPoints)[0] === n", n)
+    expect()(plant).to_contain_text(re.compile(r"D2 [1-4] of 5 in a row"))
+    expect()(plant).to_contain_text("maintenance due at cycle 40")
+
+
 def test_reload_mid_run_back_fills_the_charts(ui):
     page = ui.page
     open_page(ui)
