@@ -2,6 +2,8 @@
 
 import dataclasses
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -205,3 +207,35 @@ def test_jsdr_constraints_hold_for_the_models_that_matter():
     sc = load_scenario(SCENARIOS / "cstr_paper.yaml")
     every_model = sc.model_copy(update={"jsdr": sc.jsdr.model_copy(update={"constraint_belief": 0.0})})
     assert Run(every_model, algorithm="jsdr", seed=32).step()["solver"]["status"] == "Infeasible_Problem_Detected"
+
+
+THREADED_RUNS = """
+import sys, threading
+from idopt import Run, load_scenario
+from idopt.engine.output import dumps
+scenario = load_scenario("subsea_paper")
+algorithms = ("baseline", "ecm", "jsdr", "jsdr")
+for _ in range(15):  # without the symbolic lock, most tries crashed within 15 rounds
+    runs = [None] * len(algorithms)
+    def build(i):
+        runs[i] = Run(scenario, algorithm=algorithms[i], seed=i, cycles=2)
+    threads = [threading.Thread(target=build, args=(i,)) for i in range(len(algorithms))]
+    [t.start() for t in threads]
+    [t.join() for t in threads]
+threads = [threading.Thread(target=r.run) for r in runs]
+[t.start() for t in threads]
+[t.join() for t in threads]
+sys.stdout.write("".join(dumps(r.result(), drop_timings=True) for r in runs))
+"""
+
+
+@pytest.mark.slow
+def test_runs_built_and_stepped_in_parallel_threads_match_serial_runs():
+    """The service builds a comparison group's runs in their worker threads at once. A crash
+    here (CasADi's symbolic layer is not thread-safe) would kill the process, so it runs apart."""
+    done = subprocess.run([sys.executable, "-c", THREADED_RUNS], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    scenario = load_scenario("subsea_paper")
+    serial = [dumps(Run(scenario, algorithm=a, seed=i, cycles=2).run(), drop_timings=True)
+              for i, a in enumerate(("baseline", "ecm", "jsdr", "jsdr"))]
+    assert done.stdout == "".join(serial)

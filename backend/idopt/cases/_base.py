@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, ClassVar
 import casadi as ca
 import numpy as np
 
-from idopt.model import SteadyStateModel
+from idopt.model import SYMBOLIC_LOCK, SteadyStateModel
 
 if TYPE_CHECKING:
     from idopt.simulator.plant import Observation, PlantTruth
@@ -185,12 +185,13 @@ class CaseStudy(ABC):
 
     # Numeric helpers around the symbolic definitions, built once per case.
     def _numeric(self) -> ca.Function:
-        if not hasattr(self, "_numeric_fn"):
-            u = ca.SX.sym("u", len(self.inputs))
-            y = ca.SX.sym("y", len(self.outputs))
-            self._numeric_fn = ca.Function(
-                "economics", [u, y], [self.objective(u, y), self.constraint_values(u, y)]
-            )
+        with SYMBOLIC_LOCK:
+            if not hasattr(self, "_numeric_fn"):
+                u = ca.SX.sym("u", len(self.inputs))
+                y = ca.SX.sym("y", len(self.outputs))
+                self._numeric_fn = ca.Function(
+                    "economics", [u, y], [self.objective(u, y), self.constraint_values(u, y)]
+                )
         return self._numeric_fn
 
     def phi(self, u: np.ndarray, y: np.ndarray) -> float:

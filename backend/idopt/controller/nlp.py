@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from idopt.model.steady_state import IPOPT_OPTIONS
+from idopt.model import IPOPT_OPTIONS, SYMBOLIC_LOCK
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +56,8 @@ class ParametricNlp:
         self._solver = None if rebuild else self._build()
 
     def _build(self) -> ca.Function:
-        return ca.nlpsol(self.name, "ipopt", self._problem, IPOPT_OPTIONS)
+        with SYMBOLIC_LOCK:
+            return ca.nlpsol(self.name, "ipopt", self._problem, IPOPT_OPTIONS)
 
     def solve(self, w0: np.ndarray, p: np.ndarray) -> NlpResult:
         solver = self._build() if self.rebuild else self._solver

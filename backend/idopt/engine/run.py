@@ -41,6 +41,7 @@ from idopt.estimator.likelihood import (
     observation_order,
     sample_covariance,
 )
+from idopt.model import SYMBOLIC_LOCK
 from idopt.scenario.schema import AlgorithmName, TransitionKind
 from idopt.simulator.noise import STREAM_COVARIANCE, RecordedNoise, SeededNoise
 from idopt.simulator.plant import Observation, PlantFailure, PlantTruth, SimulatedPlant
@@ -114,62 +115,64 @@ class Run:
                  noise_file: str | None = None, cycles: int | None = None,
                  observations: list[RecordedCycle] | None = None, external: bool = False,
                  rebuild_nlps: bool = False):
-        sc = self.scenario = scenario
-        self.algorithm = AlgorithmName(algorithm or sc.algorithm)
-        self.seed = sc.seed if seed is None else int(seed)
-        self.case = case = get_case_class(sc.case).from_parameters(sc.plant)
-        self.models = list(case.candidate_models().values())
-        self.names = [m.name for m in self.models]
-        self.inputs, self.outputs = case.input_names, case.output_names
-        self.u0 = np.array([sc.initial_input[n] for n in self.inputs], dtype=float)
-        self.step_h = np.array([sc.probe_step[n] if isinstance(sc.probe_step, dict) else sc.probe_step
-                                for n in self.inputs], dtype=float)
-        self.recorded = observations
-        self.external = external or observations is not None
-        self.horizon = int(cycles or sc.cycles)
-        if observations is not None:
-            self.horizon = min(self.horizon, len(observations)) if cycles else len(observations)
+        with SYMBOLIC_LOCK:  # the models, NLPs and plant are built here
+            sc = self.scenario = scenario
+            self.algorithm = AlgorithmName(algorithm or sc.algorithm)
+            self.seed = sc.seed if seed is None else int(seed)
+            self.case = case = get_case_class(sc.case).from_parameters(sc.plant)
+            self.models = list(case.candidate_models().values())
+            self.names = [m.name for m in self.models]
+            self.inputs, self.outputs = case.input_names, case.output_names
+            self.u0 = np.array([sc.initial_input[n] for n in self.inputs], dtype=float)
+            self.step_h = np.array([sc.probe_step[n] if isinstance(sc.probe_step, dict) else sc.probe_step
+                                    for n in self.inputs], dtype=float)
+            self.recorded = observations
+            self.external = external or observations is not None
+            self.horizon = int(cycles or sc.cycles)
+            if observations is not None:
+                self.horizon = min(self.horizon, len(observations)) if cycles else len(observations)
 
-        self.plant: SimulatedPlant | None = None
-        noise_path = noise_file or sc.noise.recorded
-        if not self.external:
-            noise = (RecordedNoise(noise_path, self.inputs, self.outputs) if noise_path
-                     else SeededNoise(self.seed))
-            if isinstance(noise, RecordedNoise) and noise.cycles < self.horizon:
-                raise RunError(f"recorded noise {noise_path} has {noise.cycles} cycles; the run needs {self.horizon}")
-            self.plant = SimulatedPlant(case, noise, sc.noise.sigma, self.step_h, self.u0, sc.noise.relative)
-        self.noise_source = str(noise_path) if noise_path and not self.external else None
+            self.plant: SimulatedPlant | None = None
+            noise_path = noise_file or sc.noise.recorded
+            if not self.external:
+                noise = (RecordedNoise(noise_path, self.inputs, self.outputs) if noise_path
+                         else SeededNoise(self.seed))
+                if isinstance(noise, RecordedNoise) and noise.cycles < self.horizon:
+                    raise RunError(f"recorded noise {noise_path} has {noise.cycles} cycles; "
+                                   f"the run needs {self.horizon}")
+                self.plant = SimulatedPlant(case, noise, sc.noise.sigma, self.step_h, self.u0, sc.noise.relative)
+            self.noise_source = str(noise_path) if noise_path and not self.external else None
 
-        order = observation_order(self.outputs, self.inputs)
-        if sc.covariance.file is not None:
-            cov = load_covariance(sc.covariance.file, order)
-        elif self.external:
-            raise RunError("covariance.estimate needs a simulated plant; give covariance.file for a replay")
-        else:
-            cov = estimate_covariance(case, sc, self.u0, self.step_h, self.seed)
-        self.observation_model = GaussianObservationModel(cov)
-        self.observation_sigma = np.sqrt(np.diag(cov)[: len(self.outputs)])
+            order = observation_order(self.outputs, self.inputs)
+            if sc.covariance.file is not None:
+                cov = load_covariance(sc.covariance.file, order)
+            elif self.external:
+                raise RunError("covariance.estimate needs a simulated plant; give covariance.file for a replay")
+            else:
+                cov = estimate_covariance(case, sc, self.u0, self.step_h, self.seed)
+            self.observation_model = GaussianObservationModel(cov)
+            self.observation_sigma = np.sqrt(np.diag(cov)[: len(self.outputs)])
 
-        b = sc.belief
-        prior = (np.full(len(self.names), 1 / len(self.names)) if b.prior == "uniform"
-                 else np.array([b.prior[n] for n in self.names]))
-        skip = SkipRule(b.skip.threshold, b.skip.scale) if b.skip else None
-        self.belief = Belief(self.names, prior, b.floor, transition_matrix(b.transition, len(self.names)), skip)
-        self.modifiers = Modifiers(len(self.models), len(self.outputs), len(self.inputs),
-                                   sc.filters.k_eps, sc.filters.k_lambda)
-        self.estimator = case.parameter_estimator()
-        self.policy = self._build_policy(rebuild_nlps)
-        self.optimum = PlantOptimum(case) if not self.external else None
-        self.alarms = AlarmTracker()
-        self.status = PlantStatus()
-        self.shutdown_cycles: list[int] = []
-        self.cycle = 0
-        self.u = self.u0.copy()
-        self._model_x = [case.initial_state_guess(self.u0) for _ in self.models]
-        self.records: list[dict] = []
-        self.observations_log: list[tuple[Observation, str | None]] = []
-        self.finished = False
-        self._constraint_jacobian = self._build_constraint_jacobian()
+            b = sc.belief
+            prior = (np.full(len(self.names), 1 / len(self.names)) if b.prior == "uniform"
+                     else np.array([b.prior[n] for n in self.names]))
+            skip = SkipRule(b.skip.threshold, b.skip.scale) if b.skip else None
+            self.belief = Belief(self.names, prior, b.floor, transition_matrix(b.transition, len(self.names)), skip)
+            self.modifiers = Modifiers(len(self.models), len(self.outputs), len(self.inputs),
+                                       sc.filters.k_eps, sc.filters.k_lambda)
+            self.estimator = case.parameter_estimator()
+            self.policy = self._build_policy(rebuild_nlps)
+            self.optimum = PlantOptimum(case) if not self.external else None
+            self.alarms = AlarmTracker()
+            self.status = PlantStatus()
+            self.shutdown_cycles: list[int] = []
+            self.cycle = 0
+            self.u = self.u0.copy()
+            self._model_x = [case.initial_state_guess(self.u0) for _ in self.models]
+            self.records: list[dict] = []
+            self.observations_log: list[tuple[Observation, str | None]] = []
+            self.finished = False
+            self._constraint_jacobian = self._build_constraint_jacobian()
 
     # --- set-up -------------------------------------------------------------------------------
     def _build_policy(self, rebuild: bool) -> Policy:

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from idopt.model.symbolic import SYMBOLIC_LOCK
+
 log = logging.getLogger(__name__)
 
 #: Options shared by every IPOPT instance of the package: quiet, exact Hessian, default tolerances.
@@ -76,19 +78,20 @@ class SteadyStateModel:
     _feasibility: ca.Function | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
-        x = ca.SX.sym("x", self.n_x)
-        u = ca.SX.sym("u", self.n_u)
-        theta = ca.SX.sym("theta", self.n_theta)
-        f = self.residual(x, u, theta)
-        residual_of_x = ca.Function("g", [x, ca.vertcat(u, theta)], [f])
-        self._rootfinder = ca.rootfinder(
-            f"{self.name}_root", "newton", residual_of_x,
-            {"error_on_fail": False, "max_iter": 100, "show_eval_warnings": False},
-        )
-        self._jacobians = ca.Function(
-            f"{self.name}_jac", [x, u, theta], [ca.jacobian(f, x), ca.jacobian(f, u)]
-        )
-        self._residual_of_x = residual_of_x
+        with SYMBOLIC_LOCK:
+            x = ca.SX.sym("x", self.n_x)
+            u = ca.SX.sym("u", self.n_u)
+            theta = ca.SX.sym("theta", self.n_theta)
+            f = self.residual(x, u, theta)
+            residual_of_x = ca.Function("g", [x, ca.vertcat(u, theta)], [f])
+            self._rootfinder = ca.rootfinder(
+                f"{self.name}_root", "newton", residual_of_x,
+                {"error_on_fail": False, "max_iter": 100, "show_eval_warnings": False},
+            )
+            self._jacobians = ca.Function(
+                f"{self.name}_jac", [x, u, theta], [ca.jacobian(f, x), ca.jacobian(f, u)]
+            )
+            self._residual_of_x = residual_of_x
 
     @property
     def n_x(self) -> int:
@@ -146,13 +149,14 @@ class SteadyStateModel:
         return bool(np.all(np.isfinite(x)) and np.all(x >= self.x_lb) and np.all(x <= self.x_ub))
 
     def _solve_feasibility(self, u, theta, x_guess) -> tuple[np.ndarray, bool, str]:
-        if self._feasibility is None:
-            x = ca.SX.sym("x", self.n_x)
-            p = ca.SX.sym("p", self.n_u + self.n_theta)
-            f = self.residual(x, p[: self.n_u], p[self.n_u:])
-            self._feasibility = ca.nlpsol(
-                f"{self.name}_feasibility", "ipopt", {"x": x, "p": p, "f": 0, "g": f}, IPOPT_OPTIONS
-            )
+        with SYMBOLIC_LOCK:  # built on first need, possibly while other runs build theirs
+            if self._feasibility is None:
+                x = ca.SX.sym("x", self.n_x)
+                p = ca.SX.sym("p", self.n_u + self.n_theta)
+                f = self.residual(x, p[: self.n_u], p[self.n_u:])
+                self._feasibility = ca.nlpsol(
+                    f"{self.name}_feasibility", "ipopt", {"x": x, "p": p, "f": 0, "g": f}, IPOPT_OPTIONS
+                )
         solver = self._feasibility
         guess = np.clip(np.asarray(x_guess, dtype=float), self.x_lb, self.x_ub)
         try:
