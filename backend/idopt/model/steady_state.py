@@ -78,20 +78,19 @@ class SteadyStateModel:
     _feasibility: ca.Function | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
-        with SYMBOLIC_LOCK:
-            x = ca.SX.sym("x", self.n_x)
-            u = ca.SX.sym("u", self.n_u)
-            theta = ca.SX.sym("theta", self.n_theta)
-            f = self.residual(x, u, theta)
-            residual_of_x = ca.Function("g", [x, ca.vertcat(u, theta)], [f])
-            self._rootfinder = ca.rootfinder(
-                f"{self.name}_root", "newton", residual_of_x,
-                {"error_on_fail": False, "max_iter": 100, "show_eval_warnings": False},
-            )
-            self._jacobians = ca.Function(
-                f"{self.name}_jac", [x, u, theta], [ca.jacobian(f, x), ca.jacobian(f, u)]
-            )
-            self._residual_of_x = residual_of_x
+        x = ca.SX.sym("x", self.n_x)
+        u = ca.SX.sym("u", self.n_u)
+        theta = ca.SX.sym("theta", self.n_theta)
+        f = self.residual(x, u, theta)
+        residual_of_x = ca.Function("g", [x, ca.vertcat(u, theta)], [f])
+        self._rootfinder = ca.rootfinder(
+            f"{self.name}_root", "newton", residual_of_x,
+            {"error_on_fail": False, "max_iter": 100, "show_eval_warnings": False},
+        )
+        self._jacobians = ca.Function(
+            f"{self.name}_jac", [x, u, theta], [ca.jacobian(f, x), ca.jacobian(f, u)]
+        )
+        self._residual_of_x = residual_of_x
 
     @property
     def n_x(self) -> int:
