@@ -17,7 +17,9 @@ from sqlalchemy import func, select
 
 from idopt.api.db import AlarmRow, AuditRow, CycleRow, RunRow
 from idopt.api.deps import websocket_principal
-from idopt.api.services.runs import NOT_STREAMED, NotFound, alarm_out, audit_out
+from idopt.api.routes.runs import out
+from idopt.api.services.alarms import alarm_message, alarm_out
+from idopt.api.services.runs import NOT_STREAMED, NotFound
 from idopt.api.services.stream import DROPPED
 
 router = APIRouter()
@@ -32,9 +34,6 @@ def _run_snapshot(app, run_id: int) -> dict:
         records = list(s.scalars(select(CycleRow.record).where(CycleRow.run_id == run_id).order_by(CycleRow.cycle)))
         alarms = list(s.scalars(select(AlarmRow).where(AlarmRow.run_id == run_id)))
         seq = row.last_seq
-        run = {"id": row.id, "status": row.status}
-    from idopt.api.routes.runs import out
-
     run = out(runs, runs.get(run_id), with_info=True)
     return {"type": "snapshot", "seq": seq, "run_id": run_id, "run": run,
             "cycles": [{k: v for k, v in r.items() if k not in NOT_STREAMED} for r in records],
@@ -49,12 +48,8 @@ def _alarm_snapshot(app) -> dict:
 
 
 def _alarm_backlog(app, after: int) -> list[dict]:
-    out = []
-    for entry in app.state.alarms.audit(after=after, limit=100000):
-        alarm = app.state.alarms.get(entry.alarm_id)
-        out.append({"type": "alarm", "seq": entry.id, "action": entry.action, "alarm": alarm_out(alarm),
-                    "audit": audit_out(entry)})
-    return out
+    alarms = app.state.alarms
+    return [alarm_message(alarms.get(entry.alarm_id), entry) for entry in alarms.audit(after=after, limit=100000)]
 
 
 async def _pump(ws: WebSocket, sub, last: int, backlog) -> None:

@@ -14,7 +14,8 @@ from datetime import UTC, datetime
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from idopt.api.db import AlarmRow, AuditRow
+from idopt.api import schemas
+from idopt.api.db import AlarmRow, AuditRow, RunRow
 
 UNACK, ACK, RTN_UNACK, SHELVED, SUPPRESSED, NORMAL = (
     "unacknowledged", "acknowledged", "rtn_unacknowledged", "shelved", "suppressed", "normal")
@@ -32,6 +33,25 @@ def _now() -> datetime:
 
 def _aware(t: datetime | None) -> datetime | None:
     return t.replace(tzinfo=UTC) if t is not None and t.tzinfo is None else t
+
+
+def alarm_out(alarm: AlarmRow) -> dict:
+    return schemas.AlarmOut.model_validate(alarm).model_dump(mode="json")
+
+
+def audit_out(entry: AuditRow) -> dict:
+    return schemas.AuditOut.model_validate(entry).model_dump(mode="json")
+
+
+def alarm_change(alarm: AlarmRow, entry: AuditRow) -> dict:
+    """A transition as a stream message: on a run's stream (which numbers it), or on the alarm
+    stream with ``seq`` set to the audit entry's id by :func:`alarm_message`."""
+    return {"type": "alarm", "action": entry.action, "alarm": alarm_out(alarm), "audit": audit_out(entry)}
+
+
+def alarm_message(alarm: AlarmRow, entry: AuditRow) -> dict:
+    """A transition on the alarm stream of every run, numbered by its audit entry."""
+    return {"seq": entry.id, **alarm_change(alarm, entry)}
 
 
 def _audit(s: Session, alarm: AlarmRow, actor: str, role: str, action: str, before: str | None,
@@ -148,8 +168,7 @@ class AlarmService:
 
     def act(self, alarm_id: int, action, *args) -> tuple[AlarmRow | None, AuditRow | None]:
         """Apply ``action(session, alarm, *args)``; (None, None) if the alarm does not exist."""
-        from idopt.api.db import RunRow
-        from idopt.api.services.runs import RunService, alarm_out, audit_out
+        from idopt.api.services.runs import RunService  # runs imports this module
 
         with self.db.write_lock, self.db.sessions.begin() as s:
             alarm = s.get(AlarmRow, alarm_id)
@@ -159,10 +178,8 @@ class AlarmService:
             run_msg = None
             if entry is not None:
                 run = s.get(RunRow, alarm.run_id, with_for_update=True)
-                run_msg = RunService._message(s, run, {"type": "alarm", "action": entry.action,
-                                                       "alarm": alarm_out(alarm), "audit": audit_out(entry)})
-                stream_msg = {"type": "alarm", "seq": entry.id, "action": entry.action, "alarm": alarm_out(alarm),
-                              "audit": audit_out(entry)}
+                run_msg = RunService._message(s, run, alarm_change(alarm, entry))
+                stream_msg = alarm_message(alarm, entry)
         if run_msg is not None:
             self.broadcaster.publish(f"run:{alarm.run_id}", run_msg)
             self.broadcaster.publish("alarms", stream_msg)
@@ -170,15 +187,12 @@ class AlarmService:
 
     def expire(self) -> None:
         """Unshelve the alarms whose shelving expired (called on reads and by a periodic task)."""
-        from idopt.api.services.runs import alarm_out, audit_out
-
         with self.db.sessions() as s:  # a cheap read first: most calls have nothing to do
             due = s.scalar(select(AlarmRow.id).where(AlarmRow.state == SHELVED, AlarmRow.shelved_until <= _now()))
         if due is None:
             return
         with self.db.write_lock, self.db.sessions.begin() as s:
             done = expire_shelves(s)
-            msgs = [{"type": "alarm", "seq": e.id, "action": e.action, "alarm": alarm_out(a), "audit": audit_out(e)}
-                    for a, e in done]
+            msgs = [alarm_message(a, e) for a, e in done]
         for m in msgs:
             self.broadcaster.publish("alarms", m)

@@ -62,14 +62,6 @@ def scenario_problems(exc: ScenarioError, prefix: tuple = ()) -> InvalidInput:
     return InvalidInput([((*prefix, *p.loc.split(".")) if p.loc else prefix, p.message) for p in exc.problems])
 
 
-def alarm_out(alarm) -> dict:
-    return schemas.AlarmOut.model_validate(alarm).model_dump(mode="json")
-
-
-def audit_out(row) -> dict:
-    return schemas.AuditOut.model_validate(row).model_dump(mode="json")
-
-
 @dataclass
 class Worker:
     """Control state of a run's worker thread."""
@@ -156,10 +148,7 @@ class RunService:
         if (spec.scenario is None) == (spec.scenario_text is None):
             raise InvalidInput([(("body", "scenario"), "give exactly one of 'scenario' or 'scenario_text'")])
         if spec.scenario is not None:
-            try:
-                src = self.scenarios.get(spec.scenario)
-            except KeyError:
-                raise InvalidInput([(("body", "scenario"), f"no scenario named {spec.scenario!r}")]) from None
+            src = self._named_scenario(spec.scenario)
             text, base_dir, where = src.text, src.base_dir, ("body", "scenario")
         else:
             text, base_dir, where = spec.scenario_text, str(self.scenarios.folder), ("body", "scenario_text")
@@ -190,11 +179,14 @@ class RunService:
             return self.control(row.id, "start")
         return row
 
-    def create_group(self, spec: schemas.GroupCreate) -> tuple[GroupRow, list[RunRow]]:
+    def _named_scenario(self, name: str):
         try:
-            src = self.scenarios.get(spec.scenario)
+            return self.scenarios.get(name)
         except KeyError:
-            raise InvalidInput([(("body", "scenario"), f"no scenario named {spec.scenario!r}")]) from None
+            raise InvalidInput([(("body", "scenario"), f"no scenario named {name!r}")]) from None
+
+    def create_group(self, spec: schemas.GroupCreate) -> tuple[GroupRow, list[RunRow]]:
+        src = self._named_scenario(spec.scenario)
         try:
             sc = self.scenarios.parse(src.text, spec.scenario)
         except ScenarioError as exc:
@@ -358,9 +350,8 @@ class RunService:
                 row.shutdown_cycle = engine.shutdown_cycles[0]
             data = {k: v for k, v in record.items() if k not in NOT_STREAMED}
             msg = self._message(s, row, {"type": "cycle", "cycle": record["cycle"], "data": data,
-                                         "alarms": [alarm_out(a) for a, _ in changes]})
-            alarm_msgs = [{"type": "alarm", "seq": audit.id, "action": audit.action, "alarm": alarm_out(a),
-                           "audit": audit_out(audit)} for a, audit in changes]
+                                         "alarms": [alarm_rules.alarm_out(a) for a, _ in changes]})
+            alarm_msgs = [alarm_rules.alarm_message(a, audit) for a, audit in changes]
         committed_at = time.time()
         self.broadcaster.publish(f"run:{run_id}", {**msg, "committed_at": committed_at})
         for m in alarm_msgs:
@@ -369,8 +360,9 @@ class RunService:
 
     @staticmethod
     def _phi_vs_baseline(s, row: RunRow, record: dict) -> float | None:
-        """phi minus the phi of the group's baseline run at the same cycle (when it has got there)."""
-        if row.group_id is None or row.algorithm == "baseline" or record.get("phi") is None:
+        """phi minus the phi of the group's baseline run at the same cycle (when it has got there);
+        ``row`` is a run of a group."""
+        if row.algorithm == "baseline" or record.get("phi") is None:
             return None
         base = s.scalar(select(RunRow.id).where(RunRow.group_id == row.group_id, RunRow.algorithm == "baseline"))
         other = s.get(CycleRow, (base, record["cycle"])) if base is not None else None

@@ -8,7 +8,7 @@ from pathlib import Path
 from sqlalchemy import select
 
 from idopt.api.db import Database, ScenarioRow
-from idopt.scenario import ScenarioError, parse_scenario, scenarios_dir
+from idopt.scenario import ScenarioError, ScenarioProblem, parse_scenario, scenarios_dir
 from idopt.scenario.loader import read_scenario_text, resolved_dict
 
 
@@ -59,8 +59,6 @@ class ScenarioService:
     def data(self, text: str, source: str) -> dict:
         data = read_scenario_text(text, source)
         if not isinstance(data, dict):
-            from idopt.scenario import ScenarioProblem
-
             raise ScenarioError(source, [ScenarioProblem("", "a scenario must be a mapping of fields")])
         return data
 
