@@ -5,7 +5,7 @@
 // an operator works: unacknowledged first, then by priority, newest first.
 
 import { api, showError } from "./api.js";
-import { Stream } from "./stream.js";
+import { CONNECTION_ICON, Stream } from "./stream.js";
 
 const STATE_ORDER = { unacknowledged: 0, rtn_unacknowledged: 1, acknowledged: 2, shelved: 3, suppressed: 4, normal: 5 };
 const PRIORITY_ORDER = { critical: 0, high: 1, medium: 2, low: 3 };
@@ -52,7 +52,7 @@ const time = (iso) => (iso ? iso.replace("T", " ").replace(/\.\d+/, "").replace(
 
 export class AlarmPanel {
   /**
-   * @param {object} opts  runLabel(runId) -> text; watched() -> Set of run ids; onChange()
+   * @param {object} opts  runLabel(runId) -> text; watched() -> Set of run ids
    */
   constructor(opts) {
     this.opts = opts;
@@ -90,9 +90,8 @@ export class AlarmPanel {
       },
       onState: (state, detail) => {
         this.connEl.dataset.state = state;
-        const icon = { open: "●", connecting: "◌", reconnecting: "↻", failed: "✖", closed: "○" }[state] || "○";
+        const icon = CONNECTION_ICON[state] || "○";
         this.connEl.textContent = `${icon} alarm stream: ${state}${detail ? ` (${detail})` : ""}`;
-        if (this.opts.onChange) this.opts.onChange();
       },
     }).open();
   }
@@ -168,7 +167,6 @@ export class AlarmPanel {
       if (again) again.focus();
     }
     this._renderAudit();
-    if (this.opts.onChange) this.opts.onChange();
   }
 
   _row(a) {

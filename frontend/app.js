@@ -19,12 +19,11 @@
 import { api, fieldsOf, initToken, showError } from "./api.js";
 import { AlarmPanel } from "./alarms.js";
 import { Dashboard, algoStyle } from "./charts.js";
-import { Stream } from "./stream.js";
+import { CONNECTION_ICON, Stream } from "./stream.js";
 
 const $ = (id) => document.getElementById(id);
 const ALGO_ORDER = { baseline: 0, ecm: 1, jsdr: 2 };
 const STATUS_ICON = { created: "○", running: "▶", paused: "⏸", advisory: "◇", finished: "■", stopped: "■", failed: "✖" };
-const CONN_ICON = { idle: "○", connecting: "◌", open: "●", reconnecting: "↻", failed: "✖", closed: "○" };
 const num = (v) => (typeof v === "number" && Number.isFinite(v) ? v : null);
 
 const page = {
@@ -249,7 +248,7 @@ function renderStrip() {
   const conn = aggregateConnection();
   const connEl = $("conn-status");
   connEl.dataset.state = conn.state;
-  connEl.querySelector(".conn-icon").textContent = CONN_ICON[conn.state] || "○";
+  connEl.querySelector(".conn-icon").textContent = CONNECTION_ICON[conn.state] || "○";
   connEl.querySelector(".conn-text").textContent = conn.text;
   const body = $("strip-rows");
   if (!page.runs.length) {
@@ -290,7 +289,7 @@ function renderStrip() {
     const plantCell = cell(plant.text, "plant", `plant plant-${plant.state}`);
     plantCell.dataset.state = plant.state;
     const s = rv.stream ? rv.stream.state : "idle";
-    const streamCell = cell(`${CONN_ICON[s] || ""} ${s}${rv.stream && rv.stream.detail ? ` (${rv.stream.detail})` : ""}`,
+    const streamCell = cell(`${CONNECTION_ICON[s] || ""} ${s}${rv.stream && rv.stream.detail ? ` (${rv.stream.detail})` : ""}`,
       "stream", `conn small`);
     streamCell.dataset.state = s;
     tr.append(runCell, cell(status, "status", `status status-${rv.run.status}`),
@@ -543,7 +542,6 @@ async function main() {
   page.alarms = new AlarmPanel({
     runLabel,
     watched: () => new Set(page.runs.map((r) => r.id)),
-    onChange: () => {},
   });
   wire();
   updateControls();

@@ -12,6 +12,9 @@ const BACKOFF_START_MS = 250;
 const BACKOFF_CAP_MS = 4000;
 const FINAL_CODES = { 4401: "not authorized: a valid token is required", 4404: "not found" };
 
+/** The marker of each connection state, shown next to its words (never by colour alone). */
+export const CONNECTION_ICON = { idle: "○", connecting: "◌", open: "●", reconnecting: "↻", failed: "✖", closed: "○" };
+
 export class Stream {
   /**
    * @param {string} path  e.g. "/ws/runs/5" or "/ws/alarms"
