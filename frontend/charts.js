@@ -84,6 +84,12 @@ function diffSeries(run, base, trace) {
   };
 }
 
+/** A fixed line (x[i], y[i]): a reference drawn as a trace rather than a shape, so that its axis
+ * always holds data (Plotly draws an axis holding none at NaN positions, beside axes that do). */
+function fixedSeries(trace, x, y) {
+  return { trace, drawn: x.length, available: () => x.length, point: (i) => [x[i], y[i]] };
+}
+
 function pointsOf(series, from, to) {
   const x = [], y = [];
   for (let i = from; i < to; i += 1) {
@@ -439,7 +445,11 @@ function economicsChart(el, runs, { compare }) {
       }, (r) => num(r.phi_optimum)));
     } else if (row === "diff") {
       layout[axisKey(k)] = yAxis(`φ − φ of baseline<br>(${unit})`, doms[k]);
-      layout.shapes.push(hline(0, yax, "", "dash"));
+      // Before ECM and JSDR have a cycle, the zero line is this axis's only data (see fixedSeries).
+      series.push(fixedSeries({
+        type: "scatter", mode: "lines", yaxis: yax, name: "no difference", showlegend: false, hoverinfo: "skip",
+        line: { color: "#000", width: 1.5, dash: "dash" },
+      }, [0.5, first.run.horizon + 1.5], [0, 0]));
       if (compare) {
         for (const run of runs) {
           if (run === base) continue;

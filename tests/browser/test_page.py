@@ -235,6 +235,26 @@ def test_status_strip_counts_towards_the_shutdown_and_shows_maintenance(ui):
     expect()(plant).to_contain_text("maintenance due at cycle 40")
 
 
+def test_group_whose_baseline_alone_has_cycles_draws_without_errors(ui):
+    """The first draw of the comparison charts can find the baseline with cycles and ECM and JSDR
+    with none yet (their snapshots arrive a moment later): the difference row then has no point."""
+    with httpx.Client(base_url=ui.server.url, timeout=30) as client:
+        group = client.post("/api/groups", json={"scenario": "cstr_paper", "seed": 2}).json()
+        baseline = next(r for r in group["runs"] if r["algorithm"] == "baseline")
+        for _ in range(3):
+            assert client.post(f"/api/runs/{baseline['id']}/step").status_code == 200
+        wait = 0
+        while client.get(f"/api/runs/{baseline['id']}").json()["cycles"] < 3 and wait < 300:
+            wait += 1
+            ui.page.wait_for_timeout(100)
+    ui.page.goto(f"{ui.server.url}/?group={group['id']}")
+    state = wait_state(ui, "s => s.view && s.view.kind === 'group' && s.runs.length === 3"
+                           " && s.runs.every(r => r.connection === 'open') && s.renders > 0")
+    assert sorted(r["records"] for r in state["runs"]) == [0, 0, 3]
+    expect()(ui.page.locator(f'{tid("economics-chart")} .plot')).to_have_count(1)
+    assert axis_titles(ui, "economics-chart"), "the economics chart was not drawn"
+
+
 def test_reload_mid_run_back_fills_the_charts(ui):
     page = ui.page
     open_page(ui)
