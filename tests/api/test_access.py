@@ -7,7 +7,7 @@ from starlette.websockets import WebSocketDisconnect
 from idopt.api import create_app
 from idopt.api.config import Settings
 
-from .conftest import CSTR_SHORT, make_settings
+from .conftest import CSTR_SHORT, make_settings, receive_json
 
 TOKENS = {"v-token": "viewer", "o-token": "operator", "e-token": "engineer"}
 
@@ -51,10 +51,10 @@ def test_roles(secured):
 def test_websocket_needs_a_token(secured):
     for path in ("/ws/alarms", "/ws/runs/1"):
         with pytest.raises(WebSocketDisconnect) as exc, secured.websocket_connect(path) as ws:
-            ws.receive_json()  # accepted, then closed with the reason's code
+            receive_json(ws, f"the close of {path} without a token")  # accepted, then closed with the code
         assert exc.value.code == 4401
     with secured.websocket_connect("/ws/alarms?token=v-token") as ws:
-        assert ws.receive_json()["type"] == "hello"
+        assert receive_json(ws, "the hello of a viewer's alarm stream")["type"] == "hello"
 
 
 def test_wildcard_cors_is_refused():

@@ -1,13 +1,13 @@
 """The full operator flow: load a scenario, start a comparison group, stream cycles, see the
 shutdown alarm, acknowledge it, find it in the audit trail."""
 
-from .conftest import SUBSEA_QUICK, upload, wait_for
+from .conftest import SUBSEA_QUICK, receive_json, upload, wait_for
 
 
 def test_comparison_group_to_shutdown_and_acknowledgement(client):
     assert upload(client, SUBSEA_QUICK)["name"] == "subsea_quick"
-    r = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 1, "as_fast_as_possible": True,
-                                         "start": True})
+    # Created paused and started once the stream is open, so the shutdown is a live message.
+    r = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 1, "as_fast_as_possible": True})
     assert r.status_code == 201, r.text
     group = r.json()
     assert [run["algorithm"] for run in group["runs"]] == ["baseline", "ecm", "jsdr"]
@@ -16,14 +16,15 @@ def test_comparison_group_to_shutdown_and_acknowledgement(client):
     assert jsdr["info"]["models"] == ["H", "D1", "D2"] and jsdr["info"]["schedule"][6]["state"] == "D2"
 
     with client.websocket_connect(f"/ws/runs/{jsdr['id']}") as ws:
-        hello = ws.receive_json()
+        hello = receive_json(ws, "the hello")
         assert hello["type"] == "hello"
-        snapshot = ws.receive_json()
-        assert snapshot["type"] == "snapshot" and snapshot["run"]["id"] == jsdr["id"]
+        snapshot = receive_json(ws, "the snapshot")
+        assert snapshot["type"] == "snapshot" and snapshot["run"]["id"] == jsdr["id"] and snapshot["cycles"] == []
+        assert client.post(f"/api/groups/{group['id']}/start").status_code == 200
         seqs = [snapshot["seq"]]
         shutdown = None
         while shutdown is None:
-            msg = ws.receive_json()
+            msg = receive_json(ws, "the cycle that raises the shutdown alarm")
             seqs.append(msg["seq"])
             if msg["type"] == "cycle":
                 data = msg["data"]
@@ -70,6 +71,6 @@ def test_group_list_records_and_case_rules(client):
     assert diffs and all(abs(d - expected) < 1e-12 for d, expected in diffs)
     assert all(c["phi_vs_baseline"] is None for c in base)
     with client.websocket_connect("/ws/alarms?resume_from=0") as ws:
-        ws.receive_json()
-        msg = ws.receive_json()
+        receive_json(ws, "the hello")
+        msg = receive_json(ws, "the first alarm of the backlog")
         assert msg["type"] == "alarm" and msg["audit"]["actor"] == "engine"

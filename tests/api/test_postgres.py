@@ -9,7 +9,7 @@ from sqlalchemy import create_engine, text
 
 from idopt.api import create_app
 
-from .conftest import SUBSEA_QUICK, make_settings, upload, wait_for
+from .conftest import SUBSEA_QUICK, make_settings, receive_json, upload, wait_for
 
 URL = os.environ.get("IDOPT_TEST_POSTGRES_URL")
 
@@ -35,14 +35,14 @@ def test_operator_flow_and_restart_on_postgres(tmp_path, postgres_url):
         group = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 1, "as_fast_as_possible": True,
                                                  "start": True}).json()
         runs = wait_for(lambda: (rs := client.get("/api/runs", params={"group_id": group["id"]}).json())
-                        and all(r["status"] == "finished" for r in rs) and rs, timeout=120)
+                        and all(r["status"] == "finished" for r in rs) and rs, what="the group's three runs to finish")
         shutdown = next(a for a in client.get("/api/alarms", params={"run_id": runs[2]["id"]}).json()
                         if a["kind"] == "shutdown")
         acked = client.post(f"/api/alarms/{shutdown['id']}/acknowledge", json={"operator": "op", "comment": "ok"})
         assert acked.status_code == 200 and acked.json()["state"] == "acknowledged"
         with client.websocket_connect(f"/ws/runs/{runs[2]['id']}?resume_from=0") as ws:
-            ws.receive_json()
-            seqs = [ws.receive_json()["seq"] for _ in range(5)]
+            receive_json(ws, "the hello")
+            seqs = [receive_json(ws, f"message {n} of the backlog")["seq"] for n in range(1, 6)]
         assert seqs == [1, 2, 3, 4, 5]
         before = {r["id"]: client.get(f"/api/runs/{r['id']}/cycles").json() for r in runs}
         alarms = client.get("/api/alarms").json()
