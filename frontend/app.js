@@ -425,14 +425,22 @@ async function loadScenarios() {
     const o = document.createElement("option");
     o.value = s.name;
     o.textContent = `${s.name} — ${s.case || "?"}, ${s.method || "?"}${s.cycles ? `, ${s.cycles} cycles` : ""}`
-      + `${s.source === "uploaded" ? " (uploaded)" : ""}${s.valid ? "" : " (cannot run)"}`;
+      + `${s.source === "uploaded" ? " (uploaded)" : ""}${s.valid ? "" : ` (cannot run here: ${unavailable(s)})`}`;
     o.disabled = !s.valid;
+    if (!s.valid) o.title = (s.problems || []).join("\n");
     return o;
   }));
   const pick = page.scenarios.find((s) => s.name === previous && s.valid)
     || page.scenarios.find((s) => s.name === "cstr_paper" && s.valid) || page.scenarios.find((s) => s.valid);
   if (pick) select.value = pick.name;
   describeScenario();
+}
+
+/** Why a scenario cannot run here, in a few words (the whole problems are the option's title). */
+function unavailable(s) {
+  const problems = s.problems || [];
+  if (problems.some((p) => p.includes("needs the reference data"))) return "needs the reference data";
+  return problems.length ? problems[0] : "invalid";
 }
 
 function describeScenario() {

@@ -51,14 +51,17 @@ def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | N
     if text.startswith("reference:"):
         base = Path(ctx["reference_dir"])
         path = base / text.removeprefix("reference:")
-        hint = " (the reference folder is set by IDOPT_REFERENCE_DIR)"
+        if not path.is_file():  # say what is needed: a deployment without the folder is not broken
+            missing = f"no folder {base}" if not base.is_dir() else f"{path} not found"
+            raise ValueError(f"needs the reference data (the original code's recorded runs): {missing}; mount "
+                             f"the reference folder and point IDOPT_REFERENCE_DIR at it "
+                             f"(Docker: -v .../shared/reference:/reference:ro)")
     else:
         path = Path(text)
         if not path.is_absolute():
             path = Path(ctx.get("base_dir", ".")) / path
-        hint = ""
-    if not path.is_file():
-        raise ValueError(f"file not found: {path}{hint}")
+        if not path.is_file():
+            raise ValueError(f"file not found: {path}")
     return str(path.resolve())
 
 

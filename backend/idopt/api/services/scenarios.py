@@ -71,8 +71,17 @@ class ScenarioService:
         try:
             sc = self.parse(src.text, src.name)
         except ScenarioError as exc:
+            try:  # what the file says it is, so that the list can name it
+                data = read_scenario_text(src.text, src.name)
+            except ScenarioError:
+                data = None
+            known = {k: data.get(k) for k in ("case", "method", "description")} if isinstance(data, dict) else {}
+            fields: dict[str, list[str]] = {}  # one line per distinct problem, naming every field it concerns
+            for p in exc.problems:
+                fields.setdefault(p.message, []).append(p.loc or "(top level)")
             return {"name": src.name, "source": src.source, "valid": False,
-                    "problems": [f"{p.loc or '(top level)'}: {p.message}" for p in exc.problems]}
+                    **{k: v for k, v in known.items() if isinstance(v, str)},
+                    "problems": [f"{', '.join(locs)}: {message}" for message, locs in fields.items()]}
         return {"name": src.name, "source": src.source, "valid": True, "case": sc.case, "method": sc.method.value,
                 "description": sc.description, "algorithm": sc.algorithm.value, "cycles": sc.cycles,
                 "resolved": resolved_dict(sc)}
