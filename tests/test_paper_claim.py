@@ -6,7 +6,7 @@ import pytest
 
 from idopt.study import Study
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1200)]  # a 10-seed study: minutes under load
 
 
 @pytest.fixture(scope="module")

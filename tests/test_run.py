@@ -230,6 +230,7 @@ sys.stdout.write("".join(dumps(r.result(), drop_timings=True) for r in runs))
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # the subprocess has 600 s
 def test_runs_built_and_stepped_in_parallel_threads_match_serial_runs():
     """The service builds a comparison group's runs in their worker threads at once. A crash
     here (CasADi's symbolic layer is not thread-safe) would kill the process, so it runs apart."""

@@ -11,7 +11,7 @@ from idopt.study.metrics import TIMING_METRICS, mean_ci, run_metrics, state_chan
 
 from .conftest import SCENARIOS
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]  # multi-seed studies
 ALGS = ["baseline", "ecm", "jsdr"]
 
 

@@ -25,7 +25,8 @@ def test_log_lines_are_json_with_run_and_cycle():
 
         thread = threading.Thread(target=worker)
         thread.start()
-        thread.join()
+        thread.join(30)
+        assert not thread.is_alive()
         log.info("outside any run")
     finally:
         log.removeHandler(handler)

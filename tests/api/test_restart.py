@@ -11,7 +11,7 @@ from idopt.engine.output import sanitize
 from .conftest import wait_for
 from .server import Server
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]  # two server starts and two bounded waits
 SCENARIO = """
 name: subsea_restart
 case: subsea

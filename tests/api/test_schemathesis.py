@@ -11,7 +11,7 @@ import pytest
 
 from .server import Server
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1200)]  # the fuzzer itself may take 900 s
 
 
 def test_no_server_errors_on_any_operation(tmp_path):

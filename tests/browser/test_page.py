@@ -12,11 +12,12 @@ import re
 import httpx
 import pytest
 
+from tests.api.conftest import wait_for
 from tests.api.server import Server
 
 from .conftest import new_ui
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]  # a server and Chromium per module
 
 #: Chromium's own console line for a response the test provokes on purpose
 HTTP_ERROR_LINE = r"Failed to load resource: the server responded with a status of {}"
@@ -243,10 +244,8 @@ def test_group_whose_baseline_alone_has_cycles_draws_without_errors(ui):
         baseline = next(r for r in group["runs"] if r["algorithm"] == "baseline")
         for _ in range(3):
             assert client.post(f"/api/runs/{baseline['id']}/step").status_code == 200
-        wait = 0
-        while client.get(f"/api/runs/{baseline['id']}").json()["cycles"] < 3 and wait < 300:
-            wait += 1
-            ui.page.wait_for_timeout(100)
+        wait_for(lambda: client.get(f"/api/runs/{baseline['id']}").json()["cycles"] >= 3,
+                 what="the baseline's three stepped cycles")
     ui.page.goto(f"{ui.server.url}/?group={group['id']}")
     state = wait_state(ui, "s => s.view && s.view.kind === 'group' && s.runs.length === 3"
                            " && s.runs.every(r => r.connection === 'open') && s.renders > 0")
@@ -423,21 +422,25 @@ STREAM_SCRIPT = """async () => {
         }).open();
         const say = (ws, m) => ws.onmessage({ data: JSON.stringify(m) });
         const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-        await sleep(10);
-        say(made[0], { type: 'hello', seq: 5 });
+        // Wait for the n-th socket the stream opens (its backoff timer decides when), within a bound.
+        const socket = async (n) => {
+            for (const end = performance.now() + 20000; made.length < n; await sleep(10)) {
+                if (performance.now() > end) throw new Error(`the stream never opened socket ${n}`);
+            }
+            return made[n - 1];
+        };
+        say(await socket(1), { type: 'hello', seq: 5 });
         say(made[0], { type: 'snapshot', seq: 5, run: {}, cycles: [], alarms: [] });
         say(made[0], { type: 'cycle', seq: 6 });
         say(made[0], { type: 'cycle', seq: 6 });          // a repeat: ignored
         made[0].onclose({ code: 4008, reason: 'too slow' }); // dropped: reconnect with resume_from=6
-        await sleep(600);
-        say(made[1], { type: 'hello', seq: 9 });
+        say(await socket(2), { type: 'hello', seq: 9 });
         say(made[1], { type: 'status', seq: 7 });
         say(made[1], { type: 'cycle', seq: 9 });          // seq 8 is missing: a fresh snapshot instead
-        await sleep(10);
-        say(made[2], { type: 'hello', seq: 9 });
+        say(await socket(3), { type: 'hello', seq: 9 });
         say(made[2], { type: 'snapshot', seq: 9, run: {}, cycles: [], alarms: [] });
         made[2].onclose({ code: 4404, reason: 'run 99 not found' }); // final: no more attempts
-        await sleep(600);
+        await sleep(600);  // longer than the first backoff (250 ms): a retry would have opened by now
         return { urls: made.map((w) => w.url.replace(location.host, 'HOST')), got, states,
                  state: stream.state, lastSeq: stream.lastSeq };
     } finally {
