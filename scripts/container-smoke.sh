@@ -42,6 +42,9 @@ containers=()
 # This machine's podman needs runc (crun fails on its cgroup setup) and cgroupfs (no systemd).
 runtime=/usr/sbin/runc
 pm() { podman --runtime "$runtime" --cgroup-manager=cgroupfs "$@"; }
+# podman schedules health checks with systemd timers, and says so on every run and rm where there
+# is no systemd; the smoke runs the image's HEALTHCHECK itself (`podman healthcheck run`).
+pm_timers() { pm "$@" 2> >(grep -v 'unable to get systemd connection' >&2); }
 # The default limits of a container are not permitted here.
 limits=(--ulimit nofile=1024:1024 --ulimit nproc=1024:1024)
 
@@ -132,10 +135,7 @@ json() { python3 -c "import json, sys; d = json.load(sys.stdin); print($1)"; }  
 start() {
   local name="$1" port="$2"; shift 2
   containers+=("$name")
-  # --health-interval=disable: podman schedules health checks with systemd timers (no systemd
-  # here); the smoke runs the image's HEALTHCHECK itself with `podman healthcheck run`.
-  pm run -d --name "$name" --network host "${limits[@]}" --health-interval=disable -e "IDOPT_PORT=$port" \
-    "$@" "$tag" >/dev/null
+  pm_timers run -d --name "$name" --network host "${limits[@]}" -e "IDOPT_PORT=$port" "$@" "$tag" >/dev/null
   local deadline=$((SECONDS + 120))
   until http GET "http://127.0.0.1:$port/healthz" >/dev/null 2>&1; do
     if [ "$(pm inspect --format '{{.State.Running}}' "$name")" != true ]; then
@@ -215,7 +215,7 @@ PY
 say "the /data volume ($mountpoint) holds its $stored cycles"
 
 # --- 2: a new container on the same volume, with the reference data mounted -------------------------
-pm rm -f -v "$first" >/dev/null
+pm_timers rm -f -v "$first" >/dev/null
 say "removed $first (podman rm -f)"
 second="idopt-smoke-$$-b"
 reference_args=()
@@ -239,7 +239,7 @@ assert not bad, [by_name[n]["problems"] for n in bad]' || fail "with /reference 
   coded="$(finished_run "$port" cstr_as_coded baseline)"
   say "with the reference data at /reference, cstr_as_coded is valid and its run $coded finished"
 fi
-pm rm -f -v "$second" >/dev/null
+pm_timers rm -f -v "$second" >/dev/null
 
 # --- 3: an external PostgreSQL ---------------------------------------------------------------------
 if [ -n "${IDOPT_SMOKE_POSTGRES_URL:-}" ]; then
