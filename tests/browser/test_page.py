@@ -402,6 +402,26 @@ def test_token_from_the_fragment_is_kept_and_sent(chromium, tmp_path):
         srv.stop()
 
 
+def test_scenarios_that_need_the_reference_data_say_so(chromium, tmp_path):
+    """A deployment without the reference data (the Docker demo without its mount): the as_coded
+    scenarios are listed but cannot be picked, and say in words what they need."""
+    srv = Server(tmp_path / "data", env={"IDOPT_REFERENCE_DIR": str(tmp_path / "no-reference")}).start()
+    context, ui = new_ui(chromium, srv)
+    try:
+        open_page(ui)
+        for name, case in (("cstr_as_coded", "cstr"), ("subsea_as_coded", "subsea")):
+            option = ui.page.locator(f'#scenario option[value="{name}"]')
+            expect()(option).to_have_text(f"{name} — {case}, as_coded (cannot run here: needs the reference data)")
+            assert option.get_attribute("disabled") is not None
+            assert "IDOPT_REFERENCE_DIR" in option.get_attribute("title")
+        assert ui.page.locator('#scenario option[value="cstr_paper"]').get_attribute("disabled") is None
+        assert ui.page.input_value("#scenario") == "cstr_paper"
+        ui.guard.check()
+    finally:
+        context.close()
+        srv.stop()
+
+
 STREAM_SCRIPT = """async () => {
     // A stand-in for WebSocket, so the test decides what the "server" says and when it drops.
     const made = [];
