@@ -120,3 +120,17 @@ def test_alarm_stream_snapshot_and_changes(client):
         msg = receive_json(ws, "the first alarm of a subsea run that degrades to D2")
         assert msg["type"] == "alarm" and msg["seq"] > snap["seq"] and msg["alarm"]["state"] in (
             "unacknowledged", "suppressed")
+
+
+def test_a_message_that_never_comes_fails_naming_what_was_awaited(client):
+    """The bounded receive every test uses: a timeout is a failure that says what it waited for,
+    and the session goes on (the cancelled receive lost nothing)."""
+    upload(client, SUBSEA_QUICK)
+    with client.websocket_connect("/ws/alarms") as ws:
+        receive_json(ws, "the hello")
+        receive_json(ws, "the snapshot")
+        with pytest.raises(AssertionError, match=r"within 0\.2 s while waiting for an alarm nobody raised"):
+            receive_json(ws, "an alarm nobody raised", timeout=0.2)
+        client.post("/api/runs", json={"scenario": "subsea_quick", "algorithm": "baseline",
+                                       "as_fast_as_possible": True, "start": True})
+        assert receive_json(ws, "the first alarm of a subsea run that degrades to D2")["type"] == "alarm"
