@@ -29,9 +29,9 @@ def main() -> None:
         for name, algorithm in (("cstr_paper", "ecm"), ("cstr_paper", "jsdr"), ("subsea_paper", "jsdr")):
             run = Run(load_scenario(name), algorithm=algorithm, seed=1, cycles=60)
             start = time.perf_counter()
-            summary = run.run()["summary"]
+            summary = run.run().summary
             seconds = (time.perf_counter() - start) / len(run.records)
-            print(f"{label:18s} {name:13s} {algorithm:9s} {seconds:8.4f} {summary['solver_failures']:14d}")
+            print(f"{label:18s} {name:13s} {algorithm:9s} {seconds:8.4f} {summary.solver_failures:14d}")
     nlp.ParametricNlp.solve = FEASIBLE
 
 

@@ -359,7 +359,7 @@ function inputsChart(el, runs, { compare }) {
     if (!compare) {
       const run = first;
       if (run.run.algorithm === "jsdr") {
-        const band = (side) => (r) => (running(r) && r.u_band && r.u_band[side] ? num(r.u_band[side][inp.name]) : null);
+        const band = (side) => (r) => (running(r) && r.policy?.u_band ? num(r.policy.u_band[side][inp.name]) : null);
         series.push(recordSeries(run, {
           type: "scatter", mode: "lines", yaxis: yax, name: "α band lower", showlegend: false, legendgroup: "band",
           line: { width: 0, color: OI.sky }, hovertemplate: `α band lower %{y:.4g}<extra>for cycle %{x}</extra>`,
@@ -395,7 +395,7 @@ function inputsChart(el, runs, { compare }) {
       type: "scatter", mode: "lines", yaxis: yax, name: "plant optimum", legendgroup: "optimum", showlegend: legend,
       line: { color: OI.black, width: 2, dash: "dot" },
       hovertemplate: `optimum ${inp.name} = %{y:.4g} ${inp.unit}<extra>cycle %{x}</extra>`,
-    }, u("u_optimum")));
+    }, (r) => (running(r) && r.optimum ? num(r.optimum.u[inp.name]) : null)));
   });
   finishRows(layout, inputs.length);
   return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)));
@@ -436,13 +436,13 @@ function economicsChart(el, runs, { compare }) {
           type: "scatter", mode: "lines", yaxis: yax, name: "φ of the true plant (simulated)", legendgroup: "phitrue",
           line: { color: OI.grey, width: 1.5, dash: "dashdot" },
           hovertemplate: `φ true = %{y:.5g} ${unit}<extra>cycle %{x}</extra>`,
-        }, (r) => num(r.phi_true)));
+        }, (r) => num(r.truth?.phi)));
       }
       series.push(recordSeries(first, {
         type: "scatter", mode: "lines", yaxis: yax, name: "plant optimum φ", legendgroup: "optimum",
         line: { color: OI.black, width: 2, dash: "dot" },
         hovertemplate: `optimum φ = %{y:.5g} ${unit}<extra>cycle %{x}</extra>`,
-      }, (r) => num(r.phi_optimum)));
+      }, (r) => num(r.optimum?.phi)));
     } else if (row === "diff") {
       layout[axisKey(k)] = yAxis(`φ − φ of baseline<br>(${unit})`, doms[k]);
       // Before ECM and JSDR have a cycle, the zero line is this axis's only data (see fixedSeries).
@@ -501,8 +501,8 @@ function constraintsChart(el, runs, { compare }) {
     const yax = axisRef(k);
     const one = (c.lower != null) !== (c.upper != null);
     const name = one ? constrainedName(c.name) : `${c.name} margin`;
-    const value = (field) => (r) => {
-      const m = r[field] ? num(r[field][c.name]) : null;
+    const value = (margins) => (r) => {
+      const m = margins(r) ? num(margins(r)[c.name]) : null;
       if (m === null || !running(r)) return null;
       if (!one) return m;
       return c.lower != null ? c.lower + m : c.upper - m;
@@ -523,14 +523,14 @@ function constraintsChart(el, runs, { compare }) {
         type: "scatter", mode: "lines+markers", yaxis: yax, name: st.label, legendgroup: compare ? run.run.algorithm : "m",
         showlegend: legend, line: { color: st.colour, width: 2 }, marker: { symbol: st.symbol, size: 4, color: st.colour },
         hovertemplate: `${st.label}: ${name} = %{y:.4g} ${c.unit}<extra>cycle %{x}</extra>`,
-      }, value("constraint_margins")));
+      }, value((r) => r.constraint_margins)));
     }
     if (!compare) {
       series.push(recordSeries(first, {
         type: "scatter", mode: "lines", yaxis: yax, name: "true plant (simulated)", legendgroup: "true",
         showlegend: legend, line: { color: OI.grey, width: 1.5, dash: "dashdot" },
         hovertemplate: `true ${name} = %{y:.4g} ${c.unit}<extra>cycle %{x}</extra>`,
-      }, value("constraint_margins_true")));
+      }, value((r) => r.truth?.constraint_margins)));
     }
   });
   finishRows(layout, cons.length);

@@ -5,7 +5,7 @@ import pytest
 
 from idopt.cases.cstr import CstrCase, CstrParameters, Impurity, ImpurityEstimator
 from idopt.controller.economic import PlantOptimum
-from idopt.simulator.plant import Observation, PlantTruth
+from idopt.plant import Observation, PlantTruth
 
 CASE = CstrCase()
 GUESS = CASE.initial_state_guess(None)
@@ -71,7 +71,7 @@ def test_impurity_from_the_measurement():
 
 def test_true_plant_impurity_needs_a_simulated_plant():
     est = ImpurityEstimator(Impurity.true_plant, f2=5.0)
-    truth = PlantTruth(np.array([0.9, 0.02, 0.44, 0.0123]), np.zeros(3), np.zeros((3, 1)), "M13", 1)
+    truth = PlantTruth(np.array([0.9, 0.02, 0.44, 0.0123]), np.zeros(3), np.zeros((3, 1)), "M13", {"M13": 1.0}, 1)
     assert est.update(_obs(10.0, 0.5), np.zeros(0), truth)[0] == 0.0123
     with pytest.raises(ValueError, match="simulated plant"):
         est.update(_obs(10.0, 0.5), np.zeros(0), None)

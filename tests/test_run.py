@@ -11,12 +11,16 @@ import pytest
 from idopt import Run, RunError, load_scenario, parse_scenario
 from idopt.controller.nlp import NlpResult
 from idopt.engine.output import dumps
-from idopt.simulator.replay import RecordedCycle
+from idopt.plant import RecordedCycle
 
 from .conftest import SCENARIOS
 
 CSTR = {"name": "t_cstr", "case": "cstr", "method": "paper", "cycles": 8,
         "covariance": {"estimate": {"observations": 40}}}
+
+
+def as_json(records) -> str:
+    return dumps({"cycles": [r.to_json() for r in records]}, drop_timings=True)
 
 
 def cstr(**changes):
@@ -39,7 +43,7 @@ def test_same_scenario_and_seed_give_the_same_trajectory(algorithm):
 
 def test_algorithms_share_the_noise_of_a_seed():
     """Common random numbers: the first cycle (same input) measures the same y for every algorithm."""
-    first = [Run(cstr(), algorithm=alg, seed=9).step()["y_measured"] for alg in ("baseline", "ecm", "jsdr")]
+    first = [Run(cstr(), algorithm=alg, seed=9).step().y_measured for alg in ("baseline", "ecm", "jsdr")]
     assert first[0] == first[1] == first[2]
 
 
@@ -59,15 +63,15 @@ def test_an_nlp_failure_holds_the_input_and_raises_an_alarm():
     run = Run(cstr(), algorithm="jsdr", seed=2)
     nlp = run.policy.problem.nlp
     nlp.solve = _failing(nlp.solve, fail_calls={5, 6})  # cycle 3 solves alpha 0.05 (call 5) and 0.95 (6)
-    records = run.run()["cycles"]
+    records = run.run().cycles
     bad = records[2]
-    assert bad["solver"]["status"] == "Maximum_Iterations_Exceeded"
-    assert bad["u_next"] == bad["u_applied"]
-    raised = [a for a in bad["alarms"] if a["event"] == "raised"]
-    assert [a["kind"] for a in raised] == ["solver_failure"]
-    cleared = [a for a in records[3]["alarms"] if a["event"] == "cleared"]
-    assert [a["id"] for a in cleared] == [raised[0]["id"]]
-    assert records[3]["solver"]["status"] == "ok" and len(records) == 8
+    assert bad.solver.status == "Maximum_Iterations_Exceeded"
+    assert bad.u_next == bad.u_applied
+    raised = [a for a in bad.alarms if a.event == "raised"]
+    assert [a.kind for a in raised] == ["solver_failure"]
+    cleared = [a for a in records[3].alarms if a.event == "cleared"]
+    assert [a.id for a in cleared] == [raised[0].id]
+    assert records[3].solver.status == "ok" and len(records) == 8
 
 
 def test_one_failed_alpha_uses_the_other():
@@ -75,7 +79,7 @@ def test_one_failed_alpha_uses_the_other():
     nlp = run.policy.problem.nlp
     nlp.solve = _failing(nlp.solve, fail_calls={1})
     rec = run.step()
-    assert rec["solver"]["status"] == "ok" and rec["alpha"] == 0.95
+    assert rec.solver.status == "ok" and rec.alpha == 0.95
 
 
 def test_a_plant_failure_is_recorded_and_the_run_goes_on():
@@ -87,11 +91,11 @@ def test_a_plant_failure_is_recorded_and_the_run_goes_on():
         return dataclasses.replace(ss, success=False, status="forced") if run.cycle == 2 else ss
 
     run.plant.steady_state = flaky
-    records = run.run()["cycles"]
-    assert records[1]["solver"]["status"] == "plant_solve_failed"
-    assert records[1]["u_next"] == records[1]["u_applied"]
-    assert any(a["kind"] == "solver_failure" for a in records[1]["alarms"])
-    assert records[2]["solver"]["status"] == "ok"
+    records = run.run().cycles
+    assert records[1].solver.status == "plant_solve_failed"
+    assert records[1].u_next == records[1].u_applied
+    assert any(a.kind == "solver_failure" for a in records[1].alarms)
+    assert records[2].solver.status == "ok"
 
 
 def _covariance_file(tmp_path, run) -> str:
@@ -107,14 +111,14 @@ def test_replay_of_a_recorded_run_recommends_what_was_applied(tmp_path):
     cov = _covariance_file(tmp_path, Run(cstr(), seed=4))
     sc = cstr(covariance={"file": cov})
     live = Run(sc, algorithm="ecm", seed=4)
-    records = live.run()["cycles"]
+    records = live.run().cycles
     recorded = [RecordedCycle(obs, label) for obs, label in live.observations_log]
-    replay = Run(sc, algorithm="ecm", observations=recorded).run()["cycles"]
+    replay = Run(sc, algorithm="ecm", observations=recorded).run().cycles
     assert len(replay) == len(records)
     for a, b in zip(replay, records, strict=True):
-        assert a["u_next"] == pytest.approx(b["u_next"], abs=1e-9)
-        assert a["identified"] == b["identified"]
-        assert a["true_state"] == "M13" and "y_true" not in a  # the truth is not known in a replay
+        assert a.u_next == pytest.approx(b.u_next, abs=1e-9)
+        assert a.identified == b.identified
+        assert a.true_state == "M13" and a.truth is None  # the truth is not known in a replay
 
 
 def test_replay_needs_a_covariance_file():
@@ -128,13 +132,13 @@ def test_shutdown_rule_and_scheduled_maintenance():
                 maintenance={"cycle": 30})
     run = Run(sc, algorithm="baseline", seed=1)
     result = run.run()
-    cycles = result["cycles"]
-    ids = [c["identified"] for c in cycles]
-    k = result["shutdown_cycle"]
+    cycles = result.cycles
+    ids = [c.identified for c in cycles]
+    k = result.shutdown_cycle
     assert ids[k - 10:k] == ["D2"] * 10 and ids[k - 11] != "D2"
-    assert all(c["plant_state"] == "shutdown" and c["production"] == 0.0 for c in cycles[k:])
+    assert all(c.plant_state == "shutdown" and c.production == 0.0 for c in cycles[k:])
     assert len(cycles) == 30  # the scheduled maintenance ends the run
-    assert result["summary"]["operating_cycles"] == k
+    assert result.summary.operating_cycles == k
 
 
 def test_replace_and_continue_repeats_degrade_identify_repair():
@@ -142,11 +146,11 @@ def test_replace_and_continue_repeats_degrade_identify_repair():
                 plant={"degradation": [{"cycles": [1, 10], "model": "H"}, {"cycles": [11, None], "model": "D2"}]},
                 maintenance={"replace_and_continue": True, "after_shutdown": 5})
     result = Run(sc, algorithm="baseline", seed=3).run()
-    assert len(result["shutdown_cycles"]) >= 2
-    first = result["shutdown_cycles"][0]
-    restart = result["cycles"][first + 5]  # the cycle after the repair
-    assert restart["plant_cycle"] == 1 and restart["true_state"] == "H" and restart["plant_state"] == "running"
-    assert restart["u_applied"] == {"v_ch": 0.8, "N": 0.9}
+    assert len(result.shutdown_cycles) >= 2
+    first = result.shutdown_cycles[0]
+    restart = result.cycles[first + 5]  # the cycle after the repair
+    assert restart.plant_cycle == 1 and restart.true_state == "H" and restart.plant_state == "running"
+    assert restart.u_applied == {"v_ch": 0.8, "N": 0.9}
 
 
 def test_outside_model_set_alarm_in_the_blend():
@@ -154,17 +158,17 @@ def test_outside_model_set_alarm_in_the_blend():
     sc = subsea(cycles=6, noise={"sigma": 0.0005, "relative": True},
                 plant={"degradation": [{"cycles": [1, 3], "model": "H"},
                                        {"cycles": [4, 6], "blend": ["H", "D2"], "weight": [0.5, 0.5]}]})
-    cycles = Run(sc, algorithm="baseline", seed=1).run()["cycles"]
-    kinds = [[a["kind"] for a in c["alarms"] if a["event"] == "raised"] for c in cycles]
+    cycles = Run(sc, algorithm="baseline", seed=1).run().cycles
+    kinds = [[a.kind for a in c.alarms if a.event == "raised"] for c in cycles]
     assert all("outside_model_set" not in k for k in kinds[:3])
     assert any("outside_model_set" in k for k in kinds[3:])
 
 
 def test_degraded_state_alarm_priorities():
     sc = subsea(cycles=4, plant={"degradation": [{"cycles": [1, None], "model": "D1"}]})
-    raised = [a for c in Run(sc, algorithm="ecm", seed=1).run()["cycles"] for a in c["alarms"]
-              if a["event"] == "raised" and a["kind"] == "degraded_state"]
-    assert raised and {a["source"]: a["priority"] for a in raised}.get("D1") == "medium"
+    raised = [a for c in Run(sc, algorithm="ecm", seed=1).run().cycles for a in c.alarms
+              if a.event == "raised" and a.kind == "degraded_state"]
+    assert raised and {a.source: a.priority for a in raised}.get("D1") == "medium"
 
 
 def test_known_pressure_step_is_fed_forward_with_the_whole_move():
@@ -174,11 +178,11 @@ def test_known_pressure_step_is_fed_forward_with_the_whole_move():
     records = {}
     for ff in (True, False):
         run = Run(subsea(cycles=7, plant=plant, feedforward_disturbance=ff), algorithm="baseline", seed=1)
-        records[ff] = run.run()["cycles"]
+        records[ff] = run.run().cycles
     before = records[True][5]  # cycle 6 computes the input applied at cycle 7 (11 MPa)
-    assert before["u_next"] == pytest.approx(before["u_target"])  # the whole move, no input filter
-    assert records[False][5]["u_next"]["v_ch"] < before["u_next"]["v_ch"] - 0.1
-    margin = {ff: records[ff][6]["constraint_margins_true"]["P_co_min"] for ff in (True, False)}
+    assert before.u_next == pytest.approx(before.u_target)  # the whole move, no input filter
+    assert records[False][5].u_next["v_ch"] < before.u_next["v_ch"] - 0.1
+    margin = {ff: records[ff][6].truth.constraint_margins["P_co_min"] for ff in (True, False)}
     assert margin[True] > -0.2 > margin[False]  # MPa below the 10 MPa flow-assurance minimum
 
 
@@ -187,15 +191,15 @@ def test_restoring_the_state_continues_the_same_trajectory(case, algorithm):
     sc = cstr(cycles=10) if case == "cstr" else subsea(cycles=12, shutdown={"model": "D2", "consecutive": 2},
                                                         plant={"degradation": [{"cycles": [1, 4], "model": "H"},
                                                                                {"cycles": [5, None], "model": "D2"}]})
-    whole = Run(sc, algorithm=algorithm, seed=3).run()["cycles"]
+    whole = Run(sc, algorithm=algorithm, seed=3).run().cycles
     first = Run(sc, algorithm=algorithm, seed=3)
     for _ in range(5):
         first.step()
     saved = json.loads(json.dumps(first.state()))  # through JSON, as the service stores it
     second = Run(sc, algorithm=algorithm, seed=3)
     second.restore(saved, first.records)
-    rest = second.run()["cycles"]
-    assert dumps(rest, drop_timings=True) == dumps(whole, drop_timings=True)
+    rest = second.run().cycles
+    assert as_json(rest) == as_json(whole)
 
 
 def test_jsdr_constraints_hold_for_the_models_that_matter():
@@ -203,10 +207,10 @@ def test_jsdr_constraints_hold_for_the_models_that_matter():
     modified output below its bound at every input; requiring it for them at the common input
     made the joint NLP infeasible. Their constraints are relaxed below jsdr.constraint_belief."""
     paper = Run(load_scenario(SCENARIOS / "cstr_paper.yaml"), algorithm="jsdr", seed=32).step()
-    assert paper["solver"]["status"] == "ok"
+    assert paper.solver.status == "ok"
     sc = load_scenario(SCENARIOS / "cstr_paper.yaml")
     every_model = sc.model_copy(update={"jsdr": sc.jsdr.model_copy(update={"constraint_belief": 0.0})})
-    assert Run(every_model, algorithm="jsdr", seed=32).step()["solver"]["status"] == "Infeasible_Problem_Detected"
+    assert Run(every_model, algorithm="jsdr", seed=32).step().solver.status == "Infeasible_Problem_Detected"
 
 
 THREADED_RUNS = """

@@ -12,14 +12,14 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 from rich.text import Text
 
-from idopt.engine import Run, RunError
+from idopt.engine import CycleRecord, Run, RunError, RunResult
 from idopt.engine.output import write_result
 from idopt.estimator import CovarianceError
+from idopt.plant import PlantFailure, RecordedCycle, ReplayError
+from idopt.plant.recorded import read_observations, write_observations
 from idopt.scenario import ScenarioError, load_scenario
 from idopt.scenario.loader import resolved_dict
 from idopt.simulator.noise import RecordedNoiseError
-from idopt.simulator.plant import PlantFailure
-from idopt.simulator.replay import RecordedCycle, ReplayError, read_observations, write_observations
 
 ALGORITHMS = ("baseline", "ecm", "jsdr")
 #: errors that are the user's input, reported in one line each with exit code 2
@@ -34,12 +34,12 @@ def _progress(total: int) -> Progress:
                     disable=not err.is_terminal, transient=False)
 
 
-def _step_all(run: Run, label: str) -> dict:
+def _step_all(run: Run, label: str) -> RunResult:
     with _progress(run.horizon) as bar:
         task = bar.add_task(label, total=run.horizon, state="")
 
-        def tick(rec: dict) -> None:
-            bar.update(task, advance=1, state=f"{rec.get('identified') or rec.get('plant_state')}")
+        def tick(rec: CycleRecord) -> None:
+            bar.update(task, advance=1, state=f"{rec.identified or rec.plant_state.value}")
 
         return run.run(progress=tick)
 
@@ -52,25 +52,24 @@ def _fmt(v, digits: int = 4) -> str:
     return str(v)
 
 
-def print_summary(result: dict, console: Console) -> None:
-    s = result["summary"]
-    table = Table(title=f"{result['scenario']}: {result['algorithm']} ({result['method']}, seed {result['seed']})")
+def print_summary(result: RunResult, console: Console) -> None:
+    s = result.summary
+    table = Table(title=f"{result.scenario}: {result.algorithm} ({result.method}, seed {result.seed})")
     for col in ("true state", "cycles", "most identified", "correct", "first correct", "held from"):
         table.add_column(col)
-    for ph in s["phases"]:
-        frac = ph["fraction_correct"]
-        table.add_row(ph["state"], f"{ph['start']}-{ph['end']}", _fmt(ph["most_identified"]),
-                      "-" if frac is None else f"{frac:.0%}", _fmt(ph["first_correct_cycle"]),
-                      _fmt(ph["held_from_cycle"]))
+    for ph in s.phases:
+        frac = ph.fraction_correct
+        table.add_row(ph.state, f"{ph.start}-{ph.end}", _fmt(ph.most_identified),
+                      "-" if frac is None else f"{frac:.0%}", _fmt(ph.first_correct_cycle), _fmt(ph.held_from_cycle))
     console.print(table)
-    unit = s["objective_unit"]
-    lines = [f"operating cycles {s['operating_cycles']} of {s['cycles']}",
-             f"economic loss vs plant optimum: mean {_fmt(s['mean_economic_gap'])} {unit}/cycle, "
-             f"total {_fmt(s['total_economic_gap'])} {unit}"]
-    if s["total_production"] is not None:
-        lines.append(f"total production {_fmt(s['total_production'], 6)} {s['production_unit']}")
-    lines.append(f"shutdown cycle {_fmt(result['shutdown_cycle'])}; solver failures {s['solver_failures']}; "
-                 f"alarms raised {s['alarms_raised'] or 0}")
+    unit = s.objective_unit
+    lines = [f"operating cycles {s.operating_cycles} of {s.cycles}",
+             f"economic loss vs plant optimum: mean {_fmt(s.mean_economic_gap)} {unit}/cycle, "
+             f"total {_fmt(s.total_economic_gap)} {unit}"]
+    if s.total_production is not None:
+        lines.append(f"total production {_fmt(s.total_production, 6)} {s.production_unit}")
+    lines.append(f"shutdown cycle {_fmt(result.shutdown_cycle)}; solver failures {s.solver_failures}; "
+                 f"alarms raised {s.alarms_raised or 0}")
     for line in lines:
         console.print(line)
 
@@ -90,11 +89,11 @@ def cmd_replay(args) -> int:
     observations = read_observations(args.observations, case)
     run = Run(scenario, algorithm=args.algorithm, observations=observations, cycles=args.cycles)
     result = _step_all(run, f"replay {scenario.name} {run.algorithm.value}")
-    result["observations"] = str(args.observations)
+    result = result.model_copy(update={"observations": str(args.observations)})
     return _finish(args, run, result)
 
 
-def _finish(args, run: Run, result: dict) -> int:
+def _finish(args, run: Run, result: RunResult) -> int:
     if args.out:
         write_result(args.out, result, drop_timings=args.no_timings)
     if getattr(args, "observations_out", None):

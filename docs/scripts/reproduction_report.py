@@ -17,20 +17,20 @@ def main() -> None:
     cstr = load_scenario("cstr_as_coded")
     for algorithm in ("baseline", "ecm"):
         ref = json.loads((runs / f"cstr_{algorithm}.json").read_text())
-        cycles = Run(cstr, algorithm=algorithm).run()["cycles"]
-        du = max(abs(c["u_applied"]["F1"] - u["F1"]) for c, u in zip(cycles, ref["u_applied"], strict=True))
-        same = sum(c["identified"] == r for c, r in zip(cycles, ref["identified"], strict=True))
+        cycles = Run(cstr, algorithm=algorithm).run().cycles
+        du = max(abs(c.u_applied["F1"] - u["F1"]) for c, u in zip(cycles, ref["u_applied"], strict=True))
+        same = sum(c.identified == r for c, r in zip(cycles, ref["identified"], strict=True))
         line = f"cstr {algorithm}: F1 within {du:.2g}, {same} of {len(cycles)} identifications match"
         if "belief" in ref:
-            beliefs = np.array([[c["belief"][m] for m in ref["models"]] for c in cycles])
+            beliefs = np.array([[c.belief[m] for m in ref["models"]] for c in cycles])
             line += f", beliefs within {np.max(np.abs(beliefs - np.array(ref['belief']))):.2g}"
         print(line)
     ref = json.loads((runs / "subsea_baseline.json").read_text())
     result = Run(load_scenario("subsea_as_coded")).run()
-    k = result["shutdown_cycle"]
-    running = result["cycles"][:k]
-    du = max(abs(c["u_applied"][i] - u[i]) for c, u in zip(running, ref["u_applied"], strict=False) for i in u)
-    same = sum(c["identified"] == r for c, r in zip(running, ref["identified"], strict=False))
+    k = result.shutdown_cycle
+    running = result.cycles[:k]
+    du = max(abs(c.u_applied[i] - u[i]) for c, u in zip(running, ref["u_applied"], strict=False) for i in u)
+    same = sum(c.identified == r for c, r in zip(running, ref["identified"], strict=False))
     print(f"subsea baseline: inputs within {du:.2g} to the shutdown at cycle {k}, "
           f"{same} of {k} identifications match")
 

@@ -7,7 +7,7 @@ import pytest
 
 from idopt import Run, parse_scenario
 from idopt.estimator.likelihood import observation_order
-from idopt.simulator.replay import RecordedCycle
+from idopt.plant import RecordedCycle
 
 from .conftest import upload
 
@@ -22,7 +22,7 @@ def recorded(tmp_path):
                                "matrix": probe.observation_model.covariance.tolist()}))
     scenario = {**base, "covariance": {"file": str(cov)}}
     live = Run(parse_scenario(scenario), seed=4)
-    records = live.run()["cycles"]
+    records = live.run().cycles
     return scenario, live, records
 
 
@@ -39,13 +39,13 @@ def test_advice_per_cycle_equals_the_replay(client, recorded):
     run = client.post("/api/runs", json={"scenario": "cstr_advice", "advisory": True}).json()
     assert run["status"] == "advisory"
     replay = Run(parse_scenario(scenario), observations=[RecordedCycle(o, lab) for o, lab in live.observations_log])
-    expected = replay.run()["cycles"]
+    expected = replay.run().cycles
     for (obs, label), exp in zip(live.observations_log, expected, strict=True):
         r = client.post(f"/api/runs/{run['id']}/observations", json=body(obs, label))
         assert r.status_code == 200, r.text
         advice = r.json()
-        assert advice["u_next"]["F1"] == pytest.approx(exp["u_next"]["F1"], abs=1e-12)
-        assert advice["identified"] == exp["identified"] and set(advice["belief"]) == set(live.names)
+        assert advice["u_next"]["F1"] == pytest.approx(exp.u_next["F1"], abs=1e-12)
+        assert advice["identified"] == exp.identified and set(advice["belief"]) == set(live.names)
     assert client.get(f"/api/runs/{run['id']}").json()["status"] == "finished"
 
 

@@ -6,7 +6,6 @@ import pytest
 import yaml
 
 from idopt import Run, parse_scenario
-from idopt.engine.output import sanitize
 
 from .conftest import wait_for
 from .server import Server
@@ -66,4 +65,4 @@ def test_kill_restart_resume(tmp_path):
         second.stop()
 
     uninterrupted = Run(parse_scenario(yaml.safe_load(SCENARIO)), algorithm="ecm", seed=5).run()
-    assert [strip(c) for c in resumed] == [strip(sanitize(c)) for c in uninterrupted["cycles"]]
+    assert [strip(c) for c in resumed] == [strip(c.to_json()) for c in uninterrupted.cycles]

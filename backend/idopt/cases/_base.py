@@ -5,15 +5,13 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 
 from idopt.model import SYMBOLIC_LOCK, SteadyStateModel
-
-if TYPE_CHECKING:
-    from idopt.simulator.plant import Observation, PlantTruth
+from idopt.plant.observation import Observation, PlantTruth
 
 
 @dataclass(frozen=True)
@@ -96,6 +94,10 @@ class CaseStudy(ABC):
     @property
     def output_names(self) -> list[str]:
         return [v.name for v in self.outputs]
+
+    @property
+    def disturbance_names(self) -> list[str]:
+        return [v.name for v in self.disturbances]
 
     @property
     def u_lb(self) -> np.ndarray:

@@ -19,8 +19,8 @@ from idopt.controller.jsdr import JsdrProblem, JsdrSolution
 from idopt.controller.modifiers import Modifiers
 from idopt.estimator.belief import Belief
 from idopt.model import SteadyState, SteadyStateModel
+from idopt.plant import Observation
 from idopt.simulator.noise import STREAM_ALGORITHM, stream
-from idopt.simulator.plant import Observation
 
 
 @dataclass

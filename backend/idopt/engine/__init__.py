@@ -1,5 +1,7 @@
-"""Runs: the cycle loop, alarm records and run summaries."""
+"""Runs: the cycle loop over a plant and a policy, the typed cycle records, summaries, run files."""
 
-from idopt.engine.run import Run, RunError
+from idopt.engine.assembly import RunError
+from idopt.engine.record import CycleRecord, RunResult
+from idopt.engine.run import Run
 
-__all__ = ["Run", "RunError"]
+__all__ = ["CycleRecord", "Run", "RunError", "RunResult"]

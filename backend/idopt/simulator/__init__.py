@@ -1,7 +1,6 @@
-"""The plant side of a cycle: simulated plant with noise and probes, or recorded observations."""
+"""The simulated plant: steady-state solves with noise and finite-difference probes."""
 
 from idopt.simulator.noise import NoiseSource, RecordedNoise, SeededNoise
-from idopt.simulator.plant import Observation, PlantFailure, PlantTruth, SimulatedPlant
+from idopt.simulator.plant import SimulatedPlant
 
-__all__ = ["NoiseSource", "Observation", "PlantFailure", "PlantTruth", "RecordedNoise", "SeededNoise",
-           "SimulatedPlant"]
+__all__ = ["NoiseSource", "RecordedNoise", "SeededNoise", "SimulatedPlant"]

@@ -2,56 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from idopt.cases import CaseStudy
 from idopt.model import SteadyState
+from idopt.plant import Observation, PlantFailure, PlantTruth, Reading
 from idopt.simulator.noise import NoiseSource
 
 
-@dataclass(frozen=True)
-class Observation:
-    """What the optimizer sees of one SS cycle.
-
-    Attributes:
-        cycle: SS cycle number, 1-based.
-        u: applied input, shape (n_u,).
-        y: measured outputs, shape (n_y,).
-        dydu: estimated plant gradient, shape (n_y, n_u).
-        disturbance: known disturbances, shape (n_d,).
-    """
-
-    cycle: int
-    u: np.ndarray
-    y: np.ndarray
-    dydu: np.ndarray
-    disturbance: np.ndarray
-
-    def vector(self) -> np.ndarray:
-        """f = (y, dy/du_1, ..., dy/du_n): the observation of the likelihood, shape (n_y (1 + n_u),)."""
-        return np.concatenate([self.y, self.dydu.T.ravel()])
-
-
-@dataclass(frozen=True)
-class PlantTruth:
-    """Noise-free facts of the simulated plant at the operating point (never shown to algorithms,
-    except through the documented as-coded impurity quirk)."""
-
-    x: np.ndarray
-    y: np.ndarray
-    dydu: np.ndarray
-    label: str
-    plant_cycle: int
-
-
-class PlantFailure(RuntimeError):
-    """The plant steady state could not be solved at the requested input."""
-
-
 class SimulatedPlant:
-    """Steps the plant one SS cycle at a time.
+    """The case's plant model, stepped one SS cycle at a time (implements :class:`idopt.plant.Plant`).
 
     Args:
         case: the case study (its plant model and schedules).
@@ -75,12 +35,24 @@ class SimulatedPlant:
             raise PlantFailure(f"initial plant steady state not found at u0 = {u0} ({initial.status})")
         self.x = initial.x
 
+    applies_inputs = True
+    simulated = True
+
+    def known_disturbance(self, cycle: int) -> np.ndarray | None:
+        return None
+
+    def state(self) -> dict:
+        return {"x": self.x.tolist()}
+
+    def restore(self, state: dict) -> None:
+        self.x = np.array(state["x"], dtype=float)
+
     def steady_state(self, u: np.ndarray, plant_cycle: int, disturbance: np.ndarray,
                      guess: np.ndarray) -> SteadyState:
         return self.model.solve(u, self.case.plant_theta(plant_cycle, disturbance), guess)
 
     def observe(self, cycle: int, u: np.ndarray, plant_cycle: int | None = None,
-                disturbance: np.ndarray | None = None) -> tuple[Observation, PlantTruth]:
+                disturbance: np.ndarray | None = None) -> Reading:
         """Run the plant at u (centre) and at the 2 n_u probes; return the observation and truth.
 
         ``plant_cycle`` is the age of the plant for its health schedule (it restarts after a
@@ -111,5 +83,6 @@ class SimulatedPlant:
             (y_meas[1 + 2 * j] - y_meas[2 + 2 * j]) / (2 * self.step[j]) for j in range(len(u))
         ])
         observation = Observation(cycle, u, y_meas[0], gradient, disturbance)
-        truth = PlantTruth(centre.x, centre.y, centre.dydu, self.case.plant_label(plant_cycle), plant_cycle)
-        return observation, truth
+        label = self.case.plant_label(plant_cycle)
+        truth = PlantTruth(centre.x, centre.y, centre.dydu, label, self.case.plant_health(plant_cycle), plant_cycle)
+        return Reading(observation, truth, label)

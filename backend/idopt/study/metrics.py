@@ -14,6 +14,8 @@ import math
 import numpy as np
 from scipy import stats
 
+from idopt.engine.record import CycleRecord, RunResult
+
 #: a constraint counts as violated beyond this fraction of its bound
 VIOLATION_TOLERANCE = 0.01
 #: metrics that measure wall-clock time; everything else is a function of scenario and seed
@@ -28,75 +30,77 @@ def _target(label: str) -> str:
     return label.split("->")[-1]
 
 
-def state_changes(cycles: list[dict]) -> list[tuple[str, int]]:
+def state_changes(cycles: list[CycleRecord]) -> list[tuple[str, int]]:
     """(state S, onset cycle) for each change of the true state after the first cycle."""
-    out, current = [], None
+    out: list[tuple[str, int]] = []
+    current = None
     for c in cycles:
-        label = c.get("true_state")
-        if c.get("plant_state") != "running" or label is None:
+        label = c.true_state
+        if not c.running or label is None:
             continue
         target = _target(label)
         if current is None:
             current = target
         elif target != current:
-            out.append((target, c["cycle"]))
+            out.append((target, c.cycle))
             current = target
     return out
 
 
-def run_metrics(result: dict, settle: int = 20) -> dict:
-    """Deterministic metrics of one run result (plus ``seconds_per_cycle``).
+def run_metrics(result: RunResult, settle: int = 20) -> dict:
+    """Deterministic metrics of one run (plus ``seconds_per_cycle``).
 
     Args:
-        result: the JSON data of a run (``Run.result()``).
+        result: a run (``Run.result()``, or a run file read with ``read_result``).
         settle: cycles excluded from ``fraction_correct_after_settle``.
     """
-    cycles = result["cycles"]
-    running = [c for c in cycles if c.get("plant_state") == "running"]
-    pure = [c for c in running if c.get("true_state") in result["models"]]
-    correct = [c["identified"] == c["true_state"] for c in pure]
-    late = [c["identified"] == c["true_state"] for c in pure if c["cycle"] > settle]
+    cycles = result.cycles
+    running = [c for c in cycles if c.running]
+    pure = [c for c in running if c.true_state in result.models]
+    correct = [c.identified == c.true_state for c in pure]
+    late = [c.identified == c.true_state for c in pure if c.cycle > settle]
     m: dict = {
         "fraction_correct": float(np.mean(correct)) if correct else math.nan,
         "fraction_correct_after_settle": float(np.mean(late)) if late else math.nan,
         "false_identifications": sum(
-            1 for c in running if c.get("identified") is not None and c.get("true_state") is not None
-            and c["identified"] not in _allowed(c["true_state"])),
+            1 for c in running if c.identified is not None and c.true_state is not None
+            and c.identified not in _allowed(c.true_state)),
     }
     # The cycle from which the final true state is identified to the end of the operating cycles.
-    if running and running[-1].get("true_state") in result["models"]:
-        target, held = running[-1]["true_state"], None
+    if running and running[-1].true_state in result.models:
+        target, held = running[-1].true_state, None
         for c in reversed(running):
-            if c.get("identified") != target:
+            if c.identified != target:
                 break
-            held = c["cycle"]
+            held = c.cycle
         m["held_from_cycle"] = held if held is not None else math.nan
     for state, onset in state_changes(cycles):
-        first = next((c["cycle"] for c in running if c["cycle"] >= onset and c.get("identified") == state), None)
+        first = next((c.cycle for c in running if c.cycle >= onset and c.identified == state), None)
         m[f"delay_{state}"] = (first - onset) if first is not None else math.nan
-    shutdown = result.get("shutdown_cycle")
+    shutdown = result.shutdown_cycle
     m["shutdown_cycle"] = shutdown if shutdown is not None else math.nan
-    if result.get("shutdown_model") is not None:
+    if result.shutdown_model is not None:
         # A false shutdown: the plant was not really in the shutdown state (a blend towards it counts).
-        label = next((c.get("true_state") for c in cycles if c["cycle"] == shutdown), None)
-        m["false_shutdown"] = float(shutdown is not None and label != result["shutdown_model"])
-    gaps = [c["economic_gap"] for c in running if c.get("economic_gap") is not None]
+        label = next((c.true_state for c in cycles if c.cycle == shutdown), None)
+        m["false_shutdown"] = float(shutdown is not None and label != result.shutdown_model)
+    gaps = [c.economic_gap for c in running if c.economic_gap is not None]
     m["mean_economic_gap"] = float(np.mean(gaps)) if gaps else math.nan
-    production = [c["production_true"] for c in cycles if c.get("production_true") is not None]
+    production = [c.truth.production for c in cycles if c.truth is not None and c.truth.production is not None]
     if production:
         m["total_production"] = float(np.sum(production))
-    margins = [c["constraint_margins_true"] for c in running if c.get("constraint_margins_true")]
+    margins = [c.truth.constraint_margins for c in running if c.truth is not None and c.truth.constraint_margins]
     if margins:
         # Material violations only: beyond 1 % of the bound (noise keeps an active constraint at +-0).
-        tol = {c["name"]: VIOLATION_TOLERANCE * min(abs(b) for b in (c["lower"], c["upper"]) if math.isfinite(b))
-               for c in result.get("constraints", [])}
+        tol = {c.name: VIOLATION_TOLERANCE * min(abs(b) for b in (c.lower, c.upper)
+                                                 if b is not None and math.isfinite(b))
+               for c in result.constraints}
         m["constraint_violation_cycles"] = sum(any(v < -tol.get(k, 0.0) for k, v in mg.items()) for mg in margins)
         m["worst_constraint_violation"] = max(0.0, max(-min(mg.values()) for mg in margins))
-    alphas = [c["alpha"] for c in running if c.get("alpha") is not None]
+    alphas = [c.alpha for c in running if c.alpha is not None]
     if alphas:
         m["exploration_cycles"] = sum(a < 0.5 for a in alphas)  # JSDR applied an alpha favouring the divergence
-    m["solver_failures"] = sum(1 for c in running if c.get("solver", {}).get("status") != "ok")
-    seconds = [c["seconds"] for c in cycles if c.get("seconds") is not None]
+    m["solver_failures"] = sum(1 for c in running if c.solver.status != "ok")
+    seconds = [c.seconds for c in cycles if c.seconds is not None]
     m["seconds_per_cycle"] = float(np.mean(seconds)) if seconds else math.nan
     return m
 

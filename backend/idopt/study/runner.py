@@ -22,7 +22,7 @@ from pathlib import Path
 import yaml
 
 from idopt import __version__
-from idopt.engine import Run
+from idopt.engine import Run, RunResult
 from idopt.engine.output import sanitize
 from idopt.scenario import parse_scenario
 from idopt.scenario.loader import read_scenario_text, resolve_scenario_path
@@ -87,18 +87,17 @@ class Task:
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def compact_trajectory(result: dict) -> dict:
+def compact_trajectory(result: RunResult) -> dict:
     """The per-cycle series the report draws (belief, identification, inputs, economics)."""
-    cycles = result["cycles"]
+    cycles = result.cycles
     return {
-        "cycle": [c["cycle"] for c in cycles],
-        "true_state": [c.get("true_state") for c in cycles],
-        "identified": [c.get("identified") for c in cycles],
-        "belief": {m: [(c["belief"] or {}).get(m) if c.get("belief") else None for c in cycles]
-                   for m in result["models"]},
-        "u_applied": {i: [c["u_applied"][i] for c in cycles] for i in result["inputs"]},
-        "economic_gap": [c.get("economic_gap") for c in cycles],
-        "production": [c.get("production_true", c.get("production")) for c in cycles],
+        "cycle": [c.cycle for c in cycles],
+        "true_state": [c.true_state for c in cycles],
+        "identified": [c.identified for c in cycles],
+        "belief": {m: [c.belief.get(m) if c.belief else None for c in cycles] for m in result.models},
+        "u_applied": {i: [c.u_applied[i] for c in cycles] for i in result.inputs},
+        "economic_gap": [c.economic_gap for c in cycles],
+        "production": [c.truth.production if c.truth is not None else c.production for c in cycles],
     }
 
 
@@ -110,7 +109,7 @@ def execute(task: Task) -> dict:
         "key": task.key, "fingerprint": task.fingerprint, "group": task.group, "algorithm": task.algorithm,
         "seed": task.seed, "sweep_value": task.sweep_value, "scenario": scenario.name,
         "metrics": run_metrics(result, task.settle), "trajectory": compact_trajectory(result),
-        "models": result["models"],
+        "models": result.models,
     })
 
 

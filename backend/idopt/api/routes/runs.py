@@ -9,7 +9,8 @@ from idopt.api.config import Role
 from idopt.api.deps import Engineer, Operator, Runs, Viewer
 from idopt.api.schemas import Control, ErrorOut, Observation, RunCreate, RunOut, RunStatus, RunUpdate
 from idopt.cases import get_case_class
-from idopt.engine.metrics import summarize
+from idopt.engine.record import CycleRecord, RunSummary
+from idopt.engine.summary import summarize
 
 router = APIRouter(prefix="/api/runs", tags=["runs"])
 ERRORS = {404: {"model": ErrorOut}, 409: {"model": ErrorOut}, 422: {"model": ErrorOut}}
@@ -48,18 +49,21 @@ def update_run(run_id: RunId, change: RunUpdate, runs: Runs, _: Operator):
     return out(runs, runs.set_pace(run_id, None if change.as_fast_as_possible else change.pace))
 
 
-@router.get("/{run_id}/cycles", responses=ERRORS, summary="Committed cycle records (full)")
+@router.get("/{run_id}/cycles", response_model=list[CycleRecord], responses=ERRORS,
+            summary="Committed cycle records (full)")
 def cycles(run_id: RunId, runs: Runs, _: Viewer, first: Annotated[int, Query(ge=1, le=10**7)] = 1,
            last: Annotated[int | None, Query(ge=1, le=10**7)] = None) -> list[dict]:
     return runs.records(run_id, first, last)
 
 
-@router.get("/{run_id}/summary", responses=ERRORS, summary="Identification per phase, economics, failures")
+@router.get("/{run_id}/summary", response_model=RunSummary, responses=ERRORS,
+            summary="Identification per phase, economics, failures")
 def summary(run_id: RunId, runs: Runs, _: Viewer) -> dict:
     row = runs.get(run_id)
     sc = runs.scenario_of(row)
     case = get_case_class(sc.case).from_parameters(sc.plant)
-    return summarize(case, runs.records(run_id), list(case.model_names))
+    records = [CycleRecord.model_validate(r) for r in runs.records(run_id)]
+    return summarize(case, records, list(case.model_names)).to_json()
 
 
 @router.post("/{run_id}/observations", responses=ERRORS,

@@ -19,7 +19,7 @@ from idopt.api.db import AlarmRow, AuditRow, CycleRow, RunRow
 from idopt.api.deps import websocket_principal
 from idopt.api.routes.runs import out
 from idopt.api.services.alarms import alarm_message, alarm_out
-from idopt.api.services.runs import NOT_STREAMED, NotFound
+from idopt.api.services.runs import NotFound, streamed
 from idopt.api.services.stream import DROPPED
 
 router = APIRouter()
@@ -36,7 +36,7 @@ def _run_snapshot(app, run_id: int) -> dict:
         seq = row.last_seq
     run = out(runs, runs.get(run_id), with_info=True)
     return {"type": "snapshot", "seq": seq, "run_id": run_id, "run": run,
-            "cycles": [{k: v for k, v in r.items() if k not in NOT_STREAMED} for r in records],
+            "cycles": [streamed(r) for r in records],
             "alarms": [alarm_out(a) for a in alarms]}
 
 

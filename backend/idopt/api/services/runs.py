@@ -22,10 +22,11 @@ from idopt.api.services import alarms as alarm_rules
 from idopt.api.services.scenarios import ScenarioService
 from idopt.api.services.stream import Broadcaster
 from idopt.cases import get_case_class
-from idopt.engine import Run, RunError
+from idopt.engine import CycleRecord, Run, RunError
 from idopt.engine.output import sanitize
+from idopt.engine.record import NOT_STREAMED
+from idopt.plant.recorded import ReplayError, observation_from_values
 from idopt.scenario import ScenarioError, ScenarioProblem, parse_scenario
-from idopt.simulator.replay import ReplayError, observation_from_values
 
 log = logging.getLogger(__name__)
 
@@ -38,8 +39,19 @@ TRANSITIONS = {
     "step": ({"created", "paused"}, "paused"),
     "stop": ({"created", "running", "paused", "advisory"}, "stopped"),
 }
-#: record keys left out of stream messages (large, and the page does not draw them)
-NOT_STREAMED = frozenset({"dydu_measured", "alphas", "expected_cost", "mahalanobis2", "total_modifier"})
+
+
+def streamed(record: dict) -> dict:
+    """A stored record without what the live stream leaves out (``NOT_STREAMED``)."""
+    out = {}
+    for key, value in record.items():
+        rule = NOT_STREAMED.get(key)
+        if rule is True:
+            continue
+        if isinstance(rule, dict) and isinstance(value, dict):
+            value = {k: v for k, v in value.items() if rule.get(k) is not True}
+        out[key] = value
+    return out
 
 
 class NotFound(LookupError):
@@ -280,7 +292,7 @@ class RunService:
         with self.db.sessions() as s:
             last = s.scalar(select(CycleRow).where(CycleRow.run_id == row.id).order_by(CycleRow.cycle.desc()).limit(1))
         if last is not None:
-            engine.restore(last.state, self.records(row.id))
+            engine.restore(last.state, [CycleRecord.model_validate(r) for r in self.records(row.id)])
         return engine
 
     def _spawn(self, row: RunRow) -> Worker:
@@ -335,9 +347,9 @@ class RunService:
         if self.get(run_id).status not in TERMINAL:
             self._set_status(run_id, status, error)
 
-    def commit_cycle(self, run_id: int, engine: Run, record: dict) -> dict:
+    def commit_cycle(self, run_id: int, engine: Run, cycle: CycleRecord) -> dict:
         """Commit a cycle, its engine state, alarm transitions and stream message; then broadcast."""
-        record = sanitize(record)
+        record = cycle.to_json()
         with self.db.write_lock, self.db.sessions.begin() as s:
             row = s.get(RunRow, run_id, with_for_update=True)
             if row.group_id is not None:  # the service's annotation; the engine record is left as it is
@@ -348,7 +360,7 @@ class RunService:
             row.cycles = record["cycle"]
             if engine.shutdown_cycles and row.shutdown_cycle is None:
                 row.shutdown_cycle = engine.shutdown_cycles[0]
-            data = {k: v for k, v in record.items() if k not in NOT_STREAMED}
+            data = streamed(record)
             msg = self._message(s, row, {"type": "cycle", "cycle": record["cycle"], "data": data,
                                          "alarms": [alarm_rules.alarm_out(a) for a, _ in changes]})
             alarm_msgs = [alarm_rules.alarm_message(a, audit) for a, audit in changes]

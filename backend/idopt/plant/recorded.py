@@ -1,4 +1,5 @@
-"""Recorded plant observations (advisory use on real plant data), one row per SS cycle.
+"""A recorded plant: observations read from a CSV file (advisory use on real plant data), one row
+per SS cycle.
 
 CSV columns: ``cycle``, ``u:<input>``, ``y:<output>``, ``dydu:<output>:<input>``, ``d:<disturbance>``
 for each known disturbance of the case, and optionally ``label`` (the true model, used only to
@@ -11,22 +12,37 @@ import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
-from idopt.cases import CaseStudy
-from idopt.simulator.plant import Observation
+from idopt.plant.observation import Observation, Reading
 
 
 class ReplayError(ValueError):
     pass
 
 
-def observation_columns(case: CaseStudy) -> list[str]:
+class Signature(Protocol):
+    """The names a plant's data are keyed by (a case study has them)."""
+
+    @property
+    def input_names(self) -> list[str]: ...
+    @property
+    def output_names(self) -> list[str]: ...
+    @property
+    def disturbance_names(self) -> list[str]: ...
+    @property
+    def model_names(self) -> tuple[str, ...]: ...
+    @property
+    def name(self) -> str: ...
+
+
+def observation_columns(case: Signature) -> list[str]:
     """Required columns, in a canonical order."""
     cols = ["cycle"] + [f"u:{n}" for n in case.input_names] + [f"y:{n}" for n in case.output_names]
     cols += [f"dydu:{o}:{i}" for o in case.output_names for i in case.input_names]
-    cols += [f"d:{d.name}" for d in case.disturbances]
+    cols += [f"d:{d}" for d in case.disturbance_names]
     return cols
 
 
@@ -36,7 +52,7 @@ class RecordedCycle:
     label: str | None
 
 
-def observation_from_values(case: CaseStudy, cycle: int, values: dict[str, float]) -> Observation:
+def observation_from_values(case: Signature, cycle: int, values: dict[str, float]) -> Observation:
     """Build an observation from ``{column: value}`` (columns of :func:`observation_columns`).
 
     Raises ReplayError naming every missing or non-finite field.
@@ -55,11 +71,11 @@ def observation_from_values(case: CaseStudy, cycle: int, values: dict[str, float
         u=np.array([values[f"u:{n}"] for n in ins], dtype=float),
         y=np.array([values[f"y:{n}"] for n in outs], dtype=float),
         dydu=np.array([[values[f"dydu:{o}:{i}"] for i in ins] for o in outs], dtype=float),
-        disturbance=np.array([values[f"d:{d.name}"] for d in case.disturbances], dtype=float),
+        disturbance=np.array([values[f"d:{d}"] for d in case.disturbance_names], dtype=float),
     )
 
 
-def read_observations(path: str | Path, case: CaseStudy) -> list[RecordedCycle]:
+def read_observations(path: str | Path, case: Signature) -> list[RecordedCycle]:
     """Read and validate a replay CSV; cycles must run 1, 2, 3, ... without gaps."""
     path = Path(path)
     try:
@@ -96,7 +112,7 @@ def read_observations(path: str | Path, case: CaseStudy) -> list[RecordedCycle]:
     return recorded
 
 
-def write_observations(path: str | Path, case: CaseStudy, cycles: list[RecordedCycle]) -> None:
+def write_observations(path: str | Path, case: Signature, cycles: list[RecordedCycle]) -> None:
     """Write observations in the replay format (used to export simulated runs)."""
     cols = [*observation_columns(case), "label"]
     with Path(path).open("w", newline="") as fh:
@@ -106,3 +122,26 @@ def write_observations(path: str | Path, case: CaseStudy, cycles: list[RecordedC
             o = rec.observation
             row = [o.cycle, *o.u, *o.y, *o.dydu.ravel(), *o.disturbance, rec.label or ""]
             writer.writerow([repr(float(v)) if not isinstance(v, str) else v for v in row[:-1]] + [row[-1]])
+
+
+class RecordedPlant:
+    """Observations recorded beforehand, one per cycle; the engine only advises."""
+
+    applies_inputs = False
+    simulated = False
+
+    def __init__(self, cycles: list[RecordedCycle]):
+        self.cycles = cycles
+
+    def observe(self, cycle: int, u: np.ndarray, plant_cycle: int) -> Reading:
+        rec = self.cycles[cycle - 1]
+        return Reading(rec.observation, None, rec.label)
+
+    def known_disturbance(self, cycle: int) -> np.ndarray | None:
+        return self.cycles[cycle - 1].observation.disturbance if cycle <= len(self.cycles) else None
+
+    def state(self) -> dict:
+        return {}
+
+    def restore(self, state: dict) -> None:
+        pass

@@ -1,0 +1,154 @@
+"""Construction of a run's parts from a scenario: case, models, plant, likelihood, belief,
+modifiers, policy. Everything symbolic (CasADi) is built here, under the process-wide lock."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from idopt.cases import CaseStudy, ModelParameterEstimator, get_case_class
+from idopt.controller.algorithms import AlphaSettings, Baseline, Ecm, Jsdr, Policy
+from idopt.controller.economic import PlantOptimum
+from idopt.controller.jsdr import JsdrProblem, JsdrSettings
+from idopt.controller.modifiers import Modifiers
+from idopt.estimator.belief import Belief, SkipRule
+from idopt.estimator.likelihood import (
+    GaussianObservationModel,
+    load_covariance,
+    observation_order,
+    sample_covariance,
+)
+from idopt.model import SYMBOLIC_LOCK, SteadyStateModel
+from idopt.plant import ExternalPlant, Plant, RecordedCycle, RecordedPlant
+from idopt.scenario.schema import AlgorithmName, TransitionKind
+from idopt.simulator.noise import STREAM_COVARIANCE, RecordedNoise, SeededNoise
+from idopt.simulator.plant import SimulatedPlant
+
+
+class RunError(ValueError):
+    """A run that cannot be set up from its scenario and options."""
+
+
+def transition_matrix(settings, n: int) -> np.ndarray | None:
+    """The belief's Markov matrix T (n, n), T[i, j] = P(j at k | i at k-1), or None."""
+    if settings is None:
+        return None
+    if settings.kind is TransitionKind.matrix:
+        return np.asarray(settings.matrix, dtype=float)
+    p = settings.probability
+    if settings.kind is TransitionKind.sticky:
+        t = np.full((n, n), p / (n - 1))
+        np.fill_diagonal(t, 1 - p)
+        return t
+    t = np.eye(n) * (1 - p) + np.eye(n, k=1) * p
+    t[-1, -1] = 1.0  # the last state is absorbing until a repair
+    return t
+
+
+def estimate_covariance(case: CaseStudy, scenario, u0: np.ndarray, step: np.ndarray, seed: int) -> np.ndarray:
+    """Sigma from N independent plant observations at u0 (each: centre and probes), own noise stream."""
+    n = scenario.covariance.estimate.observations
+    plant = SimulatedPlant(case, SeededNoise(seed, STREAM_COVARIANCE), scenario.noise.sigma, step, u0,
+                           relative=scenario.noise.relative)
+    d0 = case.disturbance_at(1)
+    samples = [plant.observe(i + 1, u0, plant_cycle=1, disturbance=d0).observation.vector() for i in range(n)]
+    return sample_covariance(np.array(samples))
+
+
+@dataclass
+class RunParts:
+    """Everything a run steps with; see :func:`assemble`."""
+
+    case: CaseStudy
+    models: list[SteadyStateModel]
+    u0: np.ndarray  # initial input, shape (n_u,)
+    step: np.ndarray  # finite-difference probe step per input, shape (n_u,)
+    horizon: int
+    plant: Plant
+    noise_source: str | None
+    observation_model: GaussianObservationModel
+    belief: Belief
+    modifiers: Modifiers
+    estimator: ModelParameterEstimator
+    policy: Policy
+    optimum: PlantOptimum | None
+
+
+def _plant(case: CaseStudy, sc, u0, step, seed, horizon, noise_file, observations, external):
+    """The plant and the recorded-noise file it reads (None for seeded noise or no simulation)."""
+    if observations is not None:
+        return RecordedPlant(observations), None
+    if external:
+        return ExternalPlant(), None
+    noise_path = noise_file or sc.noise.recorded
+    inputs, outputs = case.input_names, case.output_names
+    noise = RecordedNoise(noise_path, inputs, outputs) if noise_path else SeededNoise(seed)
+    if isinstance(noise, RecordedNoise) and noise.cycles < horizon:
+        raise RunError(f"recorded noise {noise_path} has {noise.cycles} cycles; the run needs {horizon}")
+    return SimulatedPlant(case, noise, sc.noise.sigma, step, u0, sc.noise.relative), \
+        (str(noise_path) if noise_path else None)
+
+
+def _policy(sc, algorithm: AlgorithmName, case: CaseStudy, models, observation_model, seed: int,
+            rebuild: bool) -> Policy:
+    if algorithm is AlgorithmName.baseline:
+        return Baseline(case, models, sc.baseline.total_modifier, rebuild)
+    if algorithm is AlgorithmName.ecm:
+        return Ecm(case, models, rebuild)
+    j = sc.jsdr
+    settings = JsdrSettings(
+        divergence=j.divergence, divergence_weight=j.divergence_weight,
+        cost_scale=case.objective_scale if j.cost_scale == "case" else float(j.cost_scale),
+        modifier_sign=float(j.modifier_sign), sensitivity_sign=float(j.sensitivity_sign),
+        output_bounds=j.output_bounds, constraint_belief=j.constraint_belief,
+    )
+    problem = JsdrProblem(case, models, observation_model.cholesky, settings, rebuild)
+    alpha = AlphaSettings(rule=j.alpha.rule, values=tuple(j.alpha.values), strata=j.alpha.strata,
+                          band_only=tuple(j.alpha.band_only))
+    return Jsdr(case, models, problem, alpha, seed)
+
+
+def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | None = None,
+             cycles: int | None = None, observations: list[RecordedCycle] | None = None,
+             external: bool = False, rebuild_nlps: bool = False, plant: Plant | None = None,
+             policy: Policy | None = None) -> RunParts:
+    """The parts of a run of ``scenario``; ``plant`` and ``policy`` replace the scenario's own."""
+    sc = scenario
+    with SYMBOLIC_LOCK:  # the models, NLPs and plant are built here
+        case = get_case_class(sc.case).from_parameters(sc.plant)
+        models = list(case.candidate_models().values())
+        inputs, outputs = case.input_names, case.output_names
+        u0 = np.array([sc.initial_input[n] for n in inputs], dtype=float)
+        step = np.array([sc.probe_step[n] if isinstance(sc.probe_step, dict) else sc.probe_step for n in inputs],
+                        dtype=float)
+        horizon = int(cycles or sc.cycles)
+        if observations is not None:
+            horizon = min(horizon, len(observations)) if cycles else len(observations)
+        noise_source = None
+        if plant is None:
+            plant, noise_source = _plant(case, sc, u0, step, seed, horizon, noise_file, observations, external)
+
+        if sc.covariance.file is not None:
+            cov = load_covariance(sc.covariance.file, observation_order(outputs, inputs))
+        elif not plant.simulated:
+            raise RunError("covariance.estimate needs a simulated plant; give covariance.file for a replay")
+        else:
+            cov = estimate_covariance(case, sc, u0, step, seed)
+        observation_model = GaussianObservationModel(cov)
+
+        names = [m.name for m in models]
+        b = sc.belief
+        prior = (np.full(len(names), 1 / len(names)) if b.prior == "uniform"
+                 else np.array([b.prior[n] for n in names]))
+        skip = SkipRule(b.skip.threshold, b.skip.scale) if b.skip else None
+        belief = Belief(names, prior, b.floor, transition_matrix(b.transition, len(names)), skip)
+        modifiers = Modifiers(len(models), len(outputs), len(inputs), sc.filters.k_eps, sc.filters.k_lambda)
+        if policy is None:
+            policy = _policy(sc, algorithm, case, models, observation_model, seed, rebuild_nlps)
+        return RunParts(
+            case=case, models=models, u0=u0, step=step, horizon=horizon, plant=plant, noise_source=noise_source,
+            observation_model=observation_model, belief=belief, modifiers=modifiers,
+            estimator=case.parameter_estimator(), policy=policy,
+            optimum=PlantOptimum(case) if plant.simulated else None,
+        )

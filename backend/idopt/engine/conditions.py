@@ -1,0 +1,89 @@
+"""Which abnormal conditions hold at a cycle: the alarm rules of the engine.
+
+The :class:`~idopt.engine.alarms.AlarmTracker` turns the conditions of successive cycles into
+raise and clear events.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from idopt.cases import CaseStudy
+from idopt.engine.alarms import AlarmKind, Condition, Priority
+from idopt.estimator import GaussianObservationModel
+from idopt.model import SYMBOLIC_LOCK
+
+
+class AlarmConditions:
+    """The conditions of one cycle from its figures.
+
+    Args:
+        case: the case study (degraded models and their priorities, constraints).
+        observation_model: gives the noise of each output (for the constraint deadband) and the
+            chi-square level of the outside-model-set test.
+        settings: the scenario's ``alarms`` section.
+        shutdown: the scenario's shutdown rule (for the message), or None.
+    """
+
+    def __init__(self, case: CaseStudy, observation_model: GaussianObservationModel, settings, shutdown):
+        self.case = case
+        self.settings = settings
+        self.shutdown = shutdown
+        n_y = len(case.outputs)
+        self.output_sigma = np.sqrt(np.diag(observation_model.covariance)[:n_y])
+        self.outside_limit = observation_model.outlier_threshold(settings.outside_model_set_p_value)
+        self._jacobian = self._constraint_jacobian()
+
+    def _constraint_jacobian(self) -> ca.Function | None:
+        if not self.case.constraints():
+            return None
+        with SYMBOLIC_LOCK:
+            u = ca.SX.sym("u", len(self.case.inputs))
+            y = ca.SX.sym("y", len(self.case.outputs))
+            return ca.Function("dcdy", [u, y], [ca.jacobian(self.case.constraint_values(u, y), y)])
+
+    def evaluate(self, *, solver_status: str | None, shut_down_at: int | None, identified: str | None,
+                 belief: dict[str, float] | None, mahalanobis2: np.ndarray | None,
+                 u: np.ndarray | None, y: np.ndarray | None, margins: dict[str, float]) -> list[Condition]:
+        """The conditions that hold.
+
+        Args:
+            solver_status: the cycle's solver status (None: no decision was made, e.g. shut down).
+            shut_down_at: the cycle the plant was shut down, or None while it runs.
+            identified, belief: the identified model and the belief after the cycle (None while shut down).
+            mahalanobis2: each model's r^T Sigma^-1 r, shape (M,), or None.
+            u, y: applied input (n_u,) and measured outputs (n_y,), or None.
+            margins: measured constraint margins by name.
+        """
+        out = []
+        if solver_status is not None and solver_status != "ok":
+            out.append(Condition(AlarmKind.solver_failure, Priority.medium,
+                                 f"solver failure ({solver_status}); input held at the previous value",
+                                 {"status": solver_status}))
+        if shut_down_at is not None:
+            out.append(Condition(AlarmKind.shutdown, Priority.critical,
+                                 f"plant shut down: {self.shutdown.model} identified "
+                                 f"{self.shutdown.consecutive} cycles in a row",
+                                 {"shutdown_cycle": shut_down_at}))
+        severity = self.case.model_alarm_priority().get(identified) if identified else None
+        if severity is not None and belief is not None:
+            p = belief[identified]
+            out.append(Condition(AlarmKind.degraded_state, Priority(severity),
+                                 f"degraded state {identified} identified (belief {p:.2f})",
+                                 {"model": identified, "belief": p}, source=identified))
+        if mahalanobis2 is not None and np.all(mahalanobis2 > self.outside_limit):
+            out.append(Condition(AlarmKind.outside_model_set, Priority.medium,
+                                 "no candidate model explains the observation",
+                                 {"min_mahalanobis2": float(np.min(mahalanobis2)), "limit": self.outside_limit}))
+        if margins and self._jacobian is not None and u is not None and y is not None:
+            dcdy = np.asarray(self._jacobian(u, y))
+            c_sigma = np.sqrt((dcdy**2) @ self.output_sigma**2)
+            deadband = self.settings.constraint_deadband_sigmas
+            for (name, margin), s in zip(margins.items(), c_sigma, strict=True):
+                if margin < -deadband * s:
+                    c = next(c for c in self.case.constraints() if c.name == name)
+                    out.append(Condition(AlarmKind.constraint_violation, Priority.high,
+                                         f"{name} outside [{c.lower}, {c.upper}] {c.unit} by {-margin:.4g}",
+                                         {"margin": margin, "deadband": deadband * s}, source=name))
+        return out

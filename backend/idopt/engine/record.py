@@ -1,0 +1,219 @@
+"""What one steady-state cycle is: the typed cycle record, and the run result that holds them.
+
+These pydantic models are the single definition of a cycle. The run file (``idopt run --out``),
+the service's stored records, its REST responses and the JSON Schema the page is checked against
+(``docs/schema/cycle.json``, exported by ``python -m idopt.engine.schema``) all derive from them.
+
+Units are those of the case study (see its ``inputs``, ``outputs`` and ``objective_unit``);
+named vectors are ``{name: value}`` mappings in the case's order.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Annotated, Any, Literal
+
+from pydantic import Field
+
+from idopt.data import Named, Number, Record
+
+
+class PlantState(StrEnum):
+    """Whether the plant produces at a cycle."""
+
+    running = "running"
+    #: shut down by the shutdown rule, until a repair (or the end of the run)
+    shutdown = "shutdown"
+
+
+class SolverOutcome(Record):
+    """How the cycle's optimization went."""
+
+    status: str = Field(description="'ok', or the status of the failed solve (the input is then held)")
+    seconds: Number = Field(default=None, description="wall-clock seconds in NLP solves (null with --no-timings)")
+    message: str | None = Field(default=None, description="what failed, in words")
+
+
+class AlarmEvent(Record):
+    """An alarm condition raised or cleared at this cycle (the service drives the ISA-18.2 life cycle)."""
+
+    id: int = Field(description="engine alarm id, stable between 'raised' and its 'cleared'")
+    event: Literal["raised", "cleared"]
+    cycle: int
+    kind: str = Field(description="degraded_state, shutdown, solver_failure, constraint_violation, outside_model_set")
+    source: str = Field(description="tells apart conditions of one kind (the model, the constraint)")
+    priority: str = Field(description="low, medium, high or critical")
+    message: str
+    values: dict[str, Any] = Field(default_factory=dict)
+
+
+class TruthRecord(Record):
+    """Noise-free facts of a simulated plant at the operating point; never seen by the policy."""
+
+    state: str = Field(description="the plant's true state at its age: a model name, or 'A->B' while it blends")
+    health: Named = Field(description="weight of each candidate model in the plant (blend weights)")
+    y: Named = Field(description="noise-free outputs")
+    phi: float = Field(description="economic cost at the applied input with the noise-free outputs")
+    constraint_margins: Named = Field(default_factory=dict, description="margins of the true constraint values")
+    production: Number = None
+
+
+class OptimumRecord(Record):
+    """The true plant optimum at this cycle's plant parameters (a benchmark, never used for control)."""
+
+    u: Named
+    phi: float
+
+
+class BaselineDetails(Record):
+    """Alg. 1: the total modifier of every model and the MA step of the least."""
+
+    kind: Literal["baseline"] = "baseline"
+    total_modifier: Named
+    candidates: dict[str, Named] = Field(description="MA optimum of the selected model, before the input filter")
+    applied_candidate: str
+
+
+class EcmDetails(Record):
+    """ECM: every model's MA optimum, scored by the belief-weighted modified cost."""
+
+    kind: Literal["ecm"] = "ecm"
+    candidates: dict[str, Named] = Field(description="each model's MA optimum, before the input filter")
+    expected_cost: dict[str, Number] = Field(description="V_i of each candidate (null: its solve failed)")
+    applied_candidate: str | None = None
+
+
+class AlphaSolve(Record):
+    """One solve of the joint JSDR NLP at a weight alpha."""
+
+    alpha: float
+    u: list[float] = Field(description="optimal input, before the input filter (case order)")
+    value: Number = Field(description="optimal value V*(alpha)")
+    status: str
+    candidate: bool = Field(description="eligible for the choice (else solved only for the band)")
+
+
+class InputBand(Record):
+    """Range of the filtered inputs of every alpha solved (the paper's red band)."""
+
+    lower: Named
+    upper: Named
+
+
+class JsdrDetails(Record):
+    """JSDR: the joint NLP at each alpha, the applied alpha and the band."""
+
+    kind: Literal["jsdr"] = "jsdr"
+    alphas: list[AlphaSolve]
+    alpha: Number = Field(default=None, description="the applied alpha (null: no eligible solve succeeded)")
+    u_band: InputBand | None = None
+
+
+PolicyDetails = Annotated[BaselineDetails | EcmDetails | JsdrDetails, Field(discriminator="kind")]
+
+
+class CycleRecord(Record):
+    """One steady-state cycle: what was applied and measured, what the policy believed and decided."""
+
+    cycle: int = Field(ge=1, description="run cycle, 1-based")
+    plant_cycle: int = Field(description="the plant's age in cycles (restarts at a repair)")
+    plant_state: PlantState
+    true_state: str | None = Field(
+        default=None, description="the plant's true state (simulated) or the given label (replay); null if unknown")
+    disturbance: Named = Field(default_factory=dict, description="known disturbances of the cycle")
+    u_applied: Named = Field(description="input applied at this cycle")
+    y_measured: Named | None = None
+    dydu_measured: dict[str, Named] | None = Field(
+        default=None, description="gradient estimate, {output: {input: value}}")
+    belief: Named | None = Field(default=None, description="posterior over the models after this cycle")
+    belief_skipped: bool = Field(default=False, description="the as-coded skip rule left the belief unchanged")
+    identified: str | None = None
+    u_target: Named | None = Field(default=None, description="the policy's target u* before the input filter")
+    u_next: Named = Field(description="input for the next cycle (held at a failure)")
+    mahalanobis2: Named | None = Field(default=None, description="r^T Sigma^-1 r of each model's residual")
+    phi: Number = Field(default=None, description="economic cost with the measured outputs")
+    constraint_margins: Named = Field(default_factory=dict, description="measured margins (negative: violated)")
+    production: Number = Field(default=None, description="production rate with the measured outputs")
+    solver: SolverOutcome
+    policy: PolicyDetails | None = Field(default=None, description="the policy's own figures")
+    truth: TruthRecord | None = Field(default=None, description="simulated plants only")
+    optimum: OptimumRecord | None = Field(default=None, description="simulated plants only")
+    economic_gap: Number = Field(default=None, description="truth.phi - optimum.phi")
+    alarms: list[AlarmEvent] = Field(default_factory=list)
+    seconds: Number = Field(default=None, description="wall-clock seconds of the cycle (null with --no-timings)")
+    phi_vs_baseline: Number = Field(
+        default=None, description="service only: phi minus that of the group's baseline run at this cycle")
+
+    @property
+    def running(self) -> bool:
+        return self.plant_state is PlantState.running
+
+    @property
+    def u_band(self) -> InputBand | None:
+        return self.policy.u_band if isinstance(self.policy, JsdrDetails) else None
+
+    @property
+    def alpha(self) -> float | None:
+        return self.policy.alpha if isinstance(self.policy, JsdrDetails) else None
+
+
+#: record fields left out of the live stream (large, and the page does not draw them)
+NOT_STREAMED: dict[str, Any] = {
+    "dydu_measured": True, "mahalanobis2": True,
+    "policy": {"alphas": True, "candidates": True, "expected_cost": True, "total_modifier": True},
+}
+
+
+class ConstraintInfo(Record):
+    name: str
+    unit: str
+    lower: Number
+    upper: Number
+
+
+class PhaseSummary(Record):
+    """A maximal run of operating cycles with one true state."""
+
+    state: str
+    start: int
+    end: int
+    cycles: int
+    most_identified: str | None
+    identified_counts: dict[str, int]
+    fraction_correct: Number
+    first_correct_cycle: int | None
+    held_from_cycle: int | None
+
+
+class RunSummary(Record):
+    phases: list[PhaseSummary]
+    cycles: int
+    operating_cycles: int
+    mean_economic_gap: Number
+    total_economic_gap: Number
+    objective_unit: str
+    total_production: Number
+    production_unit: str | None
+    solver_failures: int
+    alarms_raised: dict[str, int]
+
+
+class RunResult(Record):
+    """A whole run: what produced it and every cycle (the ``idopt run --out`` file)."""
+
+    scenario: str
+    case: str
+    algorithm: str
+    method: str
+    seed: int
+    noise: str | None = Field(default=None, description="recorded noise file, if any")
+    models: list[str]
+    inputs: list[str]
+    outputs: list[str]
+    constraints: list[ConstraintInfo] = Field(default_factory=list)
+    cycles: list[CycleRecord]
+    shutdown_cycle: int | None = None
+    shutdown_cycles: list[int] = Field(default_factory=list)
+    shutdown_model: str | None = None
+    summary: RunSummary
+    observations: str | None = Field(default=None, description="replay: the observations file")

@@ -1,0 +1,104 @@
+"""Turning one cycle's objects (reading, belief, decision) into its :class:`CycleRecord`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from idopt.cases import CaseStudy
+from idopt.controller.algorithms import Decision
+from idopt.controller.economic import PlantOptimum
+from idopt.engine.record import (
+    AlarmEvent,
+    AlphaSolve,
+    BaselineDetails,
+    CycleRecord,
+    EcmDetails,
+    InputBand,
+    JsdrDetails,
+    OptimumRecord,
+    PlantState,
+    SolverOutcome,
+    TruthRecord,
+)
+from idopt.plant import Reading
+
+
+def named(names: list[str], values) -> dict[str, float]:
+    """``{name: value}`` of a vector in the order of ``names``."""
+    return {n: float(v) for n, v in zip(names, np.ravel(values), strict=True)}
+
+
+class Recorder:
+    """Records of one run's cycles.
+
+    Args:
+        case: the case study (names, economics).
+        models: the candidate model names, in belief order.
+        policy: the policy's name (``baseline``, ``ecm``, ``jsdr``): the kind of its details.
+        optimum: the true plant optimum (simulated plants), or None.
+        k_u: the input filter gain (the JSDR band is drawn at the filtered inputs).
+    """
+
+    def __init__(self, case: CaseStudy, models: list[str], policy: str, optimum: PlantOptimum | None, k_u: float):
+        self.case, self.models, self.policy, self.optimum, self.k_u = case, models, policy, optimum, k_u
+        self.inputs, self.outputs = case.input_names, case.output_names
+
+    def operating(self, cycle: int, plant_cycle: int, reading: Reading, belief: dict[str, float],
+                  belief_skipped: bool, decision: Decision, u_next: np.ndarray, mahalanobis2: np.ndarray,
+                  alarms: list[dict]) -> CycleRecord:
+        case, ins, outs = self.case, self.inputs, self.outputs
+        obs, truth = reading.observation, reading.truth
+        fields: dict = {}
+        if truth is not None:
+            fields["truth"] = TruthRecord(
+                state=truth.label, health=truth.health, y=named(outs, truth.y), phi=case.phi(obs.u, truth.y),
+                constraint_margins=case.constraint_margins(obs.u, truth.y), production=case.production(obs.u, truth.y))
+            opt = self.optimum.solve(case.plant_theta(plant_cycle, obs.disturbance)) if self.optimum else None
+            if opt is not None and opt.result.success:
+                fields["optimum"] = OptimumRecord(u=named(ins, opt.u), phi=opt.phi)
+                fields["economic_gap"] = fields["truth"].phi - opt.phi
+        return CycleRecord(
+            cycle=cycle, plant_cycle=plant_cycle, plant_state=PlantState.running, true_state=reading.label,
+            disturbance=named(case.disturbance_names, obs.disturbance), u_applied=named(ins, obs.u),
+            y_measured=named(outs, obs.y), dydu_measured={o: named(ins, obs.dydu[i]) for i, o in enumerate(outs)},
+            belief=belief, belief_skipped=belief_skipped, identified=decision.identified,
+            u_target=None if decision.u_target is None else named(ins, decision.u_target),
+            u_next=named(ins, u_next), mahalanobis2=named(self.models, mahalanobis2),
+            phi=case.phi(obs.u, obs.y), constraint_margins=case.constraint_margins(obs.u, obs.y),
+            production=case.production(obs.u, obs.y),
+            solver=SolverOutcome(status=decision.status, seconds=decision.seconds),
+            policy=self._details(decision, obs.u), alarms=[AlarmEvent(**a) for a in alarms], **fields,
+        )
+
+    def _details(self, decision: Decision, u_k: np.ndarray):
+        d, ins = decision.details, self.inputs
+        if not d:
+            return None
+        candidates = {m: named(ins, u) for m, u in d.get("candidates", {}).items()}
+        if self.policy == "baseline":
+            return BaselineDetails(total_modifier=d["total_modifier"], candidates=candidates,
+                                   applied_candidate=d["applied_candidate"])
+        if self.policy == "ecm":
+            return EcmDetails(candidates=candidates, expected_cost=d["expected_cost"],
+                              applied_candidate=d.get("applied_candidate"))
+        band = None
+        if "band_targets" in d:
+            band = InputBand(**{side: named(ins, u_k + self.k_u * (np.array(d["band_targets"][side]) - u_k))
+                                for side in ("lower", "upper")})
+        return JsdrDetails(alphas=[AlphaSolve(**a) for a in d["alphas"]], alpha=d.get("alpha"), u_band=band)
+
+    def failed_plant(self, cycle: int, plant_cycle: int, u: np.ndarray, belief: dict[str, float], identified: str,
+                     message: str, alarms: list[dict]) -> CycleRecord:
+        u_named = named(self.inputs, u)
+        return CycleRecord(
+            cycle=cycle, plant_cycle=plant_cycle, plant_state=PlantState.running, u_applied=u_named, u_next=u_named,
+            belief=belief, identified=identified,
+            solver=SolverOutcome(status="plant_solve_failed", seconds=0.0, message=message),
+            alarms=[AlarmEvent(**a) for a in alarms])
+
+    def shut_down(self, cycle: int, plant_cycle: int, alarms: list[dict]) -> CycleRecord:
+        zero = named(self.inputs, np.zeros(len(self.inputs)))
+        return CycleRecord(
+            cycle=cycle, plant_cycle=plant_cycle, plant_state=PlantState.shutdown, u_applied=zero, u_next=zero,
+            production=0.0 if self.case.production_unit else None,
+            solver=SolverOutcome(status="plant_shut_down", seconds=0.0), alarms=[AlarmEvent(**a) for a in alarms])
