@@ -9,6 +9,7 @@ from typing import ClassVar
 
 import casadi as ca
 import numpy as np
+from pydantic import BaseModel
 
 from idopt.model import SYMBOLIC_LOCK, SteadyStateModel
 from idopt.plant.observation import Observation, PlantTruth
@@ -68,9 +69,14 @@ class ModelParameterEstimator(ABC):
 
 
 class CaseStudy(ABC):
-    """A plant, its candidate models and the economic problem, as data and CasADi equations."""
+    """A plant, its candidate models and the economic problem, as data and CasADi equations.
+
+    A new case study is one module defining a subclass, plus its line in ``idopt.cases.CASES``.
+    """
 
     name: ClassVar[str]
+    #: the pydantic model of the scenario section ``plant`` of this case
+    parameters_model: ClassVar[type[BaseModel]]
     #: manipulated variables, with the bounds used in every optimization
     inputs: tuple[Variable, ...]
     #: measured outputs (the order of y)
@@ -147,11 +153,6 @@ class CaseStudy(ABC):
     def plant_health(self, cycle: int) -> dict[str, float]:
         """Weight of each candidate model in the plant at a plant age (1 for the plant's own model)."""
         return {self.plant_label(cycle): 1.0}
-
-    def plant_models(self, cycle: int) -> tuple[str, ...]:
-        """Model names that count as a correct identification at ``cycle``."""
-        label = self.plant_label(cycle)
-        return tuple(name for name in self.model_names if name == label)
 
     @abstractmethod
     def parameter_estimator(self) -> ModelParameterEstimator:

@@ -83,6 +83,7 @@ class CstrParameters(BaseModel):
 
 class CstrCase(CaseStudy):
     name = "cstr"
+    parameters_model = CstrParameters
     inputs = (Variable("F1", "L/min", 0.1, 10.0, "feed flow of pure A"),)
     outputs = (
         Variable("Cb", "mol/L", description="outlet concentration of B"),

@@ -170,6 +170,7 @@ class SubseaParameters(BaseModel):
 
 class SubseaCase(CaseStudy):
     name = "subsea"
+    parameters_model = SubseaParameters
     inputs = (Variable("v_ch", "-", 0.5, 1.0, "choke opening"),
               Variable("N", "-", 0.75, 1.05, "normalized compressor speed"))
     outputs = (

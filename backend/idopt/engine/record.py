@@ -51,7 +51,8 @@ class TruthRecord(Record):
     """Noise-free facts of a simulated plant at the operating point; never seen by the policy."""
 
     state: str = Field(description="the plant's true state at its age: a model name, or 'A->B' while it blends")
-    health: Named = Field(description="weight of each candidate model in the plant (blend weights)")
+    health: Named = Field(default_factory=dict, description="weight of each candidate model in the plant (blend "
+                          "weights); empty in records stored before this field existed")
     y: Named = Field(description="noise-free outputs")
     phi: float = Field(description="economic cost at the applied input with the noise-free outputs")
     constraint_margins: Named = Field(default_factory=dict, description="margins of the true constraint values")

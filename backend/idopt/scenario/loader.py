@@ -10,7 +10,7 @@ from pathlib import Path
 import yaml
 from pydantic import TypeAdapter, ValidationError
 
-from idopt.cases import get_case_class
+from idopt.cases import CASES, get_case_class
 from idopt.scenario.presets import deep_merge, preset
 from idopt.scenario.schema import Method, Scenario
 
@@ -49,7 +49,7 @@ class ScenarioError(ValueError):
 
 def _loc(parts) -> str:
     # Drop pydantic's union tag (the case name) so paths read as in the file.
-    parts = [p for i, p in enumerate(parts) if not (i == 0 and p in ("cstr", "subsea"))]
+    parts = [p for i, p in enumerate(parts) if not (i == 0 and p in CASES)]
     return ".".join(str(p) for p in parts)
 
 

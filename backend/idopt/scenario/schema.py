@@ -9,19 +9,19 @@ from __future__ import annotations
 
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Union
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
     ValidationInfo,
+    create_model,
     field_validator,
     model_validator,
 )
 
-from idopt.cases.cstr import CstrParameters
-from idopt.cases.subsea import SubseaParameters
+from idopt.cases import CASES, CaseStudy
 from idopt.controller.algorithms import AlphaRule, TotalModifier
 from idopt.controller.jsdr import Divergence
 
@@ -228,14 +228,18 @@ class ScenarioBase(Strict):
         return v
 
 
-class CstrScenario(ScenarioBase):
-    case: Literal["cstr"]
-    plant: CstrParameters = Field(default_factory=CstrParameters)
+def _has_defaults(model: type[BaseModel]) -> bool:
+    return all(not f.is_required() for f in model.model_fields.values())
 
 
-class SubseaScenario(ScenarioBase):
-    case: Literal["subsea"]
-    plant: SubseaParameters
+def case_scenario(case: type[CaseStudy]) -> type[ScenarioBase]:
+    """The scenario model of one case study: the common fields, ``case`` and its ``plant`` section."""
+    params = case.parameters_model
+    plant = (params, Field(default_factory=params)) if _has_defaults(params) else (params, ...)
+    return create_model(f"{case.name.capitalize()}Scenario", __base__=ScenarioBase,
+                        case=(Literal[case.name], ...), plant=plant)
 
 
-Scenario = Annotated[CstrScenario | SubseaScenario, Field(discriminator="case")]
+#: a scenario of any registered case study, told apart by its ``case`` field
+SCENARIO_MODELS = {name: case_scenario(cls) for name, cls in CASES.items()}
+Scenario = Annotated[Union[tuple(SCENARIO_MODELS.values())], Field(discriminator="case")]  # noqa: UP007
