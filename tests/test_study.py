@@ -6,6 +6,7 @@ import re
 
 import pytest
 
+from idopt.engine.record import CycleRecord, RunResult, RunSummary
 from idopt.study import Study, Sweep
 from idopt.study.metrics import TIMING_METRICS, mean_ci, run_metrics, state_changes
 
@@ -76,10 +77,15 @@ def test_sweep_makes_one_group_per_value(short_scenario, tmp_path):
 
 
 def test_metrics_of_a_degrading_plant():
-    cycles = [{"cycle": k, "plant_state": "running", "true_state": t, "identified": i}
+    cycles = [CycleRecord(cycle=k, plant_cycle=k, plant_state="running", true_state=t, identified=i, u_applied={},
+                          u_next={}, solver={"status": "ok"})
               for k, (t, i) in enumerate([("H", "H"), ("H->D1", "H"), ("H->D1", "D1"), ("D1", "D2"), ("D1", "D1")],
                                          start=1)]
-    result = {"cycles": cycles, "models": ["H", "D1", "D2"], "shutdown_cycle": None, "shutdown_model": "D2"}
+    summary = RunSummary(phases=[], cycles=5, operating_cycles=5, mean_economic_gap=None, total_economic_gap=None,
+                         objective_unit="-", total_production=None, production_unit=None, solver_failures=0,
+                         alarms_raised={})
+    result = RunResult(scenario="t", case="subsea", algorithm="ecm", method="paper", seed=1, models=["H", "D1", "D2"],
+                       inputs=[], outputs=[], cycles=cycles, shutdown_model="D2", summary=summary)
     assert state_changes(cycles) == [("D1", 2)]
     m = run_metrics(result, settle=0)
     assert m["delay_D1"] == 1 and m["false_identifications"] == 1
