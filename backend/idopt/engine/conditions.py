@@ -67,7 +67,7 @@ class AlarmConditions:
                                  f"{self.shutdown.consecutive} cycles in a row",
                                  {"shutdown_cycle": shut_down_at}))
         severity = self.case.model_alarm_priority().get(identified) if identified else None
-        if severity is not None and belief is not None:
+        if severity is not None and identified is not None and belief is not None:
             p = belief[identified]
             out.append(Condition(AlarmKind.degraded_state, Priority(severity),
                                  f"degraded state {identified} identified (belief {p:.2f})",

@@ -70,8 +70,8 @@ class Operation:
         """The decision after cycle ``cycle``: a repair, the end of the run, or neither."""
         m = self.maintenance
         due = m.cycle is not None and self.plant_cycle(cycle) >= m.cycle
-        repair_after_shutdown = (m.after_shutdown is not None and not self.running
-                                 and cycle - self.state.shutdown_cycle >= m.after_shutdown)
+        shut = self.state.shutdown_cycle
+        repair_after_shutdown = m.after_shutdown is not None and shut is not None and cycle - shut >= m.after_shutdown
         if (due or repair_after_shutdown) and m.replace_and_continue and self.can_repair:
             self.repair(cycle)
             return After.end if cycle >= self.horizon else After.repair

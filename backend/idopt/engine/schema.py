@@ -11,10 +11,12 @@ import json
 import sys
 from pathlib import Path
 
+from pydantic import BaseModel
+
 from idopt.engine.record import CycleRecord, RunResult
 
 SCHEMA_DIR = Path(__file__).resolve().parents[3] / "docs" / "schema"
-MODELS = {"cycle.json": CycleRecord, "run.json": RunResult}
+MODELS: dict[str, type[BaseModel]] = {"cycle.json": CycleRecord, "run.json": RunResult}
 
 
 def schemas() -> dict[str, str]:

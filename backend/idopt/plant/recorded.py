@@ -88,7 +88,7 @@ def read_observations(path: str | Path, case: Signature) -> list[RecordedCycle]:
             rows = list(reader)
     except OSError as exc:
         raise ReplayError(f"{path}: {exc}") from exc
-    recorded = []
+    recorded: list[RecordedCycle] = []
     for line, row in enumerate(rows, start=2):
         values = {}
         for col in observation_columns(case):
