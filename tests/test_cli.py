@@ -89,3 +89,31 @@ def test_study_sweep_writes_a_report_per_value(tmp_path, capsys):
         folder = out / f"filters.k_u={value}"
         assert (folder / "report.html").is_file() and len((folder / "metrics.csv").read_text().splitlines()) == 3
     assert len((out / "metrics.csv").read_text().splitlines()) == 5
+
+
+@pytest.mark.parametrize(("scenario", "algorithm"), [("cstr_paper", "jsdr"), ("subsea_paper", "baseline")])
+def test_score_of_a_run_file_equals_the_live_metrics(tmp_path, capsys, scenario, algorithm):
+    """`idopt score` re-scores a stored run file to the metrics a study computes from the live run."""
+    import math
+
+    from idopt import Run, load_scenario
+    from idopt.study.metrics import TIMING_METRICS, run_metrics
+
+    out = tmp_path / "run.json"
+    assert main(["run", scenario, "--algorithm", algorithm, "--seed", "2", "--cycles", "6", "--quiet",
+                 "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["score", str(out), "--json"]) == 0
+    scored = json.loads(capsys.readouterr().out)[0]["metrics"]
+    live = run_metrics(Run(load_scenario(scenario), algorithm=algorithm, seed=2, cycles=6).run())
+    for name, value in live.items():
+        if name in TIMING_METRICS:
+            continue
+        assert (scored[name] is None) if math.isnan(value) else scored[name] == pytest.approx(value, rel=1e-12), name
+
+
+def test_score_refuses_a_file_that_is_not_a_run(tmp_path, capsys):
+    bad = tmp_path / "x.json"
+    bad.write_text('{"cycles": 3}')
+    assert main(["score", str(bad)]) == 2
+    assert "not a run file" in capsys.readouterr().err

@@ -172,6 +172,36 @@ def cmd_study(args) -> int:
     return 0
 
 
+def cmd_score(args) -> int:
+    """The metrics of stored run files, as a study computes them."""
+    import json
+    import math
+
+    from idopt.engine.output import read_result
+    from idopt.study.metrics import run_metrics
+
+    rows = []
+    for path in args.runs:
+        try:
+            result = read_result(path)
+        except (OSError, ValueError) as exc:
+            raise RunError(f"{path}: not a run file ({exc.__class__.__name__}: {str(exc).splitlines()[0]})") from None
+        rows.append({"file": str(path), "scenario": result.scenario, "algorithm": result.algorithm,
+                     "seed": result.seed, "metrics": run_metrics(result, args.settle)})
+    if args.json:
+        Console().print_json(json.dumps([{**r, "metrics": {k: None if isinstance(v, float) and math.isnan(v) else v
+                                                          for k, v in r["metrics"].items()}} for r in rows]))
+        return 0
+    names = sorted({k for r in rows for k in r["metrics"]})
+    table = Table(title="Metrics of stored runs")
+    for col in ("file", "algorithm", "seed", *names):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(r["file"], r["algorithm"], str(r["seed"]), *[_fmt(r["metrics"].get(m)) for m in names])
+    Console().print(table)
+    return 0
+
+
 def cmd_serve(args) -> int:
     from idopt.api.main import serve
 
@@ -210,6 +240,12 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--show", action="store_true", help="print the resolved scenario (presets made explicit)")
     v.set_defaults(func=cmd_validate)
 
+    sc = sub.add_parser("score", help="the metrics of stored run files (idopt run --out)")
+    sc.add_argument("runs", nargs="+", help="run files")
+    sc.add_argument("--settle", type=int, default=20, help="cycles excluded from the late identification fraction")
+    sc.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    sc.set_defaults(func=cmd_score)
+
     st = sub.add_parser("study", help="Monte Carlo study of the algorithms over seeds")
     st.add_argument("scenario")
     st.add_argument("--algorithms", default="baseline,ecm,jsdr", help="comma-separated")
@@ -237,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except INPUT_ERRORS as exc:
-        err.print(Text("error: ", style="red") + Text(str(exc)))
+        err.print(Text("error: ", style="red") + Text(str(exc)), soft_wrap=True)
         return 2
     except PlantFailure as exc:
         err.print(Text("plant failure: ", style="red") + Text(str(exc)))
