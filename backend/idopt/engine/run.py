@@ -34,6 +34,7 @@ from idopt.controller.economic import PlantOptimum
 from idopt.controller.jsdr import JsdrProblem, JsdrSettings
 from idopt.controller.modifiers import Modifiers
 from idopt.engine.alarms import AlarmKind, AlarmTracker, Condition, Priority
+from idopt.errors import InvalidInput
 from idopt.estimator.belief import Belief, SkipRule
 from idopt.estimator.likelihood import (
     GaussianObservationModel,
@@ -50,7 +51,7 @@ from idopt.simulator.replay import RecordedCycle
 log = logging.getLogger(__name__)
 
 
-class RunError(ValueError):
+class RunError(InvalidInput):
     """A run that cannot be set up from its scenario and options."""
 
 

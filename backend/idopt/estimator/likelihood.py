@@ -9,8 +9,10 @@ import numpy as np
 from scipy import stats
 from scipy.linalg import solve_triangular
 
+from idopt.errors import BadScenario
 
-class CovarianceError(ValueError):
+
+class CovarianceError(BadScenario):
     pass
 
 

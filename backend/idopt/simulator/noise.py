@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from idopt.errors import BadScenario
+
 #: Stream identifiers mixed into the seed so that every consumer of randomness has its own,
 #: independent stream: the measurement noise is the same whatever the algorithm draws.
 STREAM_NOISE = 0
@@ -49,7 +51,7 @@ class SeededNoise(NoiseSource):
         return stream(self.seed, self.kind, cycle).standard_normal((n_evaluations, n_outputs))
 
 
-class RecordedNoiseError(ValueError):
+class RecordedNoiseError(BadScenario):
     pass
 
 

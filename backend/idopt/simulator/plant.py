@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from idopt.cases import CaseStudy
+from idopt.errors import SolverFailure
 from idopt.model import SteadyState
 from idopt.simulator.noise import NoiseSource
 
@@ -46,7 +47,7 @@ class PlantTruth:
     plant_cycle: int
 
 
-class PlantFailure(RuntimeError):
+class PlantFailure(SolverFailure):
     """The plant steady state could not be solved at the requested input."""
 
 

@@ -15,10 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from idopt.cases import CaseStudy
+from idopt.errors import InvalidInput
 from idopt.simulator.plant import Observation
 
 
-class ReplayError(ValueError):
+class ReplayError(InvalidInput):
     pass
 
 
