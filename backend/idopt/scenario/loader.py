@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,23 +10,23 @@ import yaml
 from pydantic import TypeAdapter, ValidationError
 
 from idopt.cases import get_case_class
+from idopt.errors import BadScenario
 from idopt.scenario.presets import deep_merge, preset
 from idopt.scenario.schema import Method, Scenario
+from idopt.settings import Settings, get_settings
 
 _ADAPTER: TypeAdapter = TypeAdapter(Scenario)
-#: where the repository's scenarios live when the package is used from a checkout
-_REPO_ROOT = Path(__file__).resolve().parents[3]
 
 
-def scenarios_dir() -> Path:
+def scenarios_dir(settings: Settings | None = None) -> Path:
     """Folder of named scenarios: ``IDOPT_SCENARIOS_DIR``, else ``scenarios/`` of the repository."""
-    return Path(os.environ.get("IDOPT_SCENARIOS_DIR", _REPO_ROOT / "scenarios"))
+    return (settings or get_settings()).scenarios_dir
 
 
-def reference_dir() -> Path:
+def reference_dir(settings: Settings | None = None) -> Path:
     """Folder of the original code's recorded runs: ``IDOPT_REFERENCE_DIR``, else
     ``../shared/reference`` beside the repository."""
-    return Path(os.environ.get("IDOPT_REFERENCE_DIR", _REPO_ROOT.parent / "shared" / "reference"))
+    return (settings or get_settings()).reference_dir
 
 
 @dataclass(frozen=True)
@@ -38,7 +37,7 @@ class ScenarioProblem:
     message: str
 
 
-class ScenarioError(ValueError):
+class ScenarioError(BadScenario):
     """A scenario that does not validate; ``problems`` has one entry per bad field."""
 
     def __init__(self, source: str, problems: list[ScenarioProblem]):
@@ -84,13 +83,15 @@ def _case_checks(sc) -> list[ScenarioProblem]:
     return out
 
 
-def parse_scenario(data: object, source: str = "<scenario>", base_dir: str | Path = ".") -> Scenario:
-    """Validate scenario data (a mapping) with its method presets; raise :class:`ScenarioError`."""
+def parse_scenario(data: object, source: str = "<scenario>", base_dir: str | Path = ".",
+                   settings: Settings | None = None) -> Scenario:
+    """Validate scenario data (a mapping) with its method presets; raise :class:`ScenarioError`.
+    Reference files resolve in ``settings.reference_dir`` (default: this process's settings)."""
     if not isinstance(data, dict):
         raise ScenarioError(source, [ScenarioProblem("", "a scenario must be a mapping of fields")])
     case, method = data.get("case"), data.get("method", Method.paper.value)
     merged = deep_merge(preset(str(case), str(method)), data) if isinstance(case, str) else data
-    context = {"base_dir": Path(base_dir), "reference_dir": reference_dir()}
+    context = {"base_dir": Path(base_dir), "reference_dir": reference_dir(settings)}
     try:
         sc = _ADAPTER.validate_python(merged, context=context)
     except ValidationError as exc:
