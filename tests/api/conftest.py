@@ -8,7 +8,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from idopt.api import create_app
-from idopt.api.config import Settings
+from idopt.api.config import ServiceSettings
 
 #: a subsea plant that is D2 from cycle 6: every algorithm shuts it down within a few dozen cycles
 SUBSEA_QUICK = """
@@ -27,12 +27,12 @@ plant:
 CSTR_SHORT = "name: cstr_short\ncase: cstr\nmethod: paper\ncycles: 12\ncovariance: {estimate: {observations: 30}}\n"
 
 
-def make_settings(tmp_path, **changes) -> Settings:
-    return Settings(data_dir=tmp_path / "data", log_json=False, default_pace=None, **changes)
+def make_settings(tmp_path, **changes) -> ServiceSettings:
+    return ServiceSettings(data_dir=tmp_path / "data", log_json=False, default_pace=None, **changes)
 
 
 @pytest.fixture
-def settings(tmp_path) -> Settings:
+def settings(tmp_path) -> ServiceSettings:
     return make_settings(tmp_path)
 
 

@@ -5,7 +5,7 @@ from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 
 from idopt.api import create_app
-from idopt.api.config import Settings
+from idopt.api.config import ServiceSettings
 
 from .conftest import CSTR_SHORT, make_settings
 
@@ -59,7 +59,7 @@ def test_websocket_needs_a_token(secured):
 
 def test_wildcard_cors_is_refused():
     with pytest.raises(ValueError, match="wildcard"):
-        Settings(cors_origins=["*"])
+        ServiceSettings(cors_origins=["*"])
 
 
 def test_cors_only_for_listed_origins(tmp_path):

@@ -57,9 +57,11 @@ def test_a_full_queue_drops_only_that_subscriber():
 
 
 def test_a_slow_client_is_closed_and_the_run_goes_on(tmp_path, monkeypatch):
-    """Sending to this client takes 50 ms a message (a slow link); the run makes one every few ms.
-    Its queue of 8 overflows: it is closed with 4008 while the run finishes, every cycle committed."""
+    """This client's link stalls once it has its snapshot (sending to it waits on a gate); the run
+    goes on to its end meanwhile, overflowing the client's queue of 8: when the link comes back,
+    the client is closed with 4008, and every cycle is committed."""
     import asyncio
+    import threading
 
     from fastapi.testclient import TestClient
     from starlette.websockets import WebSocket, WebSocketDisconnect
@@ -69,12 +71,15 @@ def test_a_slow_client_is_closed_and_the_run_goes_on(tmp_path, monkeypatch):
     from .conftest import make_settings
 
     send = WebSocket.send_json
+    link = threading.Event()
+    link.set()
 
-    async def slow_send(self, data, mode="text"):
-        await asyncio.sleep(0.05)
+    async def stalling_send(self, data, mode="text"):
+        while not link.is_set():
+            await asyncio.sleep(0.01)
         await send(self, data, mode)
 
-    monkeypatch.setattr(WebSocket, "send_json", slow_send)
+    monkeypatch.setattr(WebSocket, "send_json", stalling_send)
     with TestClient(create_app(make_settings(tmp_path, websocket_queue=8))) as client:
         upload(client, CSTR_SHORT.replace("cycles: 12", "cycles: 60"))
         run = client.post("/api/runs", json={"scenario": "cstr_short", "algorithm": "baseline",
@@ -82,14 +87,16 @@ def test_a_slow_client_is_closed_and_the_run_goes_on(tmp_path, monkeypatch):
         with client.websocket_connect(f"/ws/runs/{run['id']}") as ws:
             ws.receive_json()
             ws.receive_json()
+            link.clear()
             client.post(f"/api/runs/{run['id']}/start")
+            wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished")
+            link.set()
             received = []
             with pytest.raises(WebSocketDisconnect) as closed:
-                while True:
+                while len(received) < 100:  # a few messages, then the close
                     received.append(ws.receive_json())
         assert closed.value.code == 4008
         assert len(received) < 60
-        wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished")
         assert len(client.get(f"/api/runs/{run['id']}/cycles").json()) == 60
 
 

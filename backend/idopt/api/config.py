@@ -1,13 +1,16 @@
-"""Service settings, from ``IDOPT_*`` environment variables and an optional ``.env`` file."""
+"""Service settings: the package's settings (:mod:`idopt.settings`) and those of the service,
+from ``IDOPT_*`` environment variables and an optional ``.env`` file; read with
+``idopt.settings.get_settings(ServiceSettings)``."""
 
 from __future__ import annotations
 
 from enum import IntEnum
-from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 from pydantic import Field, field_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from idopt.settings import Settings
 
 
 class Role(IntEnum):
@@ -18,9 +21,7 @@ class Role(IntEnum):
     engineer = 3  # + scenario upload and advisory input
 
 
-class Settings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="IDOPT_", env_file=".env", extra="ignore")
-
+class ServiceSettings(Settings):
     data_dir: Path = Field(default=Path("data"), description="folder of the embedded SQLite database")
     database_url: str | None = Field(default=None, description="SQLAlchemy URL; default SQLite in data_dir")
     host: str = "127.0.0.1"
@@ -36,30 +37,27 @@ class Settings(BaseSettings):
 
     @field_validator("tokens", mode="before")
     @classmethod
-    def _roles_by_name(cls, v):
+    def _roles_by_name(cls, v: Any) -> Any:
         if isinstance(v, dict):
             return {k: Role[r] if isinstance(r, str) and r in Role.__members__ else r for k, r in v.items()}
         return v
 
     @field_validator("default_pace", mode="before")
     @classmethod
-    def _null_pace(cls, v):
+    def _null_pace(cls, v: Any) -> Any:
         return None if isinstance(v, str) and v.strip().lower() in ("", "null", "none") else v
 
     @field_validator("cors_origins")
     @classmethod
-    def _no_wildcard(cls, v):
+    def _no_wildcard(cls, v: list[str]) -> list[str]:
         if any("*" in origin for origin in v):
             raise ValueError("wildcard CORS origins are not allowed; list the origins")
         return v
 
     @property
     def url(self) -> str:
+        """The database's SQLAlchemy URL."""
         if self.database_url:
             return self.database_url
         return f"sqlite:///{(self.data_dir / 'idopt.sqlite3').resolve()}"
 
-
-@lru_cache
-def get_settings() -> Settings:
-    return Settings()

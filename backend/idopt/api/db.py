@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import threading
 from datetime import UTC, datetime
-from typing import ClassVar
+from enum import StrEnum
+from typing import Any, ClassVar, Generic, TypeVar
 
 from sqlalchemy import (
     JSON,
@@ -18,12 +19,17 @@ from sqlalchemy import (
     Integer,
     String,
     Text,
+    TypeDecorator,
     UniqueConstraint,
     create_engine,
     event,
 )
-from sqlalchemy.engine import Engine
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, sessionmaker
+from sqlalchemy.engine import Dialect, Engine
+from sqlalchemy.orm import DeclarativeBase, Mapped, Mapper, mapped_column, sessionmaker
+
+from idopt.api.states import AlarmState, Priority, RunStatus
+
+E = TypeVar("E", bound=StrEnum)
 
 
 def utcnow() -> datetime:
@@ -32,6 +38,24 @@ def utcnow() -> datetime:
 
 class Base(DeclarativeBase):
     type_annotation_map: ClassVar = {dict: JSON, list: JSON}
+
+
+class EnumText(TypeDecorator[E], Generic[E]):
+    """A string enum stored as its value in a plain VARCHAR (no database enum type, no CHECK), so
+    the column is what it was when it held bare strings."""
+
+    impl = String
+    cache_ok = True
+
+    def __init__(self, enum: type[E], length: int) -> None:
+        super().__init__(length)
+        self.enum, self.length = enum, length
+
+    def process_bind_param(self, value: E | str | None, dialect: Dialect) -> str | None:
+        return None if value is None else self.enum(value).value
+
+    def process_result_value(self, value: str | None, dialect: Dialect) -> E | None:
+        return None if value is None else self.enum(value)
 
 
 class ScenarioRow(Base):
@@ -61,7 +85,7 @@ class RunRow(Base):
     algorithm: Mapped[str] = mapped_column(String(20))
     seed: Mapped[int] = mapped_column(Integer)
     advisory: Mapped[bool] = mapped_column(Boolean, default=False)
-    status: Mapped[str] = mapped_column(String(20), default="created")
+    status: Mapped[RunStatus] = mapped_column(EnumText(RunStatus, 20), default=RunStatus.created)
     pace: Mapped[float | None] = mapped_column(Float, nullable=True)
     group_id: Mapped[int | None] = mapped_column(ForeignKey("groups.id"), nullable=True)
     horizon: Mapped[int] = mapped_column(Integer)
@@ -98,8 +122,8 @@ class AlarmRow(Base):
     engine_id: Mapped[int] = mapped_column(Integer)
     kind: Mapped[str] = mapped_column(String(40))
     source: Mapped[str] = mapped_column(String(100), default="")
-    priority: Mapped[str] = mapped_column(String(20))
-    state: Mapped[str] = mapped_column(String(30))
+    priority: Mapped[Priority] = mapped_column(EnumText(Priority, 20))
+    state: Mapped[AlarmState] = mapped_column(EnumText(AlarmState, 30))
     active: Mapped[bool] = mapped_column(Boolean, default=True)  # the condition is present
     message: Mapped[str] = mapped_column(Text)
     values: Mapped[dict] = mapped_column(JSON, default=dict)
@@ -124,23 +148,23 @@ class AuditRow(Base):
     action: Mapped[str] = mapped_column(String(30))
     alarm_id: Mapped[int] = mapped_column(ForeignKey("alarms.id"))
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"))
-    from_state: Mapped[str | None] = mapped_column(String(30), nullable=True)
-    to_state: Mapped[str] = mapped_column(String(30))
+    from_state: Mapped[AlarmState | None] = mapped_column(EnumText(AlarmState, 30), nullable=True)
+    to_state: Mapped[AlarmState] = mapped_column(EnumText(AlarmState, 30))
     comment: Mapped[str | None] = mapped_column(Text, nullable=True)
 
 
 @event.listens_for(AuditRow, "before_update")
-def _audit_is_append_only(mapper, connection, target):
+def _audit_is_append_only(mapper: Mapper[AuditRow], connection: Any, target: AuditRow) -> None:
     raise RuntimeError("the audit trail is append-only")
 
 
 class Database:
     """Engine, sessions and (for SQLite) a single-writer lock so threads never hit 'database is locked'."""
 
-    def __init__(self, url: str):
+    def __init__(self, url: str) -> None:
         self.url = url
         self.sqlite = url.startswith("sqlite")
-        kwargs = {"connect_args": {"check_same_thread": False, "timeout": 30}} if self.sqlite else {}
+        kwargs: dict[str, Any] = {"connect_args": {"check_same_thread": False, "timeout": 30}} if self.sqlite else {}
         self.engine: Engine = create_engine(url, **kwargs)
         if self.sqlite:
             event.listen(self.engine, "connect", _sqlite_pragmas)
@@ -156,7 +180,7 @@ class Database:
         self.engine.dispose()
 
 
-def _sqlite_pragmas(dbapi_connection, _record) -> None:
+def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cur = dbapi_connection.cursor()
     cur.execute("PRAGMA journal_mode=WAL")
     cur.execute("PRAGMA synchronous=FULL")  # a commit survives a killed process and power loss

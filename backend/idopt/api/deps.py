@@ -1,13 +1,14 @@
-"""Dependencies of the routes, in one place: services, settings and access control."""
+"""Dependencies of the routes, in one place: the services and access control."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, WebSocket, status
 
-from idopt.api.config import Role, Settings
+from idopt.api.config import Role, ServiceSettings
 from idopt.api.services.alarms import AlarmService
 from idopt.api.services.runs import RunService
 from idopt.api.services.scenarios import ScenarioService
@@ -23,10 +24,6 @@ class Principal:
         return self.role.name if self.token_configured else "local"
 
 
-def get_settings(request: Request) -> Settings:
-    return request.app.state.settings
-
-
 def get_runs(request: Request) -> RunService:
     return request.app.state.runs
 
@@ -39,7 +36,7 @@ def get_scenarios(request: Request) -> ScenarioService:
     return request.app.state.scenarios
 
 
-def principal_for(settings: Settings, token: str | None) -> Principal | None:
+def principal_for(settings: ServiceSettings, token: str | None) -> Principal | None:
     """The caller of a token; None if tokens are configured and this one is not among them."""
     if not settings.tokens:
         return Principal(Role.engineer, False)  # no tokens: loopback only, everything allowed
@@ -47,11 +44,11 @@ def principal_for(settings: Settings, token: str | None) -> Principal | None:
     return Principal(role, True) if role is not None else None
 
 
-def require(minimum: Role):
+def require(minimum: Role) -> Callable[[Request], Principal]:
     """A dependency that admits bearer tokens with at least ``minimum``."""
 
     def check(request: Request) -> Principal:
-        settings: Settings = request.app.state.settings
+        settings: ServiceSettings = request.app.state.settings
         scheme, _, token = request.headers.get("authorization", "").partition(" ")
         who = principal_for(settings, token if scheme.lower() == "bearer" else None)
         if who is None:
@@ -67,10 +64,9 @@ def require(minimum: Role):
 
 async def websocket_principal(ws: WebSocket) -> Principal | None:
     """Browsers cannot set headers on a websocket: the token comes as ``?token=`` (or the header)."""
-    settings: Settings = ws.app.state.settings
+    settings: ServiceSettings = ws.app.state.settings
     scheme, _, token = ws.headers.get("authorization", "").partition(" ")
-    token = token if scheme.lower() == "bearer" else ws.query_params.get("token")
-    return principal_for(settings, token)
+    return principal_for(settings, token if scheme.lower() == "bearer" else ws.query_params.get("token"))
 
 
 Runs = Annotated[RunService, Depends(get_runs)]

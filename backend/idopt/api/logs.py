@@ -1,4 +1,5 @@
-"""Structured JSON logs carrying the run id and cycle of the message, when there is one."""
+"""Structured JSON logs carrying the run id and cycle of the message, and the id of the request
+being served, when there are ones."""
 
 from __future__ import annotations
 
@@ -10,27 +11,35 @@ from pythonjsonlogger.json import JsonFormatter
 
 #: the run whose worker is logging (set by the worker thread)
 current_run: contextvars.ContextVar[int | None] = contextvars.ContextVar("current_run", default=None)
+#: the request being served (set by :class:`idopt.api.middleware.RequestId`)
+current_request: contextvars.ContextVar[str | None] = contextvars.ContextVar("current_request", default=None)
+JSON_FIELDS = "%(asctime)s %(levelname)s %(name)s %(message)s %(run_id)s %(cycle)s %(request_id)s"
 
 
 class RunContext(logging.Filter):
-    """Adds ``run_id`` (from the worker's context) and ``cycle`` (from ``extra``) to every record."""
+    """Adds ``run_id`` (from the worker's context), ``request_id`` (from the request's) and
+    ``cycle`` (from ``extra``) to every record."""
 
     def filter(self, record: logging.LogRecord) -> bool:
         if getattr(record, "run_id", None) is None:
             record.run_id = current_run.get()
+        if getattr(record, "request_id", None) is None:
+            record.request_id = current_request.get()
         if not hasattr(record, "cycle"):
             record.cycle = None
         return True
 
 
+def formatter(json_logs: bool = True) -> logging.Formatter:
+    if json_logs:
+        return JsonFormatter(JSON_FIELDS, rename_fields={"asctime": "time", "levelname": "level"})
+    return logging.Formatter("%(asctime)s %(levelname)s %(name)s [run %(run_id)s, request %(request_id)s] %(message)s")
+
+
 def configure(json_logs: bool = True, level: int = logging.INFO) -> None:
     handler = logging.StreamHandler(sys.stderr)
     handler.addFilter(RunContext())
-    if json_logs:
-        handler.setFormatter(JsonFormatter("%(asctime)s %(levelname)s %(name)s %(message)s %(run_id)s %(cycle)s",
-                                           rename_fields={"asctime": "time", "levelname": "level"}))
-    else:
-        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s [run %(run_id)s] %(message)s"))
+    handler.setFormatter(formatter(json_logs))
     root = logging.getLogger()
     root.handlers[:] = [handler]
     root.setLevel(level)

@@ -7,58 +7,56 @@ import contextlib
 import ipaddress
 import logging
 import secrets
-from pathlib import Path
+from collections.abc import AsyncIterator
 
-from fastapi import FastAPI, Request
-from fastapi.exceptions import RequestValidationError
+from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from idopt import __version__
-from idopt.api import logs
-from idopt.api.config import Role, Settings, get_settings
+from idopt.api import http_errors, logs
+from idopt.api.config import Role, ServiceSettings
 from idopt.api.db import Database
+from idopt.api.middleware import RequestId
 from idopt.api.routes import alarms, frontend, groups, health, runs, scenarios, ws
 from idopt.api.services.alarms import AlarmService
-from idopt.api.services.runs import Conflict, InvalidInput, NotFound, RunService
+from idopt.api.services.repository import RunRepository
+from idopt.api.services.runs import RunService
 from idopt.api.services.scenarios import ScenarioService
 from idopt.api.services.stream import Broadcaster
+from idopt.settings import REPO_ROOT, get_settings
 
 log = logging.getLogger("idopt.api")
-REPO_FRONTEND = Path(__file__).resolve().parents[3] / "frontend"
+REPO_FRONTEND = REPO_ROOT / "frontend"
 DESCRIPTION = """Operator service of **idopt**: modifier adaptation over candidate models with a Bayesian
 belief. Create runs from scenarios (or comparison groups of the three algorithms), control them,
 stream their cycles over `/ws/runs/{id}`, and manage their alarms (ISA-18.2 life cycle).
 With tokens configured, send `Authorization: Bearer <token>` (websockets: `?token=`)."""
 
 
-def _problem_response(status: int, problems) -> JSONResponse:
-    return JSONResponse({"detail": [{"loc": list(loc), "msg": msg, "type": "value_error"} for loc, msg in problems]},
-                        status_code=status)
-
-
-def create_app(settings: Settings | None = None) -> FastAPI:
-    settings = settings or get_settings()
+def create_app(settings: ServiceSettings | None = None) -> FastAPI:
+    settings = settings or get_settings(ServiceSettings)
 
     @contextlib.asynccontextmanager
-    async def lifespan(app: FastAPI):
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if settings.database_url is None:
             settings.data_dir.mkdir(parents=True, exist_ok=True)
         db = Database(settings.url)
         broadcaster = Broadcaster(asyncio.get_running_loop(), settings.websocket_queue)
         app.state.db = db
         app.state.broadcaster = broadcaster
-        app.state.scenarios = ScenarioService(db)
+        app.state.scenarios = ScenarioService(db, settings)
         app.state.alarms = AlarmService(db, broadcaster)
-        app.state.runs = RunService(db, broadcaster, app.state.scenarios, settings)
+        app.state.runs = RunService(RunRepository(db), broadcaster, app.state.scenarios, settings)
         app.state.runs.recover()
 
         async def expire_shelves() -> None:
             while True:
                 await asyncio.sleep(1.0)
-                with contextlib.suppress(Exception):
+                try:
                     await asyncio.to_thread(app.state.alarms.expire)
+                except Exception:  # the next tick tries again; the service goes on
+                    log.exception("expiring shelved alarms failed")
 
         task = asyncio.create_task(expire_shelves())
         try:
@@ -71,30 +69,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="idopt", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.settings = settings
     app.state.frontend_dir = settings.frontend_dir or REPO_FRONTEND
-    if settings.cors_origins:
+    app.add_middleware(RequestId)
+    if settings.cors_origins:  # outside the request ids, so that a 500 carries the CORS headers too
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_credentials=False,
-                           allow_methods=["GET", "POST", "PATCH"], allow_headers=["Authorization", "Content-Type"])
-
-    @app.exception_handler(NotFound)
-    async def not_found(_: Request, exc: NotFound):
-        return JSONResponse({"detail": str(exc)}, status_code=404)
-
-    @app.exception_handler(Conflict)
-    async def conflict(_: Request, exc: Conflict):
-        return JSONResponse({"detail": str(exc)}, status_code=409)
-
-    @app.exception_handler(InvalidInput)
-    async def invalid(_: Request, exc: InvalidInput):
-        return _problem_response(422, exc.problems)
-
-    @app.exception_handler(RequestValidationError)
-    async def request_invalid(_: Request, exc: RequestValidationError):
-        return _problem_response(422, [(e["loc"], e["msg"]) for e in exc.errors()])
-
-    @app.exception_handler(ValueError)
-    async def value_error(_: Request, exc: ValueError):
-        return JSONResponse({"detail": str(exc)}, status_code=422)
-
+                           allow_methods=["GET", "POST", "PATCH"], allow_headers=["Authorization", "Content-Type"],
+                           expose_headers=["X-Request-ID"])
+    http_errors.install(app)
     for router in (health.router, scenarios.router, runs.router, groups.router, alarms.router, ws.router,
                    frontend.router):
         app.include_router(router)
@@ -115,7 +95,7 @@ def serve(host: str | None = None, port: int | None = None) -> int:
     elsewhere without tokens, it makes one engineer token and prints the URL that carries it."""
     import uvicorn
 
-    settings = get_settings()
+    settings = get_settings(ServiceSettings)
     logs.configure(settings.log_json)
     host = host or settings.host
     port = port or settings.port

@@ -8,8 +8,10 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
+from idopt.api.states import AlarmState, Priority, RunStatus
 
-def _utc(v):
+
+def _utc(v: object) -> object:
     # SQLite returns naive datetimes; every time the service stores is UTC.
     if isinstance(v, datetime) and v.tzinfo is None:
         return v.replace(tzinfo=UTC)
@@ -18,8 +20,6 @@ def _utc(v):
 
 Time = Annotated[datetime, BeforeValidator(_utc)]
 Algorithm = Literal["baseline", "ecm", "jsdr"]
-RunStatus = Literal["created", "running", "paused", "advisory", "finished", "stopped", "failed"]
-Control = Literal["start", "pause", "resume", "step", "stop"]
 Name = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
 
 
@@ -72,7 +72,7 @@ class VariableOut(BaseModel):
 
     @field_validator("lower", "upper", mode="before")
     @classmethod
-    def _finite(cls, v):
+    def _finite(cls, v: float | None) -> float | None:
         return None if v is None or not math.isfinite(v) else v
 
 
@@ -178,8 +178,8 @@ class AlarmOut(BaseModel):
     run_id: int
     kind: str
     source: str
-    priority: str
-    state: str
+    priority: Priority
+    state: AlarmState
     active: bool
     message: str
     values: dict
@@ -203,8 +203,8 @@ class AuditOut(BaseModel):
     action: str
     alarm_id: int
     run_id: int
-    from_state: str | None
-    to_state: str
+    from_state: AlarmState | None
+    to_state: AlarmState
     comment: str | None
 
     model_config = ConfigDict(from_attributes=True)

@@ -1,13 +1,13 @@
 """The operator page (frontend/), and plotly.js from the installed plotly package (no CDN)."""
 
+from importlib.resources import files
 from pathlib import Path
 
-import plotly
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import FileResponse
 
 router = APIRouter(include_in_schema=False)
-PLOTLY_JS = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+PLOTLY_JS = Path(str(files("plotly") / "package_data" / "plotly.min.js"))
 
 
 @router.get("/vendor/plotly.min.js")

@@ -1,16 +1,19 @@
 """Scenarios: list, get, validate, upload."""
 
+from typing import Any
+
 from fastapi import APIRouter, HTTPException, Query, Request, status
 
 from idopt.api.deps import Engineer, Scenarios, Viewer
+from idopt.api.http_errors import RESPONSES
 from idopt.api.schemas import ErrorOut, ScenarioOut, ScenarioSummary, ValidationOut
-from idopt.api.services.runs import scenario_problems
-from idopt.api.services.scenarios import ScenarioConflict
+from idopt.api.services.scenarios import scenario_problems
 from idopt.scenario import ScenarioError
+from idopt.scenario.loader import resolved_dict
 
 router = APIRouter(prefix="/api/scenarios", tags=["scenarios"])
 
-SCENARIO_BODY = {
+SCENARIO_BODY: dict[str, Any] = {
     "requestBody": {
         "required": True,
         "description": "a scenario as YAML (or JSON) text",
@@ -22,7 +25,7 @@ SCENARIO_BODY = {
         },
     }
 }
-ERRORS = {404: {"model": ErrorOut}, 409: {"model": ErrorOut}, 413: {"model": ErrorOut}, 422: {"model": ErrorOut}}
+ERRORS: dict[int | str, dict[str, Any]] = {**RESPONSES, 413: {"model": ErrorOut}}
 
 
 async def _text(request: Request) -> str:
@@ -43,41 +46,35 @@ async def _text(request: Request) -> str:
 
 
 @router.get("", response_model=list[ScenarioSummary], summary="Built-in and uploaded scenarios")
-def list_scenarios(scenarios: Scenarios, _: Viewer):
+def list_scenarios(scenarios: Scenarios, _: Viewer) -> list[dict[str, Any]]:
     return [scenarios.describe(src) for src in scenarios.names()]
 
 
 @router.get("/{name}", response_model=ScenarioOut, responses=ERRORS, summary="One scenario, as text and resolved")
-def get_scenario(name: str, scenarios: Scenarios, _: Viewer):
-    try:
-        src = scenarios.get(name)
-    except KeyError:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no scenario named {name!r}") from None
+def get_scenario(name: str, scenarios: Scenarios, _: Viewer) -> dict[str, Any]:
+    src = scenarios.get(name)  # 404 when there is none
     return {"text": src.text, "resolved": None, **scenarios.describe(src)}
 
 
 @router.post("/validate", response_model=ValidationOut, responses=ERRORS, openapi_extra=SCENARIO_BODY,
              summary="Validate a scenario without storing it; 422 names every bad field")
-async def validate(request: Request, scenarios: Scenarios, _: Viewer):
+async def validate(request: Request, scenarios: Scenarios, _: Viewer) -> dict[str, Any]:
     text = await _text(request)
     try:
         sc = scenarios.parse(text, "body")
     except ScenarioError as exc:
         raise scenario_problems(exc, ("body",)) from None
-    from idopt.scenario.loader import resolved_dict
-
     return {"valid": True, "name": sc.name, "resolved": resolved_dict(sc)}
 
 
 @router.post("", status_code=201, response_model=ScenarioOut, responses=ERRORS, openapi_extra=SCENARIO_BODY,
              summary="Upload a scenario (engineer); nothing is stored from a rejected upload")
 async def upload(request: Request, scenarios: Scenarios, _: Engineer,
-                 replace: bool = Query(default=False, description="overwrite an uploaded scenario of that name")):
+                 replace: bool = Query(default=False, description="overwrite an uploaded scenario of that name")
+                 ) -> dict[str, Any]:
     text = await _text(request)
     try:
-        src = scenarios.upload(text, replace=replace)
+        src = scenarios.upload(text, replace=replace)  # a name taken is a Conflict: 409
     except ScenarioError as exc:
         raise scenario_problems(exc, ("body",)) from None
-    except ScenarioConflict as exc:
-        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
     return {"text": src.text, "resolved": None, **scenarios.describe(src)}

@@ -10,49 +10,38 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Callable
+from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
-from sqlalchemy import func, select
 
-from idopt.api.db import AlarmRow, AuditRow, CycleRow, RunRow
 from idopt.api.deps import websocket_principal
 from idopt.api.routes.runs import out
-from idopt.api.services.alarms import alarm_message, alarm_out
-from idopt.api.services.runs import NOT_STREAMED, NotFound
-from idopt.api.services.stream import DROPPED
+from idopt.api.services.alarms import AlarmService, alarm_out
+from idopt.api.services.runs import RunService, streamed
+from idopt.api.services.stream import DROPPED, Subscriber
+from idopt.errors import NotFound
 
 router = APIRouter()
 TOO_SLOW, UNAUTHORIZED, NOT_FOUND = 4008, 4401, 4404
+#: the messages of a stream after a seq, from the database
+Backlog = Callable[[int], list[dict[str, Any]]]
 
 
-def _run_snapshot(app, run_id: int) -> dict:
+def _run_snapshot(runs: RunService, run_id: int) -> dict[str, Any]:
     """Run, its cycles and its alarms, read in one transaction (consistent with its seq)."""
-    runs = app.state.runs
-    with app.state.db.sessions() as s, s.begin():
-        row = s.get(RunRow, run_id)
-        records = list(s.scalars(select(CycleRow.record).where(CycleRow.run_id == run_id).order_by(CycleRow.cycle)))
-        alarms = list(s.scalars(select(AlarmRow).where(AlarmRow.run_id == run_id)))
-        seq = row.last_seq
-    run = out(runs, runs.get(run_id), with_info=True)
-    return {"type": "snapshot", "seq": seq, "run_id": run_id, "run": run,
-            "cycles": [{k: v for k, v in r.items() if k not in NOT_STREAMED} for r in records],
-            "alarms": [alarm_out(a) for a in alarms]}
+    seq, records, alarms = runs.snapshot(run_id)
+    return {"type": "snapshot", "seq": seq, "run_id": run_id, "run": out(runs, runs.get(run_id), with_info=True),
+            "cycles": [streamed(r) for r in records], "alarms": [alarm_out(a) for a in alarms]}
 
 
-def _alarm_snapshot(app) -> dict:
-    with app.state.db.sessions() as s, s.begin():
-        seq = s.scalar(select(func.max(AuditRow.id))) or 0
-        alarms = list(s.scalars(select(AlarmRow).where(AlarmRow.state != "normal")))
-    return {"type": "snapshot", "seq": seq, "alarms": [alarm_out(a) for a in alarms]}
+def _alarm_snapshot(alarms: AlarmService) -> dict[str, Any]:
+    seq, rows = alarms.snapshot()
+    return {"type": "snapshot", "seq": seq, "alarms": [alarm_out(a) for a in rows]}
 
 
-def _alarm_backlog(app, after: int) -> list[dict]:
-    alarms = app.state.alarms
-    return [alarm_message(alarms.get(entry.alarm_id), entry) for entry in alarms.audit(after=after, limit=100000)]
-
-
-async def _pump(ws: WebSocket, sub, last: int, backlog) -> None:
+async def _pump(ws: WebSocket, sub: Subscriber, last: int, backlog: Backlog) -> None:
     """Send live messages in seq order; fill any gap from the database; stop on a disconnect."""
     receiver = asyncio.ensure_future(ws.receive_text())
     try:
@@ -83,61 +72,63 @@ async def _pump(ws: WebSocket, sub, last: int, backlog) -> None:
 
 
 @router.websocket("/ws/runs/{run_id}")
-async def run_stream(ws: WebSocket, run_id: int, resume_from: int | None = None):
+async def run_stream(ws: WebSocket, run_id: int, resume_from: int | None = None) -> None:
     # Accept first, then refuse with a code: a browser sees the code (4401, 4404) and can tell a
     # refusal from a server that is down.
     await ws.accept()
     if await websocket_principal(ws) is None:
         await ws.close(code=UNAUTHORIZED, reason="a valid token is required (?token=)")
         return
-    app = ws.app
+    runs: RunService = ws.app.state.runs
+    broadcaster = ws.app.state.broadcaster
     try:
-        app.state.runs.get(run_id)
+        runs.get(run_id)
     except NotFound:
         await ws.close(code=NOT_FOUND, reason=f"run {run_id} not found")
         return
-    sub = app.state.broadcaster.subscribe(f"run:{run_id}")  # before reading: nothing falls between
+    sub = broadcaster.subscribe(f"run:{run_id}")  # before reading: nothing falls between
     try:
-        row = app.state.runs.get(run_id)
-        await ws.send_json({"type": "hello", "run_id": run_id, "seq": row.last_seq, "status": row.status,
+        row = runs.get(run_id)
+        await ws.send_json({"type": "hello", "run_id": run_id, "seq": row.last_seq, "status": row.status.value,
                             "server_time": time.time()})
         if resume_from is not None and resume_from >= 0:
             last = resume_from
-            for msg in await run_in_threadpool(app.state.runs.messages_after, run_id, resume_from):
+            for msg in await run_in_threadpool(runs.messages_after, run_id, resume_from):
                 await ws.send_json(msg)
                 last = msg["seq"]
         else:
-            snapshot = await run_in_threadpool(_run_snapshot, app, run_id)
+            snapshot = await run_in_threadpool(_run_snapshot, runs, run_id)
             await ws.send_json(snapshot)
             last = snapshot["seq"]
-        await _pump(ws, sub, last, lambda after: app.state.runs.messages_after(run_id, after))
+        await _pump(ws, sub, last, lambda after: runs.messages_after(run_id, after))
     except WebSocketDisconnect:
         pass
     finally:
-        app.state.broadcaster.unsubscribe(sub)
+        broadcaster.unsubscribe(sub)
 
 
 @router.websocket("/ws/alarms")
-async def alarm_stream(ws: WebSocket, resume_from: int | None = None):
+async def alarm_stream(ws: WebSocket, resume_from: int | None = None) -> None:
     await ws.accept()
     if await websocket_principal(ws) is None:
         await ws.close(code=UNAUTHORIZED, reason="a valid token is required (?token=)")
         return
-    app = ws.app
-    sub = app.state.broadcaster.subscribe("alarms")
+    alarms: AlarmService = ws.app.state.alarms
+    broadcaster = ws.app.state.broadcaster
+    sub = broadcaster.subscribe("alarms")
     try:
         await ws.send_json({"type": "hello", "server_time": time.time()})
         if resume_from is not None and resume_from >= 0:
             last = resume_from
-            for msg in await run_in_threadpool(_alarm_backlog, app, resume_from):
+            for msg in await run_in_threadpool(alarms.messages_after, resume_from):
                 await ws.send_json(msg)
                 last = msg["seq"]
         else:
-            snapshot = await run_in_threadpool(_alarm_snapshot, app)
+            snapshot = await run_in_threadpool(_alarm_snapshot, alarms)
             await ws.send_json(snapshot)
             last = snapshot["seq"]
-        await _pump(ws, sub, last, lambda after: _alarm_backlog(app, after))
+        await _pump(ws, sub, last, alarms.messages_after)
     except WebSocketDisconnect:
         pass
     finally:
-        app.state.broadcaster.unsubscribe(sub)
+        broadcaster.unsubscribe(sub)

@@ -4,37 +4,46 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Literal
 
 from sqlalchemy import select
 
 from idopt.api.db import Database, ScenarioRow
-from idopt.scenario import ScenarioError, ScenarioProblem, parse_scenario, scenarios_dir
+from idopt.errors import Conflict, InvalidInput, Loc, NotFound
+from idopt.scenario import Scenario, ScenarioError, ScenarioProblem, parse_scenario
 from idopt.scenario.loader import read_scenario_text, resolved_dict
+from idopt.settings import Settings
 
 
-class ScenarioNotFound(KeyError):
+class ScenarioNotFound(NotFound):
     pass
 
 
-class ScenarioConflict(ValueError):
+class ScenarioConflict(Conflict):
     pass
+
+
+def scenario_problems(exc: ScenarioError, prefix: Loc = ()) -> InvalidInput:
+    """A scenario's problems as bad fields of a request, under ``prefix`` (where it was given)."""
+    return InvalidInput(problems=[((*prefix, *p.loc.split(".")) if p.loc else prefix, p.message)
+                                  for p in exc.problems])
 
 
 @dataclass(frozen=True)
 class ScenarioSource:
     name: str
     text: str
-    source: str  # builtin | uploaded
+    source: Literal["builtin", "uploaded"]
     base_dir: str
 
 
 class ScenarioService:
-    def __init__(self, db: Database):
-        self.db = db
+    def __init__(self, db: Database, settings: Settings) -> None:
+        self.db, self.settings = db, settings
 
     @property
     def folder(self) -> Path:
-        return scenarios_dir()
+        return self.settings.scenarios_dir
 
     def _builtin(self) -> dict[str, Path]:
         return {p.stem: p for p in sorted(self.folder.glob("*.yaml"))}
@@ -53,20 +62,24 @@ class ScenarioService:
         with self.db.sessions() as s:
             row = s.scalar(select(ScenarioRow).where(ScenarioRow.name == name))
         if row is None:
-            raise ScenarioNotFound(name)
+            raise ScenarioNotFound(f"no scenario named {name!r}")
         return ScenarioSource(row.name, row.text, "uploaded", str(self.folder))
 
-    def data(self, text: str, source: str) -> dict:
+    def data(self, text: str, source: str) -> dict[str, Any]:
         data = read_scenario_text(text, source)
         if not isinstance(data, dict):
             raise ScenarioError(source, [ScenarioProblem("", "a scenario must be a mapping of fields")])
         return data
 
-    def parse(self, text: str, source: str = "upload"):
-        """Validated scenario from text; raises ScenarioError."""
-        return parse_scenario(self.data(text, source), source, self.folder)
+    def parse_data(self, data: object, source: str, base_dir: str | Path) -> Scenario:
+        """Validated scenario from data, its reference files in the settings' folder; raises ScenarioError."""
+        return parse_scenario(data, source, base_dir, self.settings)
 
-    def describe(self, src: ScenarioSource) -> dict:
+    def parse(self, text: str, source: str = "upload") -> Scenario:
+        """Validated scenario from text; raises ScenarioError."""
+        return self.parse_data(self.data(text, source), source, self.folder)
+
+    def describe(self, src: ScenarioSource) -> dict[str, Any]:
         """Summary fields; an invalid scenario (e.g. missing reference files) says why."""
         try:
             sc = self.parse(src.text, src.name)
