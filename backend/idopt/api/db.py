@@ -1,6 +1,8 @@
 """Persistence through SQLAlchemy: SQLite (WAL) by default, any SQLAlchemy URL (PostgreSQL) alike.
 
 Every cycle record, stream message, alarm and audit entry is committed before it is broadcast.
+The tables are made and changed by the Alembic migrations (:mod:`idopt.api.migrate`); a change
+to a model here needs a migration beside it (``tests/api/test_migrations.py`` checks they agree).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from sqlalchemy import (
 from sqlalchemy.engine import Dialect, Engine
 from sqlalchemy.orm import DeclarativeBase, Mapped, Mapper, mapped_column, sessionmaker
 
+from idopt.api.migrate import upgrade
 from idopt.api.states import AlarmState, Priority, RunStatus
 
 E = TypeVar("E", bound=StrEnum)
@@ -159,9 +162,12 @@ def _audit_is_append_only(mapper: Mapper[AuditRow], connection: Any, target: Aud
 
 
 class Database:
-    """Engine, sessions and (for SQLite) a single-writer lock so threads never hit 'database is locked'."""
+    """Engine, sessions and (for SQLite) a single-writer lock so threads never hit 'database is locked'.
 
-    def __init__(self, url: str) -> None:
+    ``migrate``: bring the database to the newest schema first (what the service does at start).
+    """
+
+    def __init__(self, url: str, migrate: bool = True) -> None:
         self.url = url
         self.sqlite = url.startswith("sqlite")
         kwargs: dict[str, Any] = {"connect_args": {"check_same_thread": False, "timeout": 30}} if self.sqlite else {}
@@ -170,7 +176,12 @@ class Database:
             event.listen(self.engine, "connect", _sqlite_pragmas)
         self.sessions = sessionmaker(self.engine, expire_on_commit=False)
         self.write_lock = threading.RLock()
-        Base.metadata.create_all(self.engine)
+        if migrate:
+            try:
+                upgrade(self.engine)
+            except BaseException:
+                self.engine.dispose()
+                raise
 
     def ping(self) -> bool:
         with self.engine.connect() as conn:

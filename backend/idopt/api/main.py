@@ -41,7 +41,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if settings.database_url is None:
             settings.data_dir.mkdir(parents=True, exist_ok=True)
-        db = Database(settings.url)
+        db = Database(settings.url)  # migrates the database to the newest schema first
         broadcaster = Broadcaster(asyncio.get_running_loop(), settings.websocket_queue)
         app.state.db = db
         app.state.broadcaster = broadcaster

@@ -1,0 +1,147 @@
+"""Alembic migrations: the first revision makes exactly the schema the service had before
+migrations; a database written then (by main 58fcff7, ``legacy_db/``) is stamped, upgraded and
+read back unchanged; a database that is not idopt's is refused untouched."""
+
+import json
+import shutil
+import sqlite3
+from pathlib import Path
+
+import pytest
+import yaml
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from fastapi.testclient import TestClient
+from sqlalchemy import create_engine, inspect
+
+from idopt import Run, parse_scenario
+from idopt.api import create_app
+from idopt.api.db import Base, Database
+from idopt.api.migrate import PRE_MIGRATION_SCHEMA, SchemaMismatch, current_revision, head_revision, upgrade
+from idopt.engine.output import sanitize
+
+from .conftest import make_settings, wait_for
+
+LEGACY = Path(__file__).with_name("legacy_db")
+LEGACY_DB = LEGACY / "idopt-58fcff7.sqlite3"
+EXPECTED = json.loads((LEGACY / "expected-58fcff7.json").read_text())
+
+
+def sqlite_schema(path: Path) -> set[tuple]:
+    """Every table and index SQLite holds, with the DDL that made it (but Alembic's own table)."""
+    with sqlite3.connect(path) as conn:
+        rows = conn.execute("SELECT type, name, tbl_name, sql FROM sqlite_master").fetchall()
+    return {r for r in rows if r[2] != "alembic_version"}
+
+
+def revision_of(url: str) -> str | None:
+    engine = create_engine(url)
+    try:
+        return current_revision(engine)
+    finally:
+        engine.dispose()
+
+
+def migrate(url: str) -> None:
+    engine = create_engine(url)
+    try:
+        upgrade(engine)
+    finally:
+        engine.dispose()
+
+
+def legacy_copy(tmp_path: Path) -> Path:
+    """A copy of the database of main 58fcff7 where the service of ``make_settings(tmp_path)`` has it."""
+    data = tmp_path / "data"
+    data.mkdir()
+    shutil.copy(LEGACY_DB, data / "idopt.sqlite3")
+    return data / "idopt.sqlite3"
+
+
+def read_back(client: TestClient) -> dict:
+    """What the service says about the database, in the shape of EXPECTED."""
+    runs = client.get("/api/runs").json()
+    messages = {}
+    for r in runs:
+        with client.websocket_connect(f"/ws/runs/{r['id']}?resume_from=0") as ws:
+            assert ws.receive_json()["type"] == "hello"
+            messages[str(r["id"])] = [ws.receive_json() for _ in range(r["last_seq"])]
+    return {
+        "commit": EXPECTED["commit"],
+        "runs": runs,
+        "run": {str(r["id"]): client.get(f"/api/runs/{r['id']}").json() for r in runs},
+        "cycles": {str(r["id"]): client.get(f"/api/runs/{r['id']}/cycles").json() for r in runs},
+        "messages": messages,
+        "alarms": client.get("/api/alarms").json(),
+        "audit": client.get("/api/alarms/audit").json(),
+        "groups": client.get("/api/groups").json(),
+        "scenario": client.get("/api/scenarios/cstr_fixture").json(),
+    }
+
+
+def test_the_first_revision_makes_the_schema_of_main(tmp_path):
+    legacy = sqlite_schema(legacy_copy(tmp_path))  # the file is never opened in place (WAL files)
+    assert "alembic_version" not in {r[1] for r in legacy}  # made by create_all
+    fresh = tmp_path / "fresh.sqlite3"
+    migrate(f"sqlite:///{fresh}")
+    assert sqlite_schema(fresh) == legacy  # the same DDL, constraint by constraint
+    engine = create_engine(f"sqlite:///{fresh}")
+    with engine.connect() as conn:
+        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []  # models = migrations
+        columns = {t: frozenset(c["name"] for c in inspect(conn).get_columns(t)) for t in PRE_MIGRATION_SCHEMA}
+    engine.dispose()
+    assert columns == PRE_MIGRATION_SCHEMA
+    assert revision_of(f"sqlite:///{fresh}") == head_revision()
+
+
+def test_a_database_of_main_58fcff7_is_upgraded_and_read_back(tmp_path):
+    path = legacy_copy(tmp_path)
+    before = sqlite_schema(path)
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        assert read_back(client) == EXPECTED
+    assert revision_of(f"sqlite:///{path}") == head_revision()
+    assert sqlite_schema(path) == before  # stamped, not rebuilt
+    with TestClient(create_app(make_settings(tmp_path))) as client:  # and a second start changes nothing
+        assert read_back(client) == EXPECTED
+
+
+def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path):
+    legacy_copy(tmp_path)
+    paused = EXPECTED["run"]["2"]
+    assert (paused["status"], paused["cycles"]) == ("paused", 3)
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        assert client.post("/api/runs/2/resume").status_code == 200
+        wait_for(lambda: client.get("/api/runs/2").json()["status"] == "finished")
+        cycles = client.get("/api/runs/2/cycles").json()
+        created = client.post("/api/runs", json={"scenario": "cstr_fixture", "algorithm": "ecm"})
+        assert created.status_code == 201 and created.json()["id"] == 7  # the old ids are kept
+    assert cycles[:3] == EXPECTED["cycles"]["2"]
+    scenario = parse_scenario(yaml.safe_load(EXPECTED["scenario"]["text"]))
+    uninterrupted = Run(scenario, algorithm="baseline", seed=5).run()["cycles"]
+
+    def strip(record: dict) -> dict:
+        return {k: strip(v) if isinstance(v, dict) else v for k, v in record.items() if k != "seconds"}
+
+    assert [strip(c) for c in cycles] == [strip(sanitize(c)) for c in uninterrupted]
+
+
+def test_a_database_that_is_not_idopts_is_refused_untouched(tmp_path):
+    path = tmp_path / "other.sqlite3"
+    with sqlite3.connect(path) as conn:
+        conn.execute("CREATE TABLE runs (id INTEGER PRIMARY KEY, owner TEXT)")
+        conn.execute("INSERT INTO runs VALUES (1, 'someone else')")
+    before = sqlite_schema(path)
+    with pytest.raises(SchemaMismatch, match="missing tables"):
+        Database(f"sqlite:///{path}")
+    assert sqlite_schema(path) == before
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("SELECT * FROM runs").fetchall() == [(1, "someone else")]
+
+
+def test_a_database_missing_a_column_is_refused(tmp_path):
+    path = legacy_copy(tmp_path)
+    with sqlite3.connect(path) as conn:
+        conn.execute("ALTER TABLE alarms DROP COLUMN ack_comment")
+    with pytest.raises(SchemaMismatch, match="ack_comment"):
+        migrate(f"sqlite:///{path}")
+    assert "alembic_version" not in {r[1] for r in sqlite_schema(path)}
