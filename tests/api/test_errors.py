@@ -8,7 +8,8 @@ import pytest
 
 from idopt.api import logs
 from idopt.api.services.runs import RunService
-from idopt.engine import RunError, metrics
+from idopt.cases import CstrCase
+from idopt.engine import RunError
 from idopt.errors import BadScenario, Conflict, IdoptError, InvalidInput, NotFound, SolverFailure
 from idopt.scenario import ScenarioError, ScenarioProblem
 from idopt.simulator.plant import PlantFailure
@@ -23,7 +24,9 @@ def raising(exc: Exception):
 
 def test_a_value_error_deep_inside_a_route_is_a_logged_500_with_a_request_id(client, monkeypatch, caplog):
     run = client.post("/api/runs", json={"scenario": "cstr_paper"}).json()
-    monkeypatch.setattr(metrics, "phases", raising(ValueError("a bug deep in the numerics")))
+    # The case study's construction, which reading the run's scenario back reaches (route ->
+    # service -> scenario loader -> case checks -> case study), now has a bug:
+    monkeypatch.setattr(CstrCase, "from_parameters", classmethod(raising(ValueError("a bug deep in the numerics"))))
     with caplog.at_level(logging.ERROR, logger="idopt.api"):
         r = client.get(f"/api/runs/{run['id']}/summary")
     assert r.status_code == 500  # not a 422: the caller did nothing wrong
@@ -34,7 +37,7 @@ def test_a_value_error_deep_inside_a_route_is_a_logged_500_with_a_request_id(cli
     logs.RunContext().filter(record)
     line = json.loads(logs.formatter(json_logs=True).format(record))
     assert line["request_id"] == request_id and line["level"] == "ERROR"
-    assert "a bug deep in the numerics" in line["exc_info"]
+    assert "a bug deep in the numerics" in line["exc_info"] and "scenario/loader.py" in line["exc_info"]
 
 
 @pytest.mark.parametrize(("exc", "status", "detail"), [
