@@ -12,6 +12,7 @@ from idopt.controller.algorithms import AlphaSettings, Baseline, Ecm, Jsdr, Poli
 from idopt.controller.economic import PlantOptimum
 from idopt.controller.jsdr import JsdrProblem, JsdrSettings
 from idopt.controller.modifiers import Modifiers
+from idopt.errors import InvalidInput
 from idopt.estimator.belief import Belief, SkipRule
 from idopt.estimator.likelihood import (
     GaussianObservationModel,
@@ -26,7 +27,7 @@ from idopt.simulator.noise import STREAM_COVARIANCE, RecordedNoise, SeededNoise
 from idopt.simulator.plant import SimulatedPlant
 
 
-class RunError(ValueError):
+class RunError(InvalidInput):
     """A run that cannot be set up from its scenario and options."""
 
 

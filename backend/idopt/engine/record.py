@@ -161,7 +161,7 @@ class CycleRecord(Record):
 #: record fields left out of the live stream (large, and the page does not draw them)
 NOT_STREAMED: dict[str, Any] = {
     "dydu_measured": True, "mahalanobis2": True,
-    "policy": {"alphas": True, "candidates": True, "expected_cost": True, "total_modifier": True},
+    "policy": {"alphas": True, "expected_cost": True, "total_modifier": True},
 }
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from idopt.errors import InvalidInput
 from idopt.plant.observation import Observation, Reading
 
 
@@ -22,7 +23,7 @@ class ExternalPlant:
     def observe(self, cycle: int, u: np.ndarray, plant_cycle: int) -> Reading:
         reading, self._next = self._next, None
         if reading is None:
-            raise ValueError("an external plant needs an observation for every cycle")
+            raise InvalidInput("an external plant needs an observation for every cycle")
         return reading
 
     def known_disturbance(self, cycle: int) -> np.ndarray | None:

@@ -6,10 +6,11 @@ from typing import Protocol
 
 import numpy as np
 
+from idopt.errors import SolverFailure
 from idopt.plant.observation import Reading
 
 
-class PlantFailure(RuntimeError):
+class PlantFailure(SolverFailure):
     """The plant steady state could not be obtained at the requested input."""
 
 

@@ -16,10 +16,11 @@ from typing import Protocol
 
 import numpy as np
 
+from idopt.errors import InvalidInput
 from idopt.plant.observation import Observation, Reading
 
 
-class ReplayError(ValueError):
+class ReplayError(InvalidInput):
     pass
 
 
