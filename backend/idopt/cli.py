@@ -12,14 +12,14 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 from rich.text import Text
 
-from idopt.engine import Run, RunError
+from idopt.engine import CycleRecord, Run, RunError, RunResult
 from idopt.engine.output import write_result
 from idopt.estimator import CovarianceError
+from idopt.plant import PlantFailure, RecordedCycle, ReplayError
+from idopt.plant.recorded import read_observations, write_observations
 from idopt.scenario import ScenarioError, load_scenario
 from idopt.scenario.loader import resolved_dict
 from idopt.simulator.noise import RecordedNoiseError
-from idopt.simulator.plant import PlantFailure
-from idopt.simulator.replay import RecordedCycle, ReplayError, read_observations, write_observations
 
 ALGORITHMS = ("baseline", "ecm", "jsdr")
 #: errors that are the user's input, reported in one line each with exit code 2
@@ -34,12 +34,12 @@ def _progress(total: int) -> Progress:
                     disable=not err.is_terminal, transient=False)
 
 
-def _step_all(run: Run, label: str) -> dict:
+def _step_all(run: Run, label: str) -> RunResult:
     with _progress(run.horizon) as bar:
         task = bar.add_task(label, total=run.horizon, state="")
 
-        def tick(rec: dict) -> None:
-            bar.update(task, advance=1, state=f"{rec.get('identified') or rec.get('plant_state')}")
+        def tick(rec: CycleRecord) -> None:
+            bar.update(task, advance=1, state=f"{rec.identified or rec.plant_state.value}")
 
         return run.run(progress=tick)
 
@@ -52,25 +52,24 @@ def _fmt(v, digits: int = 4) -> str:
     return str(v)
 
 
-def print_summary(result: dict, console: Console) -> None:
-    s = result["summary"]
-    table = Table(title=f"{result['scenario']}: {result['algorithm']} ({result['method']}, seed {result['seed']})")
+def print_summary(result: RunResult, console: Console) -> None:
+    s = result.summary
+    table = Table(title=f"{result.scenario}: {result.algorithm} ({result.method}, seed {result.seed})")
     for col in ("true state", "cycles", "most identified", "correct", "first correct", "held from"):
         table.add_column(col)
-    for ph in s["phases"]:
-        frac = ph["fraction_correct"]
-        table.add_row(ph["state"], f"{ph['start']}-{ph['end']}", _fmt(ph["most_identified"]),
-                      "-" if frac is None else f"{frac:.0%}", _fmt(ph["first_correct_cycle"]),
-                      _fmt(ph["held_from_cycle"]))
+    for ph in s.phases:
+        frac = ph.fraction_correct
+        table.add_row(ph.state, f"{ph.start}-{ph.end}", _fmt(ph.most_identified),
+                      "-" if frac is None else f"{frac:.0%}", _fmt(ph.first_correct_cycle), _fmt(ph.held_from_cycle))
     console.print(table)
-    unit = s["objective_unit"]
-    lines = [f"operating cycles {s['operating_cycles']} of {s['cycles']}",
-             f"economic loss vs plant optimum: mean {_fmt(s['mean_economic_gap'])} {unit}/cycle, "
-             f"total {_fmt(s['total_economic_gap'])} {unit}"]
-    if s["total_production"] is not None:
-        lines.append(f"total production {_fmt(s['total_production'], 6)} {s['production_unit']}")
-    lines.append(f"shutdown cycle {_fmt(result['shutdown_cycle'])}; solver failures {s['solver_failures']}; "
-                 f"alarms raised {s['alarms_raised'] or 0}")
+    unit = s.objective_unit
+    lines = [f"operating cycles {s.operating_cycles} of {s.cycles}",
+             f"economic loss vs plant optimum: mean {_fmt(s.mean_economic_gap)} {unit}/cycle, "
+             f"total {_fmt(s.total_economic_gap)} {unit}"]
+    if s.total_production is not None:
+        lines.append(f"total production {_fmt(s.total_production, 6)} {s.production_unit}")
+    lines.append(f"shutdown cycle {_fmt(result.shutdown_cycle)}; solver failures {s.solver_failures}; "
+                 f"alarms raised {s.alarms_raised or 0}")
     for line in lines:
         console.print(line)
 
@@ -90,11 +89,11 @@ def cmd_replay(args) -> int:
     observations = read_observations(args.observations, case)
     run = Run(scenario, algorithm=args.algorithm, observations=observations, cycles=args.cycles)
     result = _step_all(run, f"replay {scenario.name} {run.algorithm.value}")
-    result["observations"] = str(args.observations)
+    result = result.model_copy(update={"observations": str(args.observations)})
     return _finish(args, run, result)
 
 
-def _finish(args, run: Run, result: dict) -> int:
+def _finish(args, run: Run, result: RunResult) -> int:
     if args.out:
         write_result(args.out, result, drop_timings=args.no_timings)
     if getattr(args, "observations_out", None):
@@ -173,6 +172,36 @@ def cmd_study(args) -> int:
     return 0
 
 
+def cmd_score(args) -> int:
+    """The metrics of stored run files, as a study computes them."""
+    import json
+    import math
+
+    from idopt.engine.output import read_result
+    from idopt.study.metrics import run_metrics
+
+    rows = []
+    for path in args.runs:
+        try:
+            result = read_result(path)
+        except (OSError, ValueError) as exc:
+            raise RunError(f"{path}: not a run file ({exc.__class__.__name__}: {str(exc).splitlines()[0]})") from None
+        rows.append({"file": str(path), "scenario": result.scenario, "algorithm": result.algorithm,
+                     "seed": result.seed, "metrics": run_metrics(result, args.settle)})
+    if args.json:
+        Console().print_json(json.dumps([{**r, "metrics": {k: None if isinstance(v, float) and math.isnan(v) else v
+                                                          for k, v in r["metrics"].items()}} for r in rows]))
+        return 0
+    names = sorted({k for r in rows for k in r["metrics"]})
+    table = Table(title="Metrics of stored runs")
+    for col in ("file", "algorithm", "seed", *names):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(r["file"], r["algorithm"], str(r["seed"]), *[_fmt(r["metrics"].get(m)) for m in names])
+    Console().print(table)
+    return 0
+
+
 def cmd_serve(args) -> int:
     from idopt.api.main import serve
 
@@ -211,6 +240,12 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--show", action="store_true", help="print the resolved scenario (presets made explicit)")
     v.set_defaults(func=cmd_validate)
 
+    sc = sub.add_parser("score", help="the metrics of stored run files (idopt run --out)")
+    sc.add_argument("runs", nargs="+", help="run files")
+    sc.add_argument("--settle", type=int, default=20, help="cycles excluded from the late identification fraction")
+    sc.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    sc.set_defaults(func=cmd_score)
+
     st = sub.add_parser("study", help="Monte Carlo study of the algorithms over seeds")
     st.add_argument("scenario")
     st.add_argument("--algorithms", default="baseline,ecm,jsdr", help="comma-separated")
@@ -238,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except INPUT_ERRORS as exc:
-        err.print(Text("error: ", style="red") + Text(str(exc)))
+        err.print(Text("error: ", style="red") + Text(str(exc)), soft_wrap=True)
         return 2
     except PlantFailure as exc:
         err.print(Text("plant failure: ", style="red") + Text(str(exc)))
