@@ -33,7 +33,7 @@ def test_a_dot_env_file_sets_the_loaders_folders(clean_environment):
     (clean_environment / ".env").write_text(f"IDOPT_SCENARIOS_DIR={own}\nIDOPT_REFERENCE_DIR={own}/ref\n")
     assert scenarios_dir() == own and reference_dir() == own / "ref"
     assert load_scenario("tiny").cycles == 3  # a named scenario of the .env folder
-    with pytest.raises(ScenarioError, match=f"{own}/ref/noise/cstr_recorded.json"):
+    with pytest.raises(ScenarioError, match=f"needs the reference data .*: no folder {own}/ref;"):
         load_scenario(SCENARIOS / "cstr_as_coded.yaml")  # reference files resolve in the .env folder
 
 
