@@ -25,7 +25,7 @@ from idopt.simulator.plant import Observation
 
 @dataclass
 class CycleContext:
-    """Everything a policy may use at cycle k (never the plant truth)."""
+    """Everything a policy may use at cycle k (never the plant truth, except the as-coded start)."""
 
     cycle: int
     observation: Observation
@@ -33,10 +33,17 @@ class CycleContext:
     predictions: list[SteadyState]  # each model's steady state at u_k
     modifiers: Modifiers
     belief: Belief
+    #: the state x each model's NLP starts from, (M, n_x); None: the model's own steady state at u_k.
+    #: The as-coded start (scenario field ``nlp_start: plant_state``) is the noise-free plant state.
+    start_states: np.ndarray | None = None
 
     @property
     def u_k(self) -> np.ndarray:
         return self.observation.u
+
+    def start_state(self, i: int) -> np.ndarray:
+        """The state model i's NLPs and steady-state solves start from, shape (n_x,)."""
+        return self.predictions[i].x if self.start_states is None else self.start_states[i]
 
 
 @dataclass
@@ -63,6 +70,16 @@ class TotalModifier(StrEnum):
     frobenius = "frobenius"
     #: psi = ||eps||^2 + ||lam||_F^2 (the original code)
     squared = "squared"
+
+
+class NlpStart(StrEnum):
+    """Where every model's steady-state solve and NLP (MA, ECM, JSDR) starts at cycle k."""
+
+    #: each model's own steady state (and sensitivity) at u_k, a feasible point of its equations
+    model_states = "model_states"
+    #: x = the current noise-free plant state for every model, u = u_k, S = the model's
+    #: sensitivity at u_k (the original code; needs a simulated plant)
+    plant_state = "plant_state"
 
 
 class AlphaRule(StrEnum):
@@ -118,7 +135,7 @@ class MAPolicy(Policy):
     def ma_step(self, ctx: CycleContext, i: int):
         mods = ctx.modifiers
         return self.problems[i].solve(ctx.u_k, ctx.thetas[i], mods.epsilon[i], mods.lam[i],
-                                      ctx.predictions[i].x)
+                                      ctx.start_state(i))
 
 
 class Baseline(MAPolicy):
@@ -162,7 +179,7 @@ class Ecm(MAPolicy):
         for j, model in enumerate(self.models):
             if rho[j] == 0.0:  # exact: the term is zero
                 continue
-            ss = model.solve(u, ctx.thetas[j], ctx.predictions[j].x)
+            ss = model.solve(u, ctx.thetas[j], ctx.start_state(j))
             if not ss.success:
                 return float("inf")
             y_ad = ss.y + mods.epsilon[j] + mods.lam[j] @ (u - ctx.u_k)
@@ -212,7 +229,7 @@ class Jsdr(Policy):
         solved: list[tuple[JsdrSolution, bool]] = []
         for a, is_candidate in [(a, True) for a in candidates] + [(a, False) for a in band_only]:
             sol = self.problem.solve(a, ctx.belief.probabilities, ctx.u_k, ctx.thetas, mods.epsilon,
-                                     mods.lam, ctx.predictions)
+                                     mods.lam, ctx.predictions, ctx.start_states)
             solved.append((sol, is_candidate))
         seconds = sum(s.result.seconds for s, _ in solved)
         details = {"alphas": [{"alpha": s.alpha, "u": s.u.tolist(), "value": s.value,

@@ -6,6 +6,13 @@ steady-state sensitivity dx_m/du, constrained by the implicit-function equations
 (df_m/dx) S_m + df_m/du = 0. The predicted observation of model m is z_m = (H x_m, vec(H S_m)),
 the unmodified prediction that the belief update scores; each is Gaussian with covariance Sigma.
 
+With ``inputs: per_model`` (the original code) every model has its own input copy,
+w = (per model m: x_m, u_m, vec(S_m)), tied by the equality constraints u_1 - u_m = 0. The
+feasible set and the optima are the same, but IPOPT's path is not (M log-barriers on the input
+bounds instead of one, multipliers of the coupling rows), and the joint NLP is non-convex: the
+two forms can end in different local optima (subsea as-coded JSDR, cycle 18 of the recorded
+alpha = 0.95 run: v_ch = 0.678 with copies, as recorded, and 1.0 with one shared input).
+
 Divergences (``divergence`` option):
 
 * ``js_variational`` - the Jensen-Shannon divergence of Eq. (13),
@@ -40,6 +47,13 @@ class Divergence(StrEnum):
     pairwise_kl = "pairwise_kl"
 
 
+class JsdrInputs(StrEnum):
+    #: one input vector shared by every model (Eq. 15 as written)
+    shared = "shared"
+    #: one input copy per model, tied by u_1 - u_m = 0 (the original code)
+    per_model = "per_model"
+
+
 @dataclass(frozen=True)
 class JsdrSettings:
     """Options of the joint NLP.
@@ -55,6 +69,7 @@ class JsdrSettings:
         constraint_belief: the constraints of a model hold only while its belief is at least
             this (0: every model, as coded). A model the belief has excluded can have modified
             outputs outside their bounds at every input, which would make the joint NLP infeasible.
+        inputs: one shared input, or one copy per model with coupling constraints (as coded).
     """
 
     divergence: Divergence = Divergence.js_variational
@@ -64,6 +79,7 @@ class JsdrSettings:
     sensitivity_sign: float = 1.0
     output_bounds: bool = True
     constraint_belief: float = 0.0
+    inputs: JsdrInputs = JsdrInputs.shared
 
 
 @dataclass(frozen=True)
@@ -93,22 +109,28 @@ class JsdrProblem:
         m0 = models[0]
         n_x, n_u, n_y, n_th = m0.n_x, m0.n_u, m0.output_matrix.shape[0], m0.n_theta
         self.n_x, self.n_u, self.n_y, self.n_th, self.n_m = n_x, n_u, n_y, n_th, len(models)
-        u = ca.SX.sym("u", n_u)
+        self.per_model = settings.inputs is JsdrInputs.per_model
+        u_shared = ca.SX.sym("u", n_u)
         rho, alpha, u_k = ca.SX.sym("rho", self.n_m), ca.SX.sym("alpha"), ca.SX.sym("u_k", n_u)
         active = ca.SX.sym("active", self.n_m)
-        w_parts, p_parts, g_rows, lbg, ubg, lbw, ubw = [u], [rho, alpha, u_k, active], [], [], [], [], []
-        lbw += list(case.u_lb)
-        ubw += list(case.u_ub)
+        w_parts, p_parts, g_rows, lbg, ubg, lbw, ubw = [], [rho, alpha, u_k, active], [], [], [], [], []
+        if not self.per_model:
+            w_parts.append(u_shared)
+            lbw += list(case.u_lb)
+            ubw += list(case.u_ub)
         l_inv = ca.DM(np.linalg.inv(cholesky))
-        costs, whitened = [], []
+        costs, whitened, copies = [], [], []
         for i, model in enumerate(models):
             x = ca.SX.sym(f"x{i}", n_x)
             s = ca.SX.sym(f"s{i}", n_x, n_u)
             eps, lam, theta = ca.SX.sym(f"eps{i}", n_y), ca.SX.sym(f"lam{i}", n_y, n_u), ca.SX.sym(f"th{i}", n_th)
-            w_parts += [x, ca.vec(s)]
+            u = ca.SX.sym(f"u{i}", n_u) if self.per_model else u_shared
+            copies.append(u)
+            w_parts += [x, u, ca.vec(s)] if self.per_model else [x, ca.vec(s)]
             p_parts += [eps, ca.vec(lam), theta]
-            lbw += list(model.x_lb) + [-SENSITIVITY_BOUND] * (n_x * n_u)
-            ubw += list(model.x_ub) + [SENSITIVITY_BOUND] * (n_x * n_u)
+            u_bounds = (list(case.u_lb), list(case.u_ub)) if self.per_model else ([], [])
+            lbw += list(model.x_lb) + u_bounds[0] + [-SENSITIVITY_BOUND] * (n_x * n_u)
+            ubw += list(model.x_ub) + u_bounds[1] + [SENSITIVITY_BOUND] * (n_x * n_u)
             f = model.residual(x, u, theta)
             sens = ca.mtimes(ca.jacobian(f, x), s) + settings.sensitivity_sign * ca.jacobian(f, u)
             g_rows += [f, ca.vec(sens)]
@@ -124,6 +146,10 @@ class JsdrProblem:
             h = ca.DM(model.output_matrix)
             z = ca.vertcat(ca.mtimes(h, x), ca.vec(ca.mtimes(h, s)))
             whitened.append(ca.mtimes(l_inv, z))
+        if self.per_model:  # u_1 - u_m = 0, m = 2..M
+            g_rows += [copies[0] - copies[i] for i in range(1, self.n_m)]
+            lbg += [0.0] * (n_u * (self.n_m - 1))
+            ubg += [0.0] * (n_u * (self.n_m - 1))
         expected_cost = sum(rho[i] * costs[i] for i in range(self.n_m))
         divergence = self._divergence(rho, whitened)
         objective = (alpha * expected_cost / settings.cost_scale
@@ -145,20 +171,25 @@ class JsdrProblem:
         )
 
     def solve(self, alpha: float, rho: np.ndarray, u_k: np.ndarray, thetas: np.ndarray,
-              eps: np.ndarray, lam: np.ndarray, start: list[SteadyState]) -> JsdrSolution:
+              eps: np.ndarray, lam: np.ndarray, start: list[SteadyState],
+              x_start: np.ndarray | None = None) -> JsdrSolution:
         """Solve at one alpha from u_k and the models' steady states at u_k.
 
         Args:
             thetas: (M, n_theta).  eps: (M, n_y).  lam: (M, n_y, n_u).
-            start: each model's steady state at u_k (its x and dx/du start the NLP).
+            start: each model's steady state at u_k (its dx/du starts S, and its x starts x_m).
+            x_start: (M, n_x) states to start x_m from instead (the as-coded plant state).
         """
         # The constraints of the most probable model always hold.
         active = (rho >= self.settings.constraint_belief) | (np.arange(self.n_m) == np.argmax(rho))
         p = [rho, [alpha], u_k, active.astype(float)]
-        w0 = [u_k]
+        w0 = [] if self.per_model else [u_k]
         for i in range(self.n_m):
             p += [eps[i], lam[i].ravel(order="F"), thetas[i]]
+            x0 = start[i].x if x_start is None else x_start[i]
             # S starts at the true sensitivity (also with the as-coded flipped constraint, as coded).
-            w0 += [start[i].x, start[i].dxdu.ravel(order="F")]
+            w0 += [x0, u_k] if self.per_model else [x0]
+            w0.append(start[i].dxdu.ravel(order="F"))
         res = self.nlp.solve(np.concatenate(w0), np.concatenate([np.ravel(v) for v in p]))
-        return JsdrSolution(alpha=alpha, u=res.w[: self.n_u], value=res.value, result=res)
+        u = res.w[self.n_x: self.n_x + self.n_u] if self.per_model else res.w[: self.n_u]  # u_1, as coded
+        return JsdrSolution(alpha=alpha, u=u, value=res.value, result=res)

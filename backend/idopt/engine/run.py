@@ -28,6 +28,7 @@ from idopt.controller.algorithms import (
     Decision,
     Ecm,
     Jsdr,
+    NlpStart,
     Policy,
 )
 from idopt.controller.economic import PlantOptimum
@@ -132,6 +133,9 @@ class Run:
             if observations is not None:
                 self.horizon = min(self.horizon, len(observations)) if cycles else len(observations)
 
+            if sc.nlp_start is NlpStart.plant_state and self.external:
+                raise RunError("nlp_start 'plant_state' needs a simulated plant (the noise-free plant state); "
+                               "set nlp_start: model_states for a replay or an external plant")
             self.plant: SimulatedPlant | None = None
             noise_path = noise_file or sc.noise.recorded
             if not self.external:
@@ -186,7 +190,7 @@ class Run:
             divergence=j.divergence, divergence_weight=j.divergence_weight,
             cost_scale=case.objective_scale if j.cost_scale == "case" else float(j.cost_scale),
             modifier_sign=float(j.modifier_sign), sensitivity_sign=float(j.sensitivity_sign),
-            output_bounds=j.output_bounds, constraint_belief=j.constraint_belief,
+            output_bounds=j.output_bounds, constraint_belief=j.constraint_belief, inputs=j.inputs,
         )
         problem = JsdrProblem(case, self.models, self.observation_model.cholesky, settings, rebuild)
         alpha = AlphaSettings(rule=j.alpha.rule, values=tuple(j.alpha.values), strata=j.alpha.strata,
@@ -245,7 +249,10 @@ class Run:
         u_k = obs.u
         theta = self.estimator.update(obs, obs.disturbance, truth)
         thetas = np.tile(theta, (len(self.models), 1))
-        predictions = [m.solve(u_k, theta, x) for m, x in zip(self.models, self._model_x, strict=True)]
+        # as coded, every model solve and NLP starts from the noise-free plant state
+        starts = np.tile(truth.x, (len(self.models), 1)) if self.scenario.nlp_start is NlpStart.plant_state else None
+        predictions = [m.solve(u_k, theta, x)
+                       for m, x in zip(self.models, self._model_x if starts is None else starts, strict=True)]
         failed_models = [p for p, ok in zip(self.names, predictions, strict=True) if not ok.success]
         for i, p in enumerate(predictions):
             if p.success:
@@ -263,7 +270,7 @@ class Run:
             self.modifiers.update(obs.y, obs.dydu, np.array([p.y for p in predictions]),
                                   np.array([p.dydu for p in predictions]))
             ctx = CycleContext(k, obs, self._decision_thetas(k, theta, thetas), predictions, self.modifiers,
-                               self.belief)
+                               self.belief, starts)
             decision = self.policy.decide(ctx)
 
         k_u = self._input_filter(k, obs)

@@ -9,6 +9,7 @@ import copy
 
 METHOD_PRESETS: dict[str, dict] = {
     "paper": {
+        "nlp_start": "model_states",
         "baseline": {"total_modifier": "frobenius"},  # Eq. (7)
         "jsdr": {
             "divergence": "js_variational",  # Eq. (13) with a closed-form approximation
@@ -18,6 +19,7 @@ METHOD_PRESETS: dict[str, dict] = {
             "sensitivity_sign": 1,
             "output_bounds": True,
             "constraint_belief": 1e-3,
+            "inputs": "shared",
             # Eq. (16): the alpha whose optimal regularized cost is least, over [0.05, 0.95].
             # V*(alpha) is concave, so the two ends decide: solving them is exact.
             "alpha": {"rule": "min_value", "values": [0.05, 0.95]},
@@ -25,6 +27,8 @@ METHOD_PRESETS: dict[str, dict] = {
     },
     "as_coded": {
         "feedforward_disturbance": False,
+        # every solve starts from the noise-free plant state (subsea.md 4, cstr.md 7 and 12)
+        "nlp_start": "plant_state",
         "baseline": {"total_modifier": "squared"},
         "jsdr": {
             "divergence": "pairwise_kl",
@@ -34,6 +38,7 @@ METHOD_PRESETS: dict[str, dict] = {
             "sensitivity_sign": 1,
             "output_bounds": False,
             "constraint_belief": 0.0,
+            "inputs": "per_model",  # u_1 = u_m coupling rows: IPOPT's path, hence the local optimum
             "alpha": {"rule": "min_value", "strata": 10, "band_only": [0.0, 1.0]},
         },
     },

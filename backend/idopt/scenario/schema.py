@@ -22,8 +22,8 @@ from pydantic import (
 
 from idopt.cases.cstr import CstrParameters
 from idopt.cases.subsea import SubseaParameters
-from idopt.controller.algorithms import AlphaRule, TotalModifier
-from idopt.controller.jsdr import Divergence
+from idopt.controller.algorithms import AlphaRule, NlpStart, TotalModifier
+from idopt.controller.jsdr import Divergence, JsdrInputs
 
 
 class Method(StrEnum):
@@ -174,6 +174,9 @@ class JsdrScenario(Strict):
     output_bounds: bool
     constraint_belief: float = Field(ge=0, le=1, description="a model's constraints hold while its belief is at "
                                                              "least this (0: every model)")
+    inputs: JsdrInputs = Field(default=JsdrInputs.shared,
+                               description="one input shared by the models, or a copy per model tied by "
+                                           "equality constraints (as coded: the same optima, another IPOPT path)")
     alpha: AlphaScenario
 
 
@@ -213,6 +216,10 @@ class ScenarioBase(Strict):
     belief: BeliefSettings = Field(default_factory=BeliefSettings)
     baseline: BaselineSettings
     jsdr: JsdrScenario
+    nlp_start: NlpStart = Field(
+        default=NlpStart.model_states,
+        description="start of every model solve and NLP: the models' own steady states at u_k, or the "
+                    "noise-free plant state (as coded; a simulated plant only)")
     feedforward_disturbance: bool = Field(
         default=True, description="optimize u_{k+1} for the known disturbance of cycle k+1 (else that of cycle k)")
     alarms: AlarmSettings = Field(default_factory=AlarmSettings)
