@@ -89,3 +89,40 @@ def test_study_sweep_writes_a_report_per_value(tmp_path, capsys):
         folder = out / f"filters.k_u={value}"
         assert (folder / "report.html").is_file() and len((folder / "metrics.csv").read_text().splitlines()) == 3
     assert len((out / "metrics.csv").read_text().splitlines()) == 5
+
+
+def test_set_changes_a_field_and_the_run_file_holds_the_resolved_scenario(tmp_path):
+    first, second, resolved = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "resolved.json"
+    assert main(["run", "cstr_paper", "--algorithm", "jsdr", "--seed", "4", "--set", "cycles=3",
+                 "--set", "jsdr.alpha=0.3", "--set", "filters.k_u=0.5", "--no-timings", "--out", str(first),
+                 "--quiet"]) == 0
+    data = json.loads(first.read_text())
+    sc = data["resolved_scenario"]
+    assert len(data["cycles"]) == sc["cycles"] == 3 and (sc["algorithm"], sc["seed"]) == ("jsdr", 4)
+    assert sc["jsdr"]["alpha"]["values"] == [0.3] and sc["jsdr"]["alpha"]["strata"] == 0
+    assert sc["filters"]["k_u"] == 0.5 and sc["nlp_start"] == "model_states"
+    assert all([a["alpha"] for a in c["alphas"]] == [0.3] for c in data["cycles"])
+    # the file says exactly what produced it: running its scenario gives the same file
+    resolved.write_text(json.dumps(sc))
+    assert main(["run", str(resolved), "--no-timings", "--out", str(second), "--quiet"]) == 0
+    assert second.read_bytes() == first.read_bytes()
+
+
+def test_a_bad_set_exits_2_and_names_the_field(tmp_path, capsys):
+    out = tmp_path / "x.json"
+    assert main(["run", "cstr_paper", "--set", "jsdr.alpha=1.5", "--set", "cycles=-1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "jsdr.alpha.values.0" in err and "cycles" in err and "--set" in err
+    assert main(["run", "cstr_paper", "--set", "cycles", "--out", str(out)]) == 2
+    assert "expected FIELD=VALUE" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_study_takes_set_before_the_sweep(tmp_path, capsys):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("name: s\ncase: cstr\ncycles: 6\ncovariance: {estimate: {observations: 30}}\n")
+    out = tmp_path / "study"
+    assert main(["study", str(scenario), "--algorithms", "baseline", "--seeds", "1", "--workers", "1",
+                 "--set", "cycles=2", "--sweep", "filters.k_u=0.25,0.5", "--out", str(out)]) == 0
+    rows = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
+    assert len(rows) == 2 and all(r["trajectory"]["cycle"] == [1, 2] for r in rows)

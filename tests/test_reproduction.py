@@ -1,10 +1,15 @@
 """The as_coded method replays the original code's recorded runs (reference/runs) with the
 recorded noise, to the tolerances of the issue and the specs."""
 
+import json
+
 import numpy as np
 import pytest
 
 from idopt import Run
+from idopt.cli import main
+
+from .conftest import SCENARIOS
 
 pytestmark = pytest.mark.reference
 
@@ -73,3 +78,68 @@ def test_subsea_baseline_without_shutdown_reproduces_all_250_cycles(scenario, re
     assert [c["identified"] for c in cycles] == ref["identified"]
     worst = max(abs(c["u_applied"][k] - u[k]) for c, u in zip(cycles, ref["u_applied"], strict=True) for k in u)
     assert worst < 1e-4
+
+
+def subsea_jsdr(tmp_path, reference, *settings: str) -> dict:
+    """The issue's command: the as-coded subsea scenario, JSDR, the JSDR runs' recorded noise."""
+    out = tmp_path / "run.json"
+    sets = [arg for setting in settings for arg in ("--set", setting)]
+    assert main(["run", str(SCENARIOS / "subsea_as_coded.yaml"), "--algorithm", "jsdr", *sets,
+                 "--noise", str(reference / "noise" / "subsea_jsdr_recorded.json"), "--out", str(out), "--quiet"]) == 0
+    return json.loads(out.read_text())
+
+
+def test_subsea_jsdr_alpha095_reproduces_to_the_shutdown(tmp_path, reference, reference_run):
+    ref = reference_run("subsea_jsdr_alpha095")
+    result = subsea_jsdr(tmp_path, reference, "jsdr.alpha=0.95")
+    k = result["shutdown_cycle"]
+    assert k == ref["shutdown"]["tenth_consecutive_D2_at_cycle"] == 211
+    running = result["cycles"][:k]
+    worst = max(abs(c["u_applied"][i] - u[i]) for c, u in zip(running, ref["u_applied"], strict=False) for i in u)
+    assert worst < 1e-3
+    same = sum(c["identified"] == r for c, r in zip(running, ref["identified"], strict=False))
+    assert same >= 0.99 * k
+    beliefs = np.array([[c["belief"][m] for m in ref["models"]] for c in running])
+    np.testing.assert_allclose(beliefs, ref["belief"][:k], atol=1e-2)
+    # alpha 0.95 chosen, 0 and 1 solved for the band only; every solve's outcome is recorded
+    for c in running:
+        assert [(a["alpha"], a["candidate"]) for a in c["alphas"]] == [(0.95, True), (0.0, False), (1.0, False)]
+        assert all(a["status"] == "Solve_Succeeded" and a["iterations"] > 0 for a in c["alphas"])
+    assert result["resolved_scenario"]["jsdr"]["alpha"]["values"] == [0.95]
+
+
+def test_one_shared_jsdr_input_ends_in_another_local_optimum(scenario, reference, reference_run):
+    """The cause of the divergence on main: at cycle 18 the joint NLP has a local optimum at
+    v_ch = 0.678 (P_co active, as recorded) and one at v_ch = 1.0. With the original's input
+    copies u_1 = u_m IPOPT ends at the first, with one shared input at the second."""
+    ref = reference_run("subsea_jsdr_alpha095")
+    u17, u18 = (np.array(list(ref["u_applied"][k].values())) for k in (17, 18))
+    recorded_target = u17 + (u18 - u17) / 0.25  # the input filter undone
+    sc = scenario("subsea_as_coded")
+    targets = {}
+    for inputs in ("per_model", "shared"):
+        jsdr = sc.jsdr.model_copy(update={"inputs": inputs, "alpha": sc.jsdr.alpha.model_copy(
+            update={"values": [0.95], "strata": 0, "band_only": []})})
+        run = Run(sc.model_copy(update={"jsdr": jsdr}), algorithm="jsdr",
+                  noise_file=str(reference / "noise" / "subsea_jsdr_recorded.json"), cycles=18)
+        targets[inputs] = np.array(list(run.run()["cycles"][17]["u_target"].values()))
+    assert targets["per_model"] == pytest.approx(recorded_target, abs=1e-5)
+    assert targets["per_model"][0] == pytest.approx(0.678, abs=1e-3)
+    assert targets["shared"][0] == pytest.approx(1.0, abs=1e-3)
+
+
+@pytest.mark.slow
+def test_subsea_jsdr_alpha005_has_the_recorded_runs_facts(tmp_path, reference):
+    """No file of this run is shared; spec subsea.md gives its facts: the shutdown rule returns
+    211 for dual_005 (k_s + 1, section 13), so the 10th consecutive D2 is at cycle 210; no JSDR
+    solve failed (the original stopped on a failure); the skip rule passes over 45 of the updates
+    of cycles 1-150 and all 50 of 151-200 (section 12)."""
+    result = subsea_jsdr(tmp_path, reference, "jsdr.alpha=0.05")
+    k = result["shutdown_cycle"]
+    assert k == 210
+    running = result["cycles"][:k]
+    assert all(c["alpha"] == 0.05 and all(a["status"] == "Solve_Succeeded" for a in c["alphas"]) for c in running)
+    skipped = [c["belief_skipped"] for c in running]
+    assert sum(skipped[:150]) == 45 and all(skipped[150:200])
+    ids = [c["identified"] for c in running]
+    assert ids[200:] == ["D2"] * 10 and ids[199] == "D1"

@@ -209,6 +209,48 @@ def test_jsdr_constraints_hold_for_the_models_that_matter():
     assert Run(every_model, algorithm="jsdr", seed=32).step()["solver"]["status"] == "Infeasible_Problem_Detected"
 
 
+def test_jsdr_input_copies_solve_the_same_problem():
+    """One input per model tied by u_1 = u_m (as coded) has the shared input's optima; each
+    solve's IPOPT outcome is in the record."""
+    records = [Run(cstr(jsdr={"inputs": inputs}), algorithm="jsdr", seed=3).step()
+               for inputs in ("shared", "per_model")]
+    for a, b in zip(records[0]["alphas"], records[1]["alphas"], strict=True):
+        assert a["alpha"] == b["alpha"] and a["u"] == pytest.approx(b["u"], abs=1e-6)
+        assert a["value"] == pytest.approx(b["value"], rel=1e-9)
+        assert a["status"] == b["status"] == "Solve_Succeeded" and a["iterations"] > 0 and b["iterations"] > 0
+
+
+def test_the_plant_state_start_needs_a_simulated_plant():
+    sc = cstr(nlp_start="plant_state", covariance={"file": str(SCENARIOS / "cstr_paper.yaml")})
+    with pytest.raises(RunError, match="nlp_start"):
+        Run(sc, observations=[])
+
+
+def test_the_plant_state_start_solves_from_the_plant_truth():
+    run = Run(cstr(nlp_start="plant_state"), algorithm="ecm", seed=1)
+    starts = []
+    solve = run.policy.problems[0].solve
+
+    def spy(u_k, theta, eps, lam, x_start, u_start=None):
+        starts.append(x_start)
+        return solve(u_k, theta, eps, lam, x_start, u_start)
+
+    run.policy.problems[0].solve = spy
+    run.step()
+    assert starts[0] == pytest.approx(run.plant.x, abs=0)  # the plant state of cycle 1
+
+
+def test_given_alpha_draws_replace_the_seeded_strata(tmp_path):
+    draws = tmp_path / "draws.json"
+    draws.write_text('{"draws": [[0.5, 0.25, 0.0], [1.0, 0.1, 0.9]]}')
+    sc = cstr(cycles=2, jsdr={"alpha": {"rule": "min_value", "values": [], "strata": 3, "draws": str(draws)}})
+    records = Run(sc, algorithm="jsdr", seed=1).run()["cycles"]
+    assert [a["alpha"] for a in records[0]["alphas"]] == pytest.approx([0.5 / 3, 1.25 / 3, 2 / 3])
+    assert [a["alpha"] for a in records[1]["alphas"]] == pytest.approx([1 / 3, 1.1 / 3, 2.9 / 3])
+    with pytest.raises(RunError, match="alpha draws"):
+        Run(sc, algorithm="jsdr", seed=1, cycles=3)
+
+
 THREADED_RUNS = """
 import sys, threading
 from idopt import Run, load_scenario

@@ -36,6 +36,63 @@ def test_as_coded_preset_has_the_quirks(scenario):
     assert sc.initial_input == {"F1": 10.0} and sc.probe_step == 0.75
 
 
+def test_the_methods_start_and_couple_the_jsdr_nlp_differently(scenario):
+    paper, coded = parse_scenario(BASE), scenario("subsea_as_coded")
+    assert (paper.nlp_start, paper.jsdr.inputs) == ("model_states", "shared")
+    assert (coded.nlp_start, coded.jsdr.inputs) == ("plant_state", "per_model")
+
+
+@pytest.mark.parametrize(("method", "band"), [("paper", []), ("as_coded", [0.0, 1.0])])
+def test_a_number_for_the_alpha_set_is_a_fixed_alpha(method, band):
+    sc = parse_scenario({**BASE, "method": method, "jsdr": {"alpha": 0.95}})
+    a = sc.jsdr.alpha
+    assert (a.values, a.strata, a.draws, a.band_only) == ([0.95], 0, None, band)
+    assert a.rule == ("min_value" if method == "paper" else "max_value")  # the method's rule stays
+    assert parse_scenario({**BASE, "jsdr": {"alpha": [0.05, 0.95]}}).jsdr.alpha.values == [0.05, 0.95]
+    assert "less than or equal to 1" in problems({**BASE, "jsdr": {"alpha": 1.5}})["jsdr.alpha.values.0"]
+    assert "jsdr.alpha" in problems({**BASE, "jsdr": {"alpha": "often"}})
+
+
+def test_alpha_draws_file_is_checked(tmp_path):
+    path = tmp_path / "draws.json"
+    path.write_text('{"draws": [[0.1, 0.9], [0.5, 0.5]]}')
+    sc = parse_scenario({**BASE, "jsdr": {"alpha": {"strata": 2, "draws": str(path)}}})
+    assert sc.jsdr.alpha.draws == str(path.resolve())
+    assert "2 draws per cycle, but strata is 3" in problems(
+        {**BASE, "jsdr": {"alpha": {"strata": 3, "draws": str(path)}}})["jsdr.alpha.draws"]
+    path.write_text('{"draws": [[0.1, 1.5]]}')
+    assert "[0, 1]" in problems({**BASE, "jsdr": {"alpha": {"strata": 2, "draws": str(path)}}})["jsdr.alpha.draws"]
+    path.write_text('{"u": [0.1]}')
+    assert "expected" in problems({**BASE, "jsdr": {"alpha": {"strata": 1, "draws": str(path)}}})["jsdr.alpha.draws"]
+
+
+def test_overrides_are_validated_like_the_file(tmp_path):
+    sc = load_scenario("cstr_paper", [("jsdr.alpha", 0.3), ("cycles", 7)])
+    assert sc.jsdr.alpha.values == [0.3] and sc.cycles == 7
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario("cstr_paper", [("cycles", "many"), ("filters.k_u", 3), ("name.first", 1)])
+    assert "with --set cycles=" in exc.value.source
+    assert {p.loc for p in exc.value.problems} == {"name.first"}  # a path through a value fails first
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario("cstr_paper", [("cycles", "many"), ("filters.k_u", 3)])
+    assert {p.loc for p in exc.value.problems} == {"cycles", "filters.k_u"}
+
+
+def test_an_assignment_is_a_field_and_a_yaml_value(tmp_path, monkeypatch):
+    from idopt.scenario.loader import parse_assignment
+
+    assert parse_assignment("jsdr.alpha=0.95") == ("jsdr.alpha", 0.95)
+    assert parse_assignment("jsdr.alpha.values=[0.05, 0.95]") == ("jsdr.alpha.values", [0.05, 0.95])
+    assert parse_assignment("shutdown=null") == ("shutdown", None)
+    assert parse_assignment("covariance.file=reference:c.json") == ("covariance.file", "reference:c.json")
+    (tmp_path / "d.json").write_text("{}")
+    monkeypatch.chdir(tmp_path)  # an existing relative file is taken from the current directory
+    assert parse_assignment("jsdr.alpha.draws=d.json") == ("jsdr.alpha.draws", str(tmp_path / "d.json"))
+    for bad in ("cycles", "=3", "cycles="):
+        with pytest.raises(ScenarioError, match="expected FIELD=VALUE"):
+            parse_assignment(bad)
+
+
 def test_a_written_field_overrides_the_preset():
     sc = parse_scenario({**BASE, "filters": {"k_u": 0.5}, "covariance": {"file": str(SCENARIOS / "cstr_paper.yaml")}})
     assert sc.filters.k_u == 0.5 and sc.filters.k_eps == 0.5  # the rest of the mapping stays

@@ -6,6 +6,7 @@ import argparse
 import logging
 import os
 import sys
+from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -16,7 +17,7 @@ from idopt.engine import Run, RunError
 from idopt.engine.output import write_result
 from idopt.estimator import CovarianceError
 from idopt.scenario import ScenarioError, load_scenario
-from idopt.scenario.loader import resolved_dict
+from idopt.scenario.loader import parse_assignment, resolved_dict
 from idopt.simulator.noise import RecordedNoiseError
 from idopt.simulator.plant import PlantFailure
 from idopt.simulator.replay import RecordedCycle, ReplayError, read_observations, write_observations
@@ -75,15 +76,23 @@ def print_summary(result: dict, console: Console) -> None:
         console.print(line)
 
 
+def _overrides(args) -> list[tuple[str, object]]:
+    return [parse_assignment(text) for text in args.set or []]
+
+
+def _load(args):
+    return load_scenario(args.scenario, _overrides(args))
+
+
 def cmd_run(args) -> int:
-    scenario = load_scenario(args.scenario)
+    scenario = _load(args)
     run = Run(scenario, algorithm=args.algorithm, seed=args.seed, noise_file=args.noise, cycles=args.cycles)
     result = _step_all(run, f"{scenario.name} {run.algorithm.value}")
     return _finish(args, run, result)
 
 
 def cmd_replay(args) -> int:
-    scenario = load_scenario(args.scenario)
+    scenario = _load(args)
     from idopt.cases import get_case_class
 
     case = get_case_class(scenario.case).from_parameters(scenario.plant)
@@ -94,8 +103,19 @@ def cmd_replay(args) -> int:
     return _finish(args, run, result)
 
 
+def resolved_run_scenario(run: Run) -> dict:
+    """The scenario exactly as run: every field explicit, with the command line's algorithm, seed,
+    horizon and noise file; ``idopt run`` of it repeats the run."""
+    data = resolved_dict(run.scenario)
+    data.update(algorithm=run.algorithm.value, seed=run.seed, cycles=run.horizon)
+    if run.noise_source is not None:
+        data["noise"]["recorded"] = str(Path(run.noise_source).resolve())
+    return data
+
+
 def _finish(args, run: Run, result: dict) -> int:
     if args.out:
+        result = {**result, "resolved_scenario": resolved_run_scenario(run)}
         write_result(args.out, result, drop_timings=args.no_timings)
     if getattr(args, "observations_out", None):
         cycles = [RecordedCycle(obs, label) for obs, label in run.observations_log]
@@ -106,7 +126,7 @@ def _finish(args, run: Run, result: dict) -> int:
 
 
 def cmd_validate(args) -> int:
-    scenario = load_scenario(args.scenario)
+    scenario = _load(args)
     if args.show:
         import yaml
 
@@ -141,7 +161,8 @@ def cmd_study(args) -> int:
         sweep = Sweep.parse(args.sweep) if args.sweep else None
     except ValueError as exc:
         raise RunError(str(exc)) from None
-    study = Study(args.scenario, algorithms, seeds, args.out, sweep=sweep, settle=args.settle)
+    study = Study(args.scenario, algorithms, seeds, args.out, sweep=sweep, settle=args.settle,
+                  overrides=_overrides(args))
     tasks = study.tasks()
     started = time.perf_counter()
     with _progress(len(tasks)) as bar:
@@ -184,8 +205,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true", help="log solver details")
     sub = p.add_subparsers(dest="command", required=True)
 
+    def settable(sp):
+        sp.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                        help="set a scenario field before validation (repeatable; dotted names as in --sweep, "
+                             "YAML values), e.g. --set jsdr.alpha=0.95")
+
     def common(sp, needs_out=True):
         sp.add_argument("scenario", help="scenario file, or the name of one in scenarios/")
+        settable(sp)
         sp.add_argument("--algorithm", choices=ALGORITHMS, help="default: the scenario's")
         sp.add_argument("--cycles", type=int, help="horizon (default: the scenario's)")
         if needs_out:
@@ -209,6 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check a scenario")
     v.add_argument("scenario")
     v.add_argument("--show", action="store_true", help="print the resolved scenario (presets made explicit)")
+    settable(v)
     v.set_defaults(func=cmd_validate)
 
     st = sub.add_parser("study", help="Monte Carlo study of the algorithms over seeds")
@@ -219,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786): run on the cluster")
     st.add_argument("--out", default="out/study", help="results folder (resumes what is stored there)")
     st.add_argument("--sweep", help="PATH=V1,V2,...: vary one scenario field, e.g. jsdr.divergence_weight=0.5,1,2")
+    settable(st)
     st.add_argument("--settle", type=int, default=20, help="cycles excluded from the late identification fraction")
     st.add_argument("--metrics", help="comma-separated metrics for the printed table (default: all)")
     st.add_argument("--per-seed", action="store_true", help="also print every run's metrics")

@@ -7,9 +7,11 @@ input u* (before the input filter) and the identified model.
 
 from __future__ import annotations
 
+import json
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from enum import StrEnum
+from pathlib import Path
 
 import numpy as np
 
@@ -17,6 +19,7 @@ from idopt.cases import CaseStudy
 from idopt.controller.economic import EconomicProblem
 from idopt.controller.jsdr import JsdrProblem, JsdrSolution
 from idopt.controller.modifiers import Modifiers
+from idopt.controller.nlp import NlpResult
 from idopt.estimator.belief import Belief
 from idopt.model import SteadyState, SteadyStateModel
 from idopt.simulator.noise import STREAM_ALGORITHM, stream
@@ -97,14 +100,41 @@ class AlphaSettings:
         rule: how the applied alpha is picked among ``values`` (and the random strata).
         values: fixed candidate alphas.
         strata: if > 0, also one uniform random alpha in each of ``strata`` equal slices of [0, 1]
-            per cycle (the original code's 10), drawn from the run's algorithm stream.
+            per cycle (the original code's 10): alpha_i = (i + U_i) / strata, i = 0..strata-1,
+            with U drawn from the run's algorithm stream, or given by ``draws``.
         band_only: alphas solved only to draw the band (the original code solved 0 and 1).
+        draws: given uniform draws U, shape (cycles, strata); row k-1 is cycle k.
     """
 
     rule: AlphaRule = AlphaRule.min_value
     values: tuple[float, ...] = (0.05, 0.95)
     strata: int = 0
     band_only: tuple[float, ...] = ()
+    draws: np.ndarray | None = field(default=None, compare=False)
+
+
+def read_alpha_draws(path: str) -> np.ndarray:
+    """Uniform draws of the random alpha strata from a JSON file ``{"draws": [[U_1, ..., U_n], ...]}``
+    (row k-1 holds cycle k's n draws, each in [0, 1]); shape (cycles, n). Raises ValueError."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read alpha draws: {exc}") from None
+    raw = data.get("draws") if isinstance(data, dict) else None
+    try:
+        draws = np.asarray(raw, dtype=float)
+    except (TypeError, ValueError):
+        draws = np.zeros(0)
+    if draws.ndim != 2 or draws.size == 0 or not np.all(np.isfinite(draws)):
+        raise ValueError(f"{path}: expected {{\"draws\": [[U_1, ..., U_n] per cycle]}} of finite numbers")
+    if np.any((draws < 0) | (draws > 1)):
+        raise ValueError(f"{path}: every draw must lie in [0, 1]")
+    return draws
+
+
+def _outcome(result: NlpResult) -> dict:
+    """IPOPT's outcome of one solve, for the cycle record."""
+    return {"status": result.status, "iterations": result.iterations}
 
 
 class Policy(ABC):
@@ -160,7 +190,8 @@ class Baseline(MAPolicy):
         i = int(np.argmin(psi))
         sol = self.ma_step(ctx, i)
         details = {"total_modifier": dict(zip(self.names, psi.tolist(), strict=True)),
-                   "candidates": {self.names[i]: sol.u.tolist()}, "applied_candidate": self.names[i]}
+                   "candidates": {self.names[i]: sol.u.tolist()}, "applied_candidate": self.names[i],
+                   "nlp": {self.names[i]: _outcome(sol.result)}}
         ok = sol.result.success
         return Decision(sol.u if ok else None, self.names[i], "ok" if ok else sol.result.status,
                         sol.result.seconds, details)
@@ -192,6 +223,7 @@ class Ecm(MAPolicy):
         seconds = sum(s.result.seconds for s in sols)
         values = np.array([self.expected_cost(ctx, s.u) if s.result.success else np.inf for s in sols])
         details = {"candidates": {n: s.u.tolist() for n, s in zip(self.names, sols, strict=True)},
+                   "nlp": {n: _outcome(s.result) for n, s in zip(self.names, sols, strict=True)},
                    "expected_cost": dict(zip(self.names, np.where(np.isfinite(values), values, None).tolist(),
                                              strict=True))}
         if not np.any(np.isfinite(values)):
@@ -218,7 +250,8 @@ class Jsdr(Policy):
         candidates = list(self.alpha.values)
         n = self.alpha.strata
         if n:
-            draws = stream(self.seed, STREAM_ALGORITHM, cycle).uniform(size=n)
+            draws = (self.alpha.draws[cycle - 1] if self.alpha.draws is not None
+                     else stream(self.seed, STREAM_ALGORITHM, cycle).uniform(size=n))
             candidates += [(i + draws[i]) / n for i in range(n)]
         return candidates, list(self.alpha.band_only)
 
@@ -232,8 +265,9 @@ class Jsdr(Policy):
                                      mods.lam, ctx.predictions, ctx.start_states)
             solved.append((sol, is_candidate))
         seconds = sum(s.result.seconds for s, _ in solved)
-        details = {"alphas": [{"alpha": s.alpha, "u": s.u.tolist(), "value": s.value,
-                               "status": s.result.status, "candidate": c} for s, c in solved]}
+        # value: the optimal objective V*(alpha); status and iterations: IPOPT's
+        details = {"alphas": [{"alpha": s.alpha, "u": s.u.tolist(), "value": s.value, "status": s.result.status,
+                               "iterations": s.result.iterations, "candidate": c} for s, c in solved]}
         ok = [s for s, c in solved if c and s.result.success]
         if not ok:
             failed = next((s.result.status for s, _ in solved if not s.result.success), "no_candidate")

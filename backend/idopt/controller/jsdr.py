@@ -109,7 +109,7 @@ class JsdrProblem:
         m0 = models[0]
         n_x, n_u, n_y, n_th = m0.n_x, m0.n_u, m0.output_matrix.shape[0], m0.n_theta
         self.n_x, self.n_u, self.n_y, self.n_th, self.n_m = n_x, n_u, n_y, n_th, len(models)
-        self.per_model = settings.inputs is JsdrInputs.per_model
+        self.per_model = JsdrInputs(settings.inputs) is JsdrInputs.per_model
         u_shared = ca.SX.sym("u", n_u)
         rho, alpha, u_k = ca.SX.sym("rho", self.n_m), ca.SX.sym("alpha"), ca.SX.sym("u_k", n_u)
         active = ca.SX.sym("active", self.n_m)

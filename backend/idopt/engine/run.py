@@ -30,6 +30,7 @@ from idopt.controller.algorithms import (
     Jsdr,
     NlpStart,
     Policy,
+    read_alpha_draws,
 )
 from idopt.controller.economic import PlantOptimum
 from idopt.controller.jsdr import JsdrProblem, JsdrSettings
@@ -133,7 +134,7 @@ class Run:
             if observations is not None:
                 self.horizon = min(self.horizon, len(observations)) if cycles else len(observations)
 
-            if sc.nlp_start is NlpStart.plant_state and self.external:
+            if sc.nlp_start == NlpStart.plant_state and self.external:
                 raise RunError("nlp_start 'plant_state' needs a simulated plant (the noise-free plant state); "
                                "set nlp_start: model_states for a replay or an external plant")
             self.plant: SimulatedPlant | None = None
@@ -193,8 +194,11 @@ class Run:
             output_bounds=j.output_bounds, constraint_belief=j.constraint_belief, inputs=j.inputs,
         )
         problem = JsdrProblem(case, self.models, self.observation_model.cholesky, settings, rebuild)
+        draws = read_alpha_draws(j.alpha.draws) if j.alpha.draws else None
+        if draws is not None and len(draws) < self.horizon:
+            raise RunError(f"alpha draws {j.alpha.draws} hold {len(draws)} cycles; the run needs {self.horizon}")
         alpha = AlphaSettings(rule=j.alpha.rule, values=tuple(j.alpha.values), strata=j.alpha.strata,
-                              band_only=tuple(j.alpha.band_only))
+                              band_only=tuple(j.alpha.band_only), draws=draws)
         return Jsdr(case, self.models, problem, alpha, self.seed)
 
     def _build_constraint_jacobian(self) -> ca.Function | None:
@@ -250,7 +254,7 @@ class Run:
         theta = self.estimator.update(obs, obs.disturbance, truth)
         thetas = np.tile(theta, (len(self.models), 1))
         # as coded, every model solve and NLP starts from the noise-free plant state
-        starts = np.tile(truth.x, (len(self.models), 1)) if self.scenario.nlp_start is NlpStart.plant_state else None
+        starts = np.tile(truth.x, (len(self.models), 1)) if self.scenario.nlp_start == NlpStart.plant_state else None
         predictions = [m.solve(u_k, theta, x)
                        for m, x in zip(self.models, self._model_x if starts is None else starts, strict=True)]
         failed_models = [p for p, ok in zip(self.names, predictions, strict=True) if not ok.success]

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -84,10 +86,26 @@ def _case_checks(sc) -> list[ScenarioProblem]:
     return out
 
 
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def expand_shorthands(data: dict) -> dict:
+    """``jsdr.alpha: 0.95`` (or a list of numbers) means those fixed alphas, without random strata;
+    the method's rule and band alphas still apply."""
+    jsdr = data.get("jsdr")
+    alpha = jsdr.get("alpha") if isinstance(jsdr, dict) else None
+    if _is_number(alpha) or (isinstance(alpha, list) and alpha and all(_is_number(a) for a in alpha)):
+        fixed = {"values": alpha if isinstance(alpha, list) else [alpha], "strata": 0, "draws": None}
+        data = {**data, "jsdr": {**jsdr, "alpha": fixed}}
+    return data
+
+
 def parse_scenario(data: object, source: str = "<scenario>", base_dir: str | Path = ".") -> Scenario:
     """Validate scenario data (a mapping) with its method presets; raise :class:`ScenarioError`."""
     if not isinstance(data, dict):
         raise ScenarioError(source, [ScenarioProblem("", "a scenario must be a mapping of fields")])
+    data = expand_shorthands(data)
     case, method = data.get("case"), data.get("method", Method.paper.value)
     merged = deep_merge(preset(str(case), str(method)), data) if isinstance(case, str) else data
     context = {"base_dir": Path(base_dir), "reference_dir": reference_dir()}
@@ -127,11 +145,58 @@ def read_scenario_text(text: str, source: str) -> object:
                                                          f"{getattr(exc, 'problem', exc)}")]) from None
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a scenario file (YAML or JSON) or a named scenario of :func:`scenarios_dir`."""
+def set_path(data: dict, path: str, value) -> dict:
+    """A copy of ``data`` with the dotted ``path`` set to ``value`` (creating mappings on the way)."""
+    out = copy.deepcopy(data)
+    node = out
+    keys = path.split(".")
+    for key in keys[:-1]:
+        node = node.setdefault(key, {})
+        if not isinstance(node, dict):
+            raise ValueError(f"field path {path!r}: {key!r} is not a mapping")
+    node[keys[-1]] = value
+    return out
+
+
+def parse_assignment(text: str) -> tuple[str, object]:
+    """``FIELD=VALUE`` of ``--set``: a dotted scenario field and a YAML value (``[0.05, 0.95]`` is a
+    list). A relative path to an existing file is taken from the current directory, as on any
+    command line (a path written in a scenario file is relative to that file)."""
+    field, sep, raw = text.partition("=")
+    if not sep or not field.strip() or not raw.strip():
+        raise ScenarioError("--set", [ScenarioProblem("", f"expected FIELD=VALUE, got {text!r}")])
+    value = read_scenario_text(raw, f"--set {field.strip()}")
+    if isinstance(value, str) and not value.startswith("reference:") and Path(value).is_file():
+        value = str(Path(value).resolve())
+    return field.strip(), value
+
+
+def apply_overrides(data: dict, overrides: Sequence[tuple[str, object]], source: str) -> dict:
+    """``data`` with each (field path, value) set, in order."""
+    for field, value in overrides:
+        if not isinstance(data, dict):
+            break  # parse_scenario reports the file
+        try:
+            data = set_path(data, field, value)
+        except ValueError as exc:
+            raise ScenarioError(source, [ScenarioProblem(field, str(exc))]) from None
+    return data
+
+
+def override_source(source: str, overrides: Sequence[tuple[str, object]]) -> str:
+    """How errors name a scenario changed by ``--set``."""
+    if not overrides:
+        return source
+    return f"{source} with " + " ".join(f"--set {f}={json.dumps(v)}" for f, v in overrides)
+
+
+def load_scenario(name_or_path: str | Path, overrides: Sequence[tuple[str, object]] = ()) -> Scenario:
+    """Load a scenario file (YAML or JSON) or a named scenario of :func:`scenarios_dir`, with
+    ``overrides`` (dotted field path, value) set on the file's data before validation."""
     path = resolve_scenario_path(name_or_path)
-    data = read_scenario_text(path.read_text(), str(path))
-    return parse_scenario(data, str(path), path.parent)
+    source = override_source(str(path), overrides)
+    data = apply_overrides(read_scenario_text(path.read_text(), str(path)), overrides, source)
+    return parse_scenario(data, source, path.parent)
 
 
 def resolved_dict(sc) -> dict:

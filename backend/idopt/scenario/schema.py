@@ -22,7 +22,7 @@ from pydantic import (
 
 from idopt.cases.cstr import CstrParameters
 from idopt.cases.subsea import SubseaParameters
-from idopt.controller.algorithms import AlphaRule, NlpStart, TotalModifier
+from idopt.controller.algorithms import AlphaRule, NlpStart, TotalModifier, read_alpha_draws
 from idopt.controller.jsdr import Divergence, JsdrInputs
 
 
@@ -153,10 +153,26 @@ class BaselineSettings(Strict):
 
 
 class AlphaScenario(Strict):
+    """The JSDR alpha set. A number (or list of numbers) in place of this mapping means those fixed
+    candidates without strata (``jsdr.alpha: 0.95``)."""
+
     rule: AlphaRule
     values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
     strata: int = Field(default=0, ge=0, le=100)
     band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
+    draws: DataFile = Field(default=None, description="JSON {'draws': [[U_1..U_strata] per cycle]}: the "
+                                                      "strata's uniform draws instead of the seeded stream")
+
+    @field_validator("draws", mode="after")
+    @classmethod
+    def _draws_file(cls, value, info: ValidationInfo):
+        path = resolve_data_file(value, info)
+        if path is not None:
+            n = read_alpha_draws(path).shape[1]
+            strata = info.data.get("strata")
+            if strata is not None and n != strata:
+                raise ValueError(f"{path}: {n} draws per cycle, but strata is {strata}")
+        return path
 
     @model_validator(mode="after")
     def _some_candidate(self) -> AlphaScenario:

@@ -9,12 +9,11 @@ algorithm sees the same noise at a given seed.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 import os
 import re
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -25,7 +24,13 @@ from idopt import __version__
 from idopt.engine import Run
 from idopt.engine.output import sanitize
 from idopt.scenario import parse_scenario
-from idopt.scenario.loader import read_scenario_text, resolve_scenario_path
+from idopt.scenario.loader import (
+    apply_overrides,
+    override_source,
+    read_scenario_text,
+    resolve_scenario_path,
+    set_path,
+)
 from idopt.study.metrics import run_metrics
 
 
@@ -51,19 +56,6 @@ class Sweep:
 def sweep_folder(path: str, value) -> str:
     """A folder name for one value of a sweep, e.g. ``jsdr.divergence_weight=10``."""
     return re.sub(r"[^A-Za-z0-9_.=-]+", "_", f"{path}={json.dumps(value)}").strip("_")
-
-
-def set_path(data: dict, path: str, value) -> dict:
-    """A copy of ``data`` with the dotted ``path`` set to ``value`` (creating mappings on the way)."""
-    out = copy.deepcopy(data)
-    node = out
-    keys = path.split(".")
-    for key in keys[:-1]:
-        node = node.setdefault(key, {})
-        if not isinstance(node, dict):
-            raise ValueError(f"sweep path {path!r}: {key!r} is not a mapping")
-    node[keys[-1]] = value
-    return out
 
 
 @dataclass(frozen=True)
@@ -124,19 +116,22 @@ class Study:
         out_dir: results folder (``runs/`` per task, metrics CSV, summary, report).
         sweep: optional scenario field to vary; one group per (algorithm, value).
         settle: cycles excluded from the late identification fraction.
+        overrides: (dotted field, value) set on the scenario first (``--set``).
     """
 
     def __init__(self, scenario: str | Path, algorithms: Iterable[str], seeds: Iterable[int],
-                 out_dir: str | Path, sweep: Sweep | None = None, settle: int = 20):
+                 out_dir: str | Path, sweep: Sweep | None = None, settle: int = 20,
+                 overrides: Sequence[tuple[str, object]] = ()):
         path = resolve_scenario_path(scenario)
         self.base_dir = str(path.parent.resolve())
-        self.data = read_scenario_text(path.read_text(), str(path))
+        source = override_source(str(path), overrides)
+        self.data = apply_overrides(read_scenario_text(path.read_text(), str(path)), overrides, source)
         self.algorithms = list(algorithms)
         self.seeds = list(seeds)
         self.sweep = sweep
         self.settle = settle
         self.out_dir = Path(out_dir)
-        self.name = parse_scenario(self.data, str(path), self.base_dir).name  # fail fast on a bad scenario
+        self.name = parse_scenario(self.data, source, self.base_dir).name  # fail fast on a bad scenario
 
     def tasks(self) -> list[Task]:
         variants = [(None, self.data)]
