@@ -4,7 +4,10 @@
 # With the recorded noise it reproduces reference/runs/subsea_baseline.json (shutdown at 160).
 # The paper's other recorded runs are expressed by overriding fields, e.g. the ECM run:
 #   noise: {sigma: 0.005}, filters: {k_eps: 1, k_lambda: 1, k_u: 0.25}, algorithm: ecm
-# and the fixed-alpha JSDR runs: jsdr: {alpha: {rule: min_value, values: [0.05], strata: 0}}
+# and the fixed-alpha JSDR runs, which have their own recorded noise (alpha = 0.95 reproduces
+# reference/runs/subsea_jsdr_alpha095.json):
+#   idopt run scenarios/subsea_as_coded.yaml --algorithm jsdr --set jsdr.alpha=0.95 \
+#     --noise ../shared/reference/noise/subsea_jsdr_recorded.json
 name: subsea_as_coded
 description: Subsea gas compression, degrading compressor H -> D1 -> D2, as the original code ran it
 case: subsea
