@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from idopt.cases import CaseStudy, ModelParameterEstimator, get_case_class
-from idopt.controller.algorithms import AlphaSettings, Baseline, Ecm, Jsdr, Policy
+from idopt.controller.algorithms import AlphaSettings, Baseline, Ecm, Jsdr, NlpStart, Policy, read_alpha_draws
 from idopt.controller.economic import PlantOptimum
 from idopt.controller.jsdr import JsdrProblem, JsdrSettings
 from idopt.controller.modifiers import Modifiers
@@ -91,7 +91,7 @@ def _plant(case: CaseStudy, sc, u0, step, seed, horizon, noise_file, observation
         (str(noise_path) if noise_path else None)
 
 
-def _policy(sc, algorithm: AlgorithmName, case: CaseStudy, models, observation_model, seed: int,
+def _policy(sc, algorithm: AlgorithmName, case: CaseStudy, models, observation_model, seed: int, horizon: int,
             rebuild: bool) -> Policy:
     if algorithm is AlgorithmName.baseline:
         return Baseline(case, models, sc.baseline.total_modifier, rebuild)
@@ -102,11 +102,14 @@ def _policy(sc, algorithm: AlgorithmName, case: CaseStudy, models, observation_m
         divergence=j.divergence, divergence_weight=j.divergence_weight,
         cost_scale=case.objective_scale if j.cost_scale == "case" else float(j.cost_scale),
         modifier_sign=float(j.modifier_sign), sensitivity_sign=float(j.sensitivity_sign),
-        output_bounds=j.output_bounds, constraint_belief=j.constraint_belief,
+        output_bounds=j.output_bounds, constraint_belief=j.constraint_belief, inputs=j.inputs,
     )
     problem = JsdrProblem(case, models, observation_model.cholesky, settings, rebuild)
+    draws = read_alpha_draws(j.alpha.draws) if j.alpha.draws else None
+    if draws is not None and len(draws) < horizon:
+        raise RunError(f"alpha draws {j.alpha.draws} hold {len(draws)} cycles; the run needs {horizon}")
     alpha = AlphaSettings(rule=j.alpha.rule, values=tuple(j.alpha.values), strata=j.alpha.strata,
-                          band_only=tuple(j.alpha.band_only))
+                          band_only=tuple(j.alpha.band_only), draws=draws)
     return Jsdr(case, models, problem, alpha, seed)
 
 
@@ -127,6 +130,10 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
         if observations is not None:
             horizon = min(horizon, len(observations)) if cycles else len(observations)
         noise_source = None
+        if sc.nlp_start == NlpStart.plant_state and (external or observations is not None
+                                                     or (plant is not None and not plant.simulated)):
+            raise RunError("nlp_start 'plant_state' needs a simulated plant (the noise-free plant state); "
+                           "set nlp_start: model_states for a replay or an external plant")
         if plant is None:
             plant, noise_source = _plant(case, sc, u0, step, seed, horizon, noise_file, observations, external)
 
@@ -146,7 +153,7 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
         belief = Belief(names, prior, b.floor, transition_matrix(b.transition, len(names)), skip)
         modifiers = Modifiers(len(models), len(outputs), len(inputs), sc.filters.k_eps, sc.filters.k_lambda)
         if policy is None:
-            policy = _policy(sc, algorithm, case, models, observation_model, seed, rebuild_nlps)
+            policy = _policy(sc, algorithm, case, models, observation_model, seed, horizon, rebuild_nlps)
         return RunParts(
             case=case, models=models, u0=u0, step=step, horizon=horizon, plant=plant, noise_source=noise_source,
             observation_model=observation_model, belief=belief, modifiers=modifiers,

@@ -66,6 +66,13 @@ class OptimumRecord(Record):
     phi: float
 
 
+class NlpOutcome(Record):
+    """IPOPT's outcome of one solve."""
+
+    status: str
+    iterations: int
+
+
 class BaselineDetails(Record):
     """Alg. 1: the total modifier of every model and the MA step of the least."""
 
@@ -73,6 +80,7 @@ class BaselineDetails(Record):
     total_modifier: Named
     candidates: dict[str, Named] = Field(description="MA optimum of the selected model, before the input filter")
     applied_candidate: str
+    nlp: dict[str, NlpOutcome] = Field(default_factory=dict, description="the MA solve of the selected model")
 
 
 class EcmDetails(Record):
@@ -82,6 +90,7 @@ class EcmDetails(Record):
     candidates: dict[str, Named] = Field(description="each model's MA optimum, before the input filter")
     expected_cost: dict[str, Number] = Field(description="V_i of each candidate (null: its solve failed)")
     applied_candidate: str | None = None
+    nlp: dict[str, NlpOutcome] = Field(default_factory=dict, description="each model's MA solve")
 
 
 class AlphaSolve(Record):
@@ -90,7 +99,8 @@ class AlphaSolve(Record):
     alpha: float
     u: list[float] = Field(description="optimal input, before the input filter (case order)")
     value: Number = Field(description="optimal value V*(alpha)")
-    status: str
+    status: str = Field(description="IPOPT's return status")
+    iterations: int = Field(default=0, description="IPOPT iterations")
     candidate: bool = Field(description="eligible for the choice (else solved only for the band)")
 
 
@@ -218,3 +228,5 @@ class RunResult(Record):
     shutdown_model: str | None = None
     summary: RunSummary
     observations: str | None = Field(default=None, description="replay: the observations file")
+    resolved_scenario: dict[str, Any] | None = Field(
+        default=None, description="the scenario exactly as run, every field explicit (idopt run of it repeats the run)")

@@ -77,10 +77,10 @@ class Recorder:
         candidates = {m: named(ins, u) for m, u in d.get("candidates", {}).items()}
         if self.policy == "baseline":
             return BaselineDetails(total_modifier=d["total_modifier"], candidates=candidates,
-                                   applied_candidate=d["applied_candidate"])
+                                   applied_candidate=d["applied_candidate"], nlp=d.get("nlp", {}))
         if self.policy == "ecm":
             return EcmDetails(candidates=candidates, expected_cost=d["expected_cost"],
-                              applied_candidate=d.get("applied_candidate"))
+                              applied_candidate=d.get("applied_candidate"), nlp=d.get("nlp", {}))
         band = None
         if "band_targets" in d:
             band = InputBand(**{side: named(ins, u_k + self.k_u * (np.array(d["band_targets"][side]) - u_k))

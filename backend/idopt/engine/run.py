@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from idopt.controller.algorithms import CycleContext, Decision, Policy
+from idopt.controller.algorithms import CycleContext, Decision, NlpStart, Policy
 from idopt.engine.alarms import AlarmTracker
 from idopt.engine.assembly import RunError, assemble
 from idopt.engine.conditions import AlarmConditions
@@ -126,7 +126,11 @@ class Run:
         u_k = obs.u
         theta = self.estimator.update(obs, obs.disturbance, reading.truth)
         thetas = np.tile(theta, (len(self.models), 1))
-        predictions = [m.solve(u_k, theta, x) for m, x in zip(self.models, self._model_x, strict=True)]
+        # as coded, every model solve and NLP starts from the noise-free plant state
+        starts = (np.tile(reading.truth.x, (len(self.models), 1))
+                  if self.scenario.nlp_start == NlpStart.plant_state and reading.truth is not None else None)
+        predictions = [m.solve(u_k, theta, x)
+                       for m, x in zip(self.models, self._model_x if starts is None else starts, strict=True)]
         failed_models = [n for n, p in zip(self.names, predictions, strict=True) if not p.success]
         for i, p in enumerate(predictions):
             if p.success:
@@ -144,7 +148,7 @@ class Run:
             self.modifiers.update(obs.y, obs.dydu, np.array([p.y for p in predictions]),
                                   np.array([p.dydu for p in predictions]))
             ctx = CycleContext(k, obs, self._decision_thetas(k, theta, thetas), predictions, self.modifiers,
-                               self.belief)
+                               self.belief, starts)
             decision = self.policy.decide(ctx)
 
         k_u = self._input_filter(k, obs)
