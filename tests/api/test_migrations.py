@@ -93,12 +93,18 @@ def flat(record: dict) -> dict:
     return out
 
 
-def same(new: dict, old: dict) -> bool:
-    """Equal, but for the nulls the typed record has for fields that 58fcff7 did not write."""
+#: what the typed record holds for a field that 58fcff7 did not write (its default)
+DEFAULTS = (None, {}, [], 0)
+
+
+def same(new, old, added_ok: bool = False) -> bool:
+    """Equal, but for fields added since 58fcff7 at their defaults (with ``added_ok``: at any value)."""
 
     def drop(n, o):
         if isinstance(n, dict) and isinstance(o, dict):
-            return {k: drop(v, o.get(k)) for k, v in n.items() if not (v is None and k not in o)}
+            return {k: drop(v, o.get(k)) for k, v in n.items() if k in o or not (added_ok or v in DEFAULTS)}
+        if isinstance(n, list) and isinstance(o, list) and len(n) == len(o):
+            return [drop(x, y) for x, y in zip(n, o, strict=True)]
         return n
 
     return drop(new, old) == old
@@ -106,8 +112,12 @@ def same(new: dict, old: dict) -> bool:
 
 def assert_read_back(got: dict) -> None:
     """The service's answers equal those of 58fcff7, with every record in the typed layout."""
-    assert {k: v for k, v in got.items() if k not in ("cycles", "messages")} == \
-        {k: v for k, v in EXPECTED.items() if k not in ("cycles", "messages")}
+    assert {k: v for k, v in got.items() if k not in ("cycles", "messages", "scenario")} == \
+        {k: v for k, v in EXPECTED.items() if k not in ("cycles", "messages", "scenario")}
+    # the resolved scenario is computed when read: fields added since 58fcff7 appear, the old ones are unchanged
+    assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == \
+        {k: v for k, v in EXPECTED["scenario"].items() if k != "resolved"}
+    assert same(got["scenario"]["resolved"], EXPECTED["scenario"]["resolved"], added_ok=True)
     assert got["cycles"].keys() == EXPECTED["cycles"].keys()
     for run_id, records in got["cycles"].items():
         for record in records:
@@ -165,12 +175,18 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path):
     scenario = parse_scenario(yaml.safe_load(EXPECTED["scenario"]["text"]))
     uninterrupted = [c.to_json() for c in Run(scenario, algorithm="baseline", seed=5).run().cycles]
 
-    def strip(record: dict) -> dict:
-        """Without the wall-clock seconds, and without the blend weights that 58fcff7 did not store."""
-        return {k: strip(v) if isinstance(v, dict) else v for k, v in record.items()
-                if k != "seconds" and k != "health"}
+    def strip(record, leave=("seconds",)):
+        """Without the wall-clock seconds (and the other fields ``leave`` names), at every depth."""
+        if isinstance(record, dict):
+            return {k: strip(v, leave) for k, v in record.items() if k not in leave}
+        return [strip(v, leave) for v in record] if isinstance(record, list) else record
 
-    assert [strip(c) for c in cycles] == [strip(c) for c in uninterrupted]
+    assert len(cycles) == len(uninterrupted)
+    # the cycles 58fcff7 stored hold what it wrote (no blend weights, no IPOPT outcomes) ...
+    not_then = ("seconds", "health", "nlp", "iterations")
+    assert [strip(c, not_then) for c in cycles[:3]] == [strip(u, not_then) for u in uninterrupted[:3]]
+    # ... and the run went on exactly as if uninterrupted
+    assert [strip(c) for c in cycles[3:]] == [strip(c) for c in uninterrupted[3:]]
 
 
 def test_a_database_that_is_not_idopts_is_refused_untouched(tmp_path):

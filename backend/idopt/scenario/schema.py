@@ -22,8 +22,8 @@ from pydantic import (
 )
 
 from idopt.cases import CASES, CaseStudy
-from idopt.controller.algorithms import AlphaRule, TotalModifier
-from idopt.controller.jsdr import Divergence
+from idopt.controller.algorithms import AlphaRule, NlpStart, TotalModifier, read_alpha_draws
+from idopt.controller.jsdr import Divergence, JsdrInputs
 
 
 class Method(StrEnum):
@@ -156,10 +156,26 @@ class BaselineSettings(Strict):
 
 
 class AlphaScenario(Strict):
+    """The JSDR alpha set. A number (or list of numbers) in place of this mapping means those fixed
+    candidates without strata (``jsdr.alpha: 0.95``)."""
+
     rule: AlphaRule
     values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
     strata: int = Field(default=0, ge=0, le=100)
     band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
+    draws: DataFile = Field(default=None, description="JSON {'draws': [[U_1..U_strata] per cycle]}: the "
+                                                      "strata's uniform draws instead of the seeded stream")
+
+    @field_validator("draws", mode="after")
+    @classmethod
+    def _draws_file(cls, value, info: ValidationInfo):
+        path = resolve_data_file(value, info)
+        if path is not None:
+            n = read_alpha_draws(path).shape[1]
+            strata = info.data.get("strata")
+            if strata is not None and n != strata:
+                raise ValueError(f"{path}: {n} draws per cycle, but strata is {strata}")
+        return path
 
     @model_validator(mode="after")
     def _some_candidate(self) -> AlphaScenario:
@@ -177,6 +193,9 @@ class JsdrScenario(Strict):
     output_bounds: bool
     constraint_belief: float = Field(ge=0, le=1, description="a model's constraints hold while its belief is at "
                                                              "least this (0: every model)")
+    inputs: JsdrInputs = Field(default=JsdrInputs.shared,
+                               description="one input shared by the models, or a copy per model tied by "
+                                           "equality constraints (as coded: the same optima, another IPOPT path)")
     alpha: AlphaScenario
 
 
@@ -216,6 +235,10 @@ class ScenarioBase(Strict):
     belief: BeliefSettings = Field(default_factory=BeliefSettings)
     baseline: BaselineSettings
     jsdr: JsdrScenario
+    nlp_start: NlpStart = Field(
+        default=NlpStart.model_states,
+        description="start of every model solve and NLP: the models' own steady states at u_k, or the "
+                    "noise-free plant state (as coded; a simulated plant only)")
     feedforward_disturbance: bool = Field(
         default=True, description="optimize u_{k+1} for the known disturbance of cycle k+1 (else that of cycle k)")
     alarms: AlarmSettings = Field(default_factory=AlarmSettings)

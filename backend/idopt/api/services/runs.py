@@ -120,6 +120,9 @@ class RunService:
                 problems.append(((*where, "covariance", "file"), "an advisory run needs a covariance file"))
             if getattr(sc.plant, "impurity", None) == "true_plant":
                 problems.append(((*where, "plant", "impurity"), "'true_plant' needs a simulated plant"))
+            if sc.nlp_start == "plant_state":
+                problems.append(((*where, "nlp_start"), "'plant_state' needs a simulated plant (the noise-free "
+                                                        "plant state); use model_states"))
             if problems:
                 raise InvalidInput(problems=problems)
         pace = None if spec.as_fast_as_possible else (spec.pace or self.settings.default_pace)
