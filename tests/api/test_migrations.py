@@ -21,7 +21,7 @@ from idopt.api.db import Base, Database
 from idopt.api.migrate import PRE_MIGRATION_SCHEMA, SchemaMismatch, current_revision, head_revision, upgrade
 from idopt.engine import CycleRecord
 
-from .conftest import make_settings, wait_for
+from .conftest import make_settings, receive_json, wait_for
 
 LEGACY = Path(__file__).with_name("legacy_db")
 LEGACY_DB = LEGACY / "idopt-58fcff7.sqlite3"
@@ -65,8 +65,9 @@ def read_back(client: TestClient) -> dict:
     messages = {}
     for r in runs:
         with client.websocket_connect(f"/ws/runs/{r['id']}?resume_from=0") as ws:
-            assert ws.receive_json()["type"] == "hello"
-            messages[str(r["id"])] = [ws.receive_json() for _ in range(r["last_seq"])]
+            assert receive_json(ws, f"the hello of run {r['id']}")["type"] == "hello"
+            messages[str(r["id"])] = [receive_json(ws, f"message {n} of run {r['id']}'s backlog")
+                                      for n in range(1, r["last_seq"] + 1)]
     return {
         "commit": EXPECTED["commit"],
         "runs": runs,
