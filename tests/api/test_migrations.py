@@ -110,23 +110,25 @@ def same(new, old, added_ok: bool = False) -> bool:
     return drop(new, old) == old
 
 
-def assert_read_back(got: dict) -> None:
-    """The service's answers equal those of 58fcff7, with every record in the typed layout."""
+def assert_read_back(got: dict, normalize=lambda value: value) -> None:
+    """The service's answers equal those of 58fcff7, with every record in the typed layout;
+    ``normalize`` is applied to both first (e.g. times as instants)."""
+    got, expected = normalize(got), normalize(EXPECTED)
     assert {k: v for k, v in got.items() if k not in ("cycles", "messages", "scenario")} == \
-        {k: v for k, v in EXPECTED.items() if k not in ("cycles", "messages", "scenario")}
+        {k: v for k, v in expected.items() if k not in ("cycles", "messages", "scenario")}
     # the resolved scenario is computed when read: fields added since 58fcff7 appear, the old ones are unchanged
     assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == \
-        {k: v for k, v in EXPECTED["scenario"].items() if k != "resolved"}
-    assert same(got["scenario"]["resolved"], EXPECTED["scenario"]["resolved"], added_ok=True)
-    assert got["cycles"].keys() == EXPECTED["cycles"].keys()
+        {k: v for k, v in expected["scenario"].items() if k != "resolved"}
+    assert same(got["scenario"]["resolved"], expected["scenario"]["resolved"], added_ok=True)
+    assert got["cycles"].keys() == expected["cycles"].keys()
     for run_id, records in got["cycles"].items():
         for record in records:
             CycleRecord.model_validate(record)  # what the engine and the page read
-        assert len(records) == len(EXPECTED["cycles"][run_id])
-        assert all(same(flat(r), old) for r, old in zip(records, EXPECTED["cycles"][run_id], strict=True))
-    assert got["messages"].keys() == EXPECTED["messages"].keys()
+        assert len(records) == len(expected["cycles"][run_id])
+        assert all(same(flat(r), old) for r, old in zip(records, expected["cycles"][run_id], strict=True))
+    assert got["messages"].keys() == expected["messages"].keys()
     for run_id, messages in got["messages"].items():
-        old = EXPECTED["messages"][run_id]
+        old = expected["messages"][run_id]
         assert [m["seq"] for m in messages] == [m["seq"] for m in old]
         for new, before in zip(messages, old, strict=True):
             if before["type"] == "cycle":

@@ -16,7 +16,7 @@ from idopt.api.db import Base
 from idopt.api.migrate import current_revision, head_revision, upgrade
 
 from .conftest import SUBSEA_QUICK, make_settings, receive_json, upload, wait_for
-from .test_migrations import EXPECTED, legacy_copy, read_back, revision_of
+from .test_migrations import assert_read_back, legacy_copy, read_back, revision_of
 
 URL = os.environ.get("IDOPT_TEST_POSTGRES_URL")
 ISO_TIME = re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(\.\d+)?(Z|[+-]\d\d:\d\d)")
@@ -125,7 +125,7 @@ def test_a_database_made_before_migrations_is_stamped_and_read_back(tmp_path, po
     new.dispose()
     settings = make_settings(tmp_path, database_url=postgres_url)
     with TestClient(create_app(settings)) as client:
-        assert utc(read_back(client)) == utc(EXPECTED)
+        assert_read_back(read_back(client), normalize=utc)
         created = client.post("/api/runs", json={"scenario": "cstr_fixture", "algorithm": "ecm"})
         assert created.status_code == 201 and created.json()["id"] == 7
     assert revision_of(postgres_url) == head_revision()
