@@ -359,7 +359,7 @@ function inputsChart(el, runs, { compare }) {
     if (!compare) {
       const run = first;
       if (run.run.algorithm === "jsdr") {
-        const band = (side) => (r) => (running(r) && r.policy?.u_band ? num(r.policy.u_band[side][inp.name]) : null);
+        const band = (side) => (r) => (running(r) && r.u_band && r.u_band[side] ? num(r.u_band[side][inp.name]) : null);
         series.push(recordSeries(run, {
           type: "scatter", mode: "lines", yaxis: yax, name: "α band lower", showlegend: false, legendgroup: "band",
           line: { width: 0, color: OI.sky }, hovertemplate: `α band lower %{y:.4g}<extra>for cycle %{x}</extra>`,

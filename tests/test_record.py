@@ -2,9 +2,10 @@
 that the page and users rely on is the one the code defines."""
 
 from idopt import Run, parse_scenario
+from idopt.controller.policies.jsdr import JsdrDetails
 from idopt.engine import schema
 from idopt.engine.output import read_result, write_result
-from idopt.engine.record import JsdrDetails, PlantState
+from idopt.engine.record import PlantState
 
 
 def test_a_run_file_reads_back_into_the_same_run(tmp_path):

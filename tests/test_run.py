@@ -233,13 +233,13 @@ def test_the_plant_state_start_needs_a_simulated_plant():
 def test_the_plant_state_start_solves_from_the_plant_truth():
     run = Run(cstr(nlp_start="plant_state"), algorithm="ecm", seed=1)
     starts = []
-    solve = run.policy.problems[0].solve
+    solve = run.policy.steps.problems[0].solve
 
     def spy(u_k, theta, eps, lam, x_start, u_start=None):
         starts.append(x_start)
         return solve(u_k, theta, eps, lam, x_start, u_start)
 
-    run.policy.problems[0].solve = spy
+    run.policy.steps.problems[0].solve = spy
     run.step()
     assert starts[0] == pytest.approx(run.plant.x, abs=0)  # the plant state of cycle 1
 

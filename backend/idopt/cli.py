@@ -13,6 +13,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 from rich.text import Text
 
+from idopt.controller.policies import ALGORITHMS
 from idopt.engine import CycleRecord, Run, RunError, RunResult
 from idopt.engine.output import write_result
 from idopt.estimator import CovarianceError
@@ -22,7 +23,6 @@ from idopt.scenario import ScenarioError, load_scenario
 from idopt.scenario.loader import parse_assignment, resolved_dict
 from idopt.simulator.noise import RecordedNoiseError
 
-ALGORITHMS = ("baseline", "ecm", "jsdr")
 #: errors that are the user's input, reported in one line each with exit code 2
 INPUT_ERRORS = (ScenarioError, RunError, ReplayError, RecordedNoiseError, CovarianceError)
 

@@ -9,6 +9,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
 from idopt.api.states import AlarmState, Priority, RunStatus
+from idopt.controller.policies import ALGORITHMS
 
 
 def _utc(v: object) -> object:
@@ -19,7 +20,8 @@ def _utc(v: object) -> object:
 
 
 Time = Annotated[datetime, BeforeValidator(_utc)]
-Algorithm = Literal["baseline", "ecm", "jsdr"]
+#: a policy of the registry (idopt.controller.policies)
+Algorithm = Literal[ALGORITHMS]  # type: ignore[valid-type]
 Name = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
 
 

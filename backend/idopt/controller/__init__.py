@@ -1,6 +1,7 @@
-"""Modifier adaptation and the three policies (baseline, ECM, JSDR)."""
+"""Modifier adaptation and the policies: filtered modifiers, the MA problem, the joint JSDR NLP,
+and the registry of policies (``idopt.controller.policies``)."""
 
-from idopt.controller.algorithms import Baseline, CycleContext, Decision, Ecm, Jsdr
 from idopt.controller.modifiers import Modifiers
+from idopt.controller.policies import ALGORITHMS, POLICIES, CycleContext, Decision, Policy, PolicySpec
 
-__all__ = ["Baseline", "CycleContext", "Decision", "Ecm", "Jsdr", "Modifiers"]
+__all__ = ["ALGORITHMS", "POLICIES", "CycleContext", "Decision", "Modifiers", "Policy", "PolicySpec"]

@@ -8,10 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from idopt.cases import CaseStudy, ModelParameterEstimator, get_case_class
-from idopt.controller.algorithms import AlphaSettings, Baseline, Ecm, Jsdr, NlpStart, Policy, read_alpha_draws
 from idopt.controller.economic import PlantOptimum
-from idopt.controller.jsdr import JsdrProblem, JsdrSettings
 from idopt.controller.modifiers import Modifiers
+from idopt.controller.policies import POLICIES, Build, NlpStart, Policy
 from idopt.errors import InvalidInput
 from idopt.estimator.belief import Belief, SkipRule
 from idopt.estimator.likelihood import (
@@ -91,28 +90,6 @@ def _plant(case: CaseStudy, sc, u0, step, seed, horizon, noise_file, observation
         (str(noise_path) if noise_path else None)
 
 
-def _policy(sc, algorithm: AlgorithmName, case: CaseStudy, models, observation_model, seed: int, horizon: int,
-            rebuild: bool) -> Policy:
-    if algorithm is AlgorithmName.baseline:
-        return Baseline(case, models, sc.baseline.total_modifier, rebuild)
-    if algorithm is AlgorithmName.ecm:
-        return Ecm(case, models, rebuild)
-    j = sc.jsdr
-    settings = JsdrSettings(
-        divergence=j.divergence, divergence_weight=j.divergence_weight,
-        cost_scale=case.objective_scale if j.cost_scale == "case" else float(j.cost_scale),
-        modifier_sign=float(j.modifier_sign), sensitivity_sign=float(j.sensitivity_sign),
-        output_bounds=j.output_bounds, constraint_belief=j.constraint_belief, inputs=j.inputs,
-    )
-    problem = JsdrProblem(case, models, observation_model.cholesky, settings, rebuild)
-    draws = read_alpha_draws(j.alpha.draws) if j.alpha.draws else None
-    if draws is not None and len(draws) < horizon:
-        raise RunError(f"alpha draws {j.alpha.draws} hold {len(draws)} cycles; the run needs {horizon}")
-    alpha = AlphaSettings(rule=j.alpha.rule, values=tuple(j.alpha.values), strata=j.alpha.strata,
-                          band_only=tuple(j.alpha.band_only), draws=draws)
-    return Jsdr(case, models, problem, alpha, seed)
-
-
 def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | None = None,
              cycles: int | None = None, observations: list[RecordedCycle] | None = None,
              external: bool = False, rebuild_nlps: bool = False, plant: Plant | None = None,
@@ -153,7 +130,12 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
         belief = Belief(names, prior, b.floor, transition_matrix(b.transition, len(names)), skip)
         modifiers = Modifiers(len(models), len(outputs), len(inputs), sc.filters.k_eps, sc.filters.k_lambda)
         if policy is None:
-            policy = _policy(sc, algorithm, case, models, observation_model, seed, horizon, rebuild_nlps)
+            spec = POLICIES[algorithm.value]
+            settings = getattr(sc, spec.name) if spec.settings is not None else None
+            try:
+                policy = spec.build(Build(case, models, settings, observation_model, seed, horizon, rebuild_nlps))
+            except ValueError as exc:  # settings the scenario allowed but this run cannot use
+                raise RunError(str(exc)) from None
         return RunParts(
             case=case, models=models, u0=u0, step=step, horizon=horizon, plant=plant, noise_source=noise_source,
             observation_model=observation_model, belief=belief, modifiers=modifiers,

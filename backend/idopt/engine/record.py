@@ -11,10 +11,11 @@ named vectors are ``{name: value}`` mappings in the case's order.
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union
 
 from pydantic import Field
 
+from idopt.controller.policies import POLICIES
 from idopt.data import Named, Number, Record
 
 
@@ -66,61 +67,17 @@ class OptimumRecord(Record):
     phi: float
 
 
-class NlpOutcome(Record):
-    """IPOPT's outcome of one solve."""
-
-    status: str
-    iterations: int
-
-
-class BaselineDetails(Record):
-    """Alg. 1: the total modifier of every model and the MA step of the least."""
-
-    kind: Literal["baseline"] = "baseline"
-    total_modifier: Named
-    candidates: dict[str, Named] = Field(description="MA optimum of the selected model, before the input filter")
-    applied_candidate: str
-    nlp: dict[str, NlpOutcome] = Field(default_factory=dict, description="the MA solve of the selected model")
-
-
-class EcmDetails(Record):
-    """ECM: every model's MA optimum, scored by the belief-weighted modified cost."""
-
-    kind: Literal["ecm"] = "ecm"
-    candidates: dict[str, Named] = Field(description="each model's MA optimum, before the input filter")
-    expected_cost: dict[str, Number] = Field(description="V_i of each candidate (null: its solve failed)")
-    applied_candidate: str | None = None
-    nlp: dict[str, NlpOutcome] = Field(default_factory=dict, description="each model's MA solve")
-
-
-class AlphaSolve(Record):
-    """One solve of the joint JSDR NLP at a weight alpha."""
-
-    alpha: float
-    u: list[float] = Field(description="optimal input, before the input filter (case order)")
-    value: Number = Field(description="optimal value V*(alpha)")
-    status: str = Field(description="IPOPT's return status")
-    iterations: int = Field(default=0, description="IPOPT iterations")
-    candidate: bool = Field(description="eligible for the choice (else solved only for the band)")
-
-
 class InputBand(Record):
-    """Range of the filtered inputs of every alpha solved (the paper's red band)."""
+    """Range of the filtered inputs of the targets the policy weighed (JSDR: its alphas; the
+    paper's red band)."""
 
     lower: Named
     upper: Named
 
 
-class JsdrDetails(Record):
-    """JSDR: the joint NLP at each alpha, the applied alpha and the band."""
-
-    kind: Literal["jsdr"] = "jsdr"
-    alphas: list[AlphaSolve]
-    alpha: Number = Field(default=None, description="the applied alpha (null: no eligible solve succeeded)")
-    u_band: InputBand | None = None
-
-
-PolicyDetails = Annotated[BaselineDetails | EcmDetails | JsdrDetails, Field(discriminator="kind")]
+#: the per-cycle figures of the policy that ran, told apart by ``kind`` (each policy's ``details``)
+PolicyDetails = Annotated[Union[tuple(spec.details for spec in POLICIES.values())],  # noqa: UP007
+                          Field(discriminator="kind")]
 
 
 class CycleRecord(Record):
@@ -146,6 +103,7 @@ class CycleRecord(Record):
     constraint_margins: Named = Field(default_factory=dict, description="measured margins (negative: violated)")
     production: Number = Field(default=None, description="production rate with the measured outputs")
     solver: SolverOutcome
+    u_band: InputBand | None = Field(default=None, description="filtered range of the targets the policy weighed")
     policy: PolicyDetails | None = Field(default=None, description="the policy's own figures")
     truth: TruthRecord | None = Field(default=None, description="simulated plants only")
     optimum: OptimumRecord | None = Field(default=None, description="simulated plants only")
@@ -160,12 +118,9 @@ class CycleRecord(Record):
         return self.plant_state is PlantState.running
 
     @property
-    def u_band(self) -> InputBand | None:
-        return self.policy.u_band if isinstance(self.policy, JsdrDetails) else None
-
-    @property
     def alpha(self) -> float | None:
-        return self.policy.alpha if isinstance(self.policy, JsdrDetails) else None
+        """The applied JSDR weight (None for other policies)."""
+        return getattr(self.policy, "alpha", None)
 
 
 #: record fields left out of the live stream (large, and the page does not draw them)

@@ -5,16 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from idopt.cases import CaseStudy
-from idopt.controller.algorithms import Decision
 from idopt.controller.economic import PlantOptimum
+from idopt.controller.policies import Decision
 from idopt.engine.record import (
     AlarmEvent,
-    AlphaSolve,
-    BaselineDetails,
     CycleRecord,
-    EcmDetails,
     InputBand,
-    JsdrDetails,
     OptimumRecord,
     PlantState,
     SolverOutcome,
@@ -34,13 +30,12 @@ class Recorder:
     Args:
         case: the case study (names, economics).
         models: the candidate model names, in belief order.
-        policy: the policy's name (``baseline``, ``ecm``, ``jsdr``): the kind of its details.
         optimum: the true plant optimum (simulated plants), or None.
         k_u: the input filter gain (the JSDR band is drawn at the filtered inputs).
     """
 
-    def __init__(self, case: CaseStudy, models: list[str], policy: str, optimum: PlantOptimum | None, k_u: float):
-        self.case, self.models, self.policy, self.optimum, self.k_u = case, models, policy, optimum, k_u
+    def __init__(self, case: CaseStudy, models: list[str], optimum: PlantOptimum | None, k_u: float):
+        self.case, self.models, self.optimum, self.k_u = case, models, optimum, k_u
         self.inputs, self.outputs = case.input_names, case.output_names
 
     def operating(self, cycle: int, plant_cycle: int, reading: Reading, belief: dict[str, float],
@@ -67,25 +62,16 @@ class Recorder:
             phi=case.phi(obs.u, obs.y), constraint_margins=case.constraint_margins(obs.u, obs.y),
             production=case.production(obs.u, obs.y),
             solver=SolverOutcome(status=decision.status, seconds=decision.seconds),
-            policy=self._details(decision, obs.u), alarms=[AlarmEvent(**a) for a in alarms], **fields,
+            u_band=self._band(decision, obs.u), policy=decision.details, alarms=[AlarmEvent(**a) for a in alarms],
+            **fields,
         )
 
-    def _details(self, decision: Decision, u_k: np.ndarray):
-        d, ins = decision.details, self.inputs
-        if not d:
+    def _band(self, decision: Decision, u_k: np.ndarray) -> InputBand | None:
+        """The policy's range of targets at the inputs the filter makes of them."""
+        if decision.target_band is None:
             return None
-        candidates = {m: named(ins, u) for m, u in d.get("candidates", {}).items()}
-        if self.policy == "baseline":
-            return BaselineDetails(total_modifier=d["total_modifier"], candidates=candidates,
-                                   applied_candidate=d["applied_candidate"], nlp=d.get("nlp", {}))
-        if self.policy == "ecm":
-            return EcmDetails(candidates=candidates, expected_cost=d["expected_cost"],
-                              applied_candidate=d.get("applied_candidate"), nlp=d.get("nlp", {}))
-        band = None
-        if "band_targets" in d:
-            band = InputBand(**{side: named(ins, u_k + self.k_u * (np.array(d["band_targets"][side]) - u_k))
-                                for side in ("lower", "upper")})
-        return JsdrDetails(alphas=[AlphaSolve(**a) for a in d["alphas"]], alpha=d.get("alpha"), u_band=band)
+        lower, upper = (named(self.inputs, u_k + self.k_u * (np.asarray(b) - u_k)) for b in decision.target_band)
+        return InputBand(lower=lower, upper=upper)
 
     def failed_plant(self, cycle: int, plant_cycle: int, u: np.ndarray, belief: dict[str, float], identified: str,
                      message: str, alarms: list[dict]) -> CycleRecord:

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from idopt.controller.algorithms import CycleContext, Decision, NlpStart, Policy
+from idopt.controller.policies import CycleContext, Decision, NlpStart, Policy
 from idopt.engine.alarms import AlarmTracker
 from idopt.engine.assembly import RunError, assemble
 from idopt.engine.conditions import AlarmConditions
@@ -44,7 +44,7 @@ class Run:
         external: the plant is outside (advisory input): ``step`` receives each observation.
         rebuild_nlps: rebuild every NLP at every solve (only for the speed benchmark).
         plant, policy: replace the scenario's plant or policy (anything implementing
-            :class:`idopt.plant.Plant` or :class:`idopt.controller.algorithms.Policy`).
+            :class:`idopt.plant.Plant` or :class:`idopt.controller.policies.Policy`).
     """
 
     def __init__(self, scenario, algorithm: str | None = None, seed: int | None = None,
@@ -64,7 +64,7 @@ class Run:
         self.belief, self.modifiers, self.estimator = parts.belief, parts.modifiers, parts.estimator
         self.operation = Operation(sc.shutdown, sc.maintenance, self.horizon, can_repair=self.plant.applies_inputs)
         self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown)
-        self.recorder = Recorder(self.case, self.names, self.algorithm.value, parts.optimum, sc.filters.k_u)
+        self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u)
         self.alarms = AlarmTracker()
         self.cycle = 0
         self.u = self.u0.copy()

@@ -8,22 +8,20 @@ in the scenario overrides its preset.
 from __future__ import annotations
 
 from enum import StrEnum
-from pathlib import Path
 from typing import Annotated, Literal, Union
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    ValidationInfo,
     create_model,
     field_validator,
     model_validator,
 )
 
 from idopt.cases import CASES, CaseStudy
-from idopt.controller.algorithms import AlphaRule, NlpStart, TotalModifier, read_alpha_draws
-from idopt.controller.jsdr import Divergence, JsdrInputs
+from idopt.controller.policies import ALGORITHMS, POLICIES, NlpStart
+from idopt.files import DataFile, resolve_data_file
 
 
 class Method(StrEnum):
@@ -31,41 +29,14 @@ class Method(StrEnum):
     as_coded = "as_coded"
 
 
-class AlgorithmName(StrEnum):
-    baseline = "baseline"
-    ecm = "ecm"
-    jsdr = "jsdr"
+#: the policies of the registry (``idopt.controller.policies.POLICIES``)
+AlgorithmName = StrEnum("AlgorithmName", {name: name for name in ALGORITHMS})  # type: ignore[misc]
 
 
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | None:
-    """Resolve ``reference:<rel>`` against the reference folder and other relative paths against
-    the scenario's folder; the file must exist."""
-    if value is None:
-        return None
-    ctx = info.context or {}
-    text = str(value)
-    if text.startswith("reference:"):
-        base = Path(ctx["reference_dir"])
-        path = base / text.removeprefix("reference:")
-        if not path.is_file():  # say what is needed: a deployment without the folder is not broken
-            missing = f"no folder {base}" if not base.is_dir() else f"{path} not found"
-            raise ValueError(f"needs the reference data (the original code's recorded runs): {missing}; mount "
-                             f"the reference folder and point IDOPT_REFERENCE_DIR at it "
-                             f"(Docker: -v .../shared/reference:/reference:ro)")
-    else:
-        path = Path(text)
-        if not path.is_absolute():
-            path = Path(ctx.get("base_dir", ".")) / path
-        if not path.is_file():
-            raise ValueError(f"file not found: {path}")
-    return str(path.resolve())
-
-
-DataFile = Annotated[str | None, Field(description="a file: absolute, relative to the scenario, or 'reference:<path>'")]
 
 
 class NoiseSettings(Strict):
@@ -151,54 +122,6 @@ class BeliefSettings(Strict):
         return v
 
 
-class BaselineSettings(Strict):
-    total_modifier: TotalModifier
-
-
-class AlphaScenario(Strict):
-    """The JSDR alpha set. A number (or list of numbers) in place of this mapping means those fixed
-    candidates without strata (``jsdr.alpha: 0.95``)."""
-
-    rule: AlphaRule
-    values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
-    strata: int = Field(default=0, ge=0, le=100)
-    band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
-    draws: DataFile = Field(default=None, description="JSON {'draws': [[U_1..U_strata] per cycle]}: the "
-                                                      "strata's uniform draws instead of the seeded stream")
-
-    @field_validator("draws", mode="after")
-    @classmethod
-    def _draws_file(cls, value, info: ValidationInfo):
-        path = resolve_data_file(value, info)
-        if path is not None:
-            n = read_alpha_draws(path).shape[1]
-            strata = info.data.get("strata")
-            if strata is not None and n != strata:
-                raise ValueError(f"{path}: {n} draws per cycle, but strata is {strata}")
-        return path
-
-    @model_validator(mode="after")
-    def _some_candidate(self) -> AlphaScenario:
-        if not self.values and not self.strata:
-            raise ValueError("give candidate 'values' or 'strata' > 0")
-        return self
-
-
-class JsdrScenario(Strict):
-    divergence: Divergence
-    divergence_weight: float = Field(gt=0)
-    cost_scale: float | Literal["case"] = Field(description="phi scale; 'case' = the case's nominal |phi|")
-    modifier_sign: Literal[1, -1]
-    sensitivity_sign: Literal[1, -1]
-    output_bounds: bool
-    constraint_belief: float = Field(ge=0, le=1, description="a model's constraints hold while its belief is at "
-                                                             "least this (0: every model)")
-    inputs: JsdrInputs = Field(default=JsdrInputs.shared,
-                               description="one input shared by the models, or a copy per model tied by "
-                                           "equality constraints (as coded: the same optima, another IPOPT path)")
-    alpha: AlphaScenario
-
-
 class AlarmSettings(Strict):
     outside_model_set_p_value: float = Field(default=1e-3, gt=0, lt=1,
                                              description="chi-square level below which no model explains f")
@@ -220,7 +143,9 @@ class MaintenanceSettings(Strict):
                                        description="cycles from a shutdown to its repair (replace_and_continue)")
 
 
-class ScenarioBase(Strict):
+class CommonScenario(Strict):
+    """The fields of every scenario; :data:`ScenarioBase` adds each policy's section."""
+
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
     description: str = ""
     method: Method = Method.paper
@@ -233,8 +158,6 @@ class ScenarioBase(Strict):
     filters: FilterSettings
     covariance: CovarianceSettings
     belief: BeliefSettings = Field(default_factory=BeliefSettings)
-    baseline: BaselineSettings
-    jsdr: JsdrScenario
     nlp_start: NlpStart = Field(
         default=NlpStart.model_states,
         description="start of every model solve and NLP: the models' own steady states at u_k, or the "
@@ -252,6 +175,12 @@ class ScenarioBase(Strict):
         if any(h <= 0 for h in values):
             raise ValueError("probe steps must be positive")
         return v
+
+
+#: the common fields and one section per policy of the registry that has settings (``baseline``, ``jsdr``)
+ScenarioBase: type[CommonScenario] = create_model(
+    "ScenarioBase", __base__=CommonScenario,
+    **{name: (spec.settings, ...) for name, spec in POLICIES.items() if spec.settings is not None})
 
 
 def _has_defaults(model: type[BaseModel]) -> bool:

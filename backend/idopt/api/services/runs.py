@@ -30,6 +30,7 @@ from idopt.api.services.scenarios import ScenarioNotFound, ScenarioService, Scen
 from idopt.api.services.stream import Broadcaster
 from idopt.api.services.worker import RunWorker, ThreadWorker, WorkerFactory
 from idopt.api.states import RunStatus
+from idopt.controller.policies import ALGORITHMS as POLICY_NAMES
 from idopt.engine import CycleRecord, Run
 from idopt.engine.output import sanitize
 from idopt.engine.record import NOT_STREAMED
@@ -39,7 +40,7 @@ from idopt.scenario import Scenario, ScenarioError
 log = logging.getLogger(__name__)
 
 #: the runs of a comparison group
-ALGORITHMS: tuple[schemas.Algorithm, ...] = ("baseline", "ecm", "jsdr")
+ALGORITHMS: tuple[str, ...] = POLICY_NAMES
 
 
 def streamed(record: dict[str, Any]) -> dict[str, Any]:

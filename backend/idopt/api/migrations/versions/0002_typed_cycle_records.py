@@ -1,8 +1,8 @@
 """Cycle records in the typed layout of ``idopt.engine.record`` (no table changes, data only).
 
 Up to main 58fcff7 a stored cycle record was one flat mapping: the policy's figures at the top
-level (``total_modifier``, ``candidates``, ``expected_cost``, ``alphas``, ``alpha``, ``u_band``,
-``applied_candidate``) and the simulated plant's truth as ``*_true`` keys. Now they are nested:
+level (``total_modifier``, ``candidates``, ``expected_cost``, ``alphas``, ``alpha``,
+``applied_candidate``; ``u_band`` stays there) and the simulated plant's truth as ``*_true`` keys. Now they are nested:
 ``policy`` (with its ``kind``), ``truth`` and ``optimum``. The engine state moved the plant's
 state into ``plant`` and the shutdown/maintenance state into ``operation``. This revision
 rewrites every stored record, engine state and cycle stream message; nothing else changes.
@@ -29,9 +29,9 @@ depends_on = None
 POLICY_KEYS = {
     "baseline": ("total_modifier", "candidates", "applied_candidate"),
     "ecm": ("candidates", "expected_cost", "applied_candidate"),
-    "jsdr": ("alphas", "alpha", "u_band"),
+    "jsdr": ("alphas", "alpha"),
 }
-ALL_POLICY_KEYS = frozenset(k for keys in POLICY_KEYS.values() for k in keys)
+ALL_POLICY_KEYS = frozenset(k for keys in POLICY_KEYS.values() for k in keys)  # u_band stays at the top
 TRUTH_KEYS = {"y_true": "y", "phi_true": "phi", "constraint_margins_true": "constraint_margins",
               "production_true": "production"}
 OPTIMUM_KEYS = ("u_optimum", "phi_optimum")
@@ -42,7 +42,7 @@ POLICY_NOT_STREAMED = frozenset({"alphas", "expected_cost", "total_modifier"})
 def record_v2(old: dict[str, Any], algorithm: str) -> dict[str, Any]:
     """A flat record of 58fcff7 in the typed layout (a record already in it is returned as it is)."""
     if any(k in old for k in ("policy", "truth", "optimum")) or not any(
-            k in old for k in (*ALL_POLICY_KEYS, *TRUTH_KEYS, *OPTIMUM_KEYS)):
+            k in old for k in (*ALL_POLICY_KEYS, *TRUTH_KEYS, *OPTIMUM_KEYS)):  # already typed, or nothing to move
         return old
     new = {k: v for k, v in old.items() if k not in ALL_POLICY_KEYS and k not in TRUTH_KEYS and k not in OPTIMUM_KEYS}
     keys = POLICY_KEYS.get(algorithm, ())

@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Protocol
 
 import casadi as ca
 import numpy as np
@@ -55,34 +56,6 @@ class JsdrInputs(StrEnum):
 
 
 @dataclass(frozen=True)
-class JsdrSettings:
-    """Options of the joint NLP.
-
-    Attributes:
-        divergence: which divergence (see module docstring).
-        divergence_weight: w in  alpha * E[phi] / phi_scale - w (1 - alpha) * divergence.
-        cost_scale: phi_scale; 1 reproduces the original code, the case's nominal |phi| makes
-            the weight unit-free (1 nat of information against |phi_scale| of cost).
-        modifier_sign: -1 reproduces the CSTR code's sign error in the economic term.
-        sensitivity_sign: -1 reproduces the CSTR code's constraint (df/dx) S - df/du = 0.
-        output_bounds: apply the case's bounds on modified outputs to every model.
-        constraint_belief: the constraints of a model hold only while its belief is at least
-            this (0: every model, as coded). A model the belief has excluded can have modified
-            outputs outside their bounds at every input, which would make the joint NLP infeasible.
-        inputs: one shared input, or one copy per model with coupling constraints (as coded).
-    """
-
-    divergence: Divergence = Divergence.js_variational
-    divergence_weight: float = 1.0
-    cost_scale: float = 1.0
-    modifier_sign: float = 1.0
-    sensitivity_sign: float = 1.0
-    output_bounds: bool = True
-    constraint_belief: float = 0.0
-    inputs: JsdrInputs = JsdrInputs.shared
-
-
-@dataclass(frozen=True)
 class JsdrSolution:
     alpha: float
     u: np.ndarray
@@ -99,12 +72,24 @@ def _relaxable(rows: list[ca.SX], lower: list[float], upper: list[float], active
     return active * r + (1 - active) * ca.DM(inside)
 
 
+class JsdrOptions(Protocol):
+    """The options the joint NLP is built with (the scenario's ``jsdr`` section has them)."""
+
+    divergence: Divergence
+    divergence_weight: float  # w in  alpha E[phi] / cost_scale - w (1 - alpha) D
+    modifier_sign: int  # -1 reproduces the CSTR code's sign error in the economic term
+    sensitivity_sign: int  # -1 reproduces the CSTR code's constraint (df/dx) S - df/du = 0
+    output_bounds: bool  # the case's bounds on modified outputs hold for every model
+    constraint_belief: float  # a model's constraints hold while its belief is at least this
+    inputs: JsdrInputs
+
+
 class JsdrProblem:
     """Parameters p = (rho[M], alpha, u_k[n_u], active[M], per model: eps[n_y], vec(lam)[n_y n_u], theta);
     ``active`` tells which models' constraints hold."""
 
     def __init__(self, case: CaseStudy, models: list[SteadyStateModel], cholesky: np.ndarray,
-                 settings: JsdrSettings, rebuild: bool = False):
+                 settings: JsdrOptions, cost_scale: float, rebuild: bool = False):
         self.case, self.models, self.settings = case, models, settings
         m0 = models[0]
         n_x, n_u, n_y, n_th = m0.n_x, m0.n_u, m0.output_matrix.shape[0], m0.n_theta
@@ -152,7 +137,7 @@ class JsdrProblem:
             ubg += [0.0] * (n_u * (self.n_m - 1))
         expected_cost = sum(rho[i] * costs[i] for i in range(self.n_m))
         divergence = self._divergence(rho, whitened)
-        objective = (alpha * expected_cost / settings.cost_scale
+        objective = (alpha * expected_cost / cost_scale
                      - settings.divergence_weight * (1 - alpha) * divergence)
         w, p = ca.vertcat(*w_parts), ca.vertcat(*p_parts)
         self.nlp = ParametricNlp("jsdr", w, p, objective, ca.vertcat(*g_rows), lbw, ubw, lbg, ubg,
