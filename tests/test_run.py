@@ -286,3 +286,29 @@ def test_runs_built_and_stepped_in_parallel_threads_match_serial_runs():
     serial = [dumps(Run(scenario, algorithm=a, seed=i, cycles=2).run(), drop_timings=True)
               for i, a in enumerate(("baseline", "ecm", "jsdr", "jsdr"))]
     assert done.stdout == "".join(serial)
+
+
+@pytest.mark.parametrize(("on_failure", "moved"), [("apply_returned", True), ("hold", False)])
+def test_as_coded_applies_the_point_ipopt_returned(on_failure, moved):
+    """CSTR as coded, seeded noise 6: at cycle 1 the baseline's MA problem of M11 is infeasible.
+    The original code used whatever IPOPT returned (cstr.md 7); the paper method holds the input."""
+    sc = parse_scenario({"name": "t", "case": "cstr", "method": "as_coded", "seed": 6, "cycles": 2,
+                         "noise": {"sigma": 0.02}, "covariance": {"estimate": {"observations": 40}},
+                         "on_solver_failure": on_failure})
+    rec = Run(sc, algorithm="baseline").step()
+    assert rec.solver.status == "Infeasible_Problem_Detected"
+    assert (rec.u_next != rec.u_applied) is moved
+    if moved:
+        assert rec.u_next["F1"] == pytest.approx(rec.u_applied["F1"] + 0.25 * (rec.u_target["F1"] - 10.0))
+    [alarm] = [a for a in rec.alarms if a.kind == "solver_failure"]
+    assert ("returned was applied" in alarm.message) is moved and ("input held" in alarm.message) is not moved
+
+
+def test_on_solver_failure_stop_ends_the_run_with_the_solvers_error():
+    from idopt.errors import SolverFailure
+
+    sc = parse_scenario({"name": "t", "case": "cstr", "method": "as_coded", "seed": 6, "cycles": 2,
+                         "noise": {"sigma": 0.02}, "covariance": {"estimate": {"observations": 40}},
+                         "on_solver_failure": "stop"})
+    with pytest.raises(SolverFailure, match=r"cycle 1: the baseline solve failed \(Infeasible_Problem_Detected\)"):
+        Run(sc, algorithm="baseline").step()

@@ -16,6 +16,7 @@ from rich.text import Text
 from idopt.controller.policies import ALGORITHMS
 from idopt.engine import CycleRecord, Run, RunError, RunResult
 from idopt.engine.output import write_result
+from idopt.errors import SolverFailure
 from idopt.estimator import CovarianceError
 from idopt.plant import PlantFailure, RecordedCycle, ReplayError
 from idopt.plant.recorded import read_observations, write_observations
@@ -305,7 +306,10 @@ def main(argv: list[str] | None = None) -> int:
         err.print(Text("error: ", style="red") + Text(str(exc)), soft_wrap=True)
         return 2
     except PlantFailure as exc:
-        err.print(Text("plant failure: ", style="red") + Text(str(exc)))
+        err.print(Text("plant failure: ", style="red") + Text(str(exc)), soft_wrap=True)
+        return 1
+    except SolverFailure as exc:  # on_solver_failure: stop
+        err.print(Text("solver failure: ", style="red") + Text(str(exc)), soft_wrap=True)
         return 1
     except KeyboardInterrupt:
         err.print("interrupted")

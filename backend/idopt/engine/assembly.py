@@ -133,7 +133,8 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
             spec = POLICIES[algorithm.value]
             settings = getattr(sc, spec.name) if spec.settings is not None else None
             try:
-                policy = spec.build(Build(case, models, settings, observation_model, seed, horizon, rebuild_nlps))
+                policy = spec.build(Build(case, models, settings, observation_model, seed, horizon, rebuild_nlps,
+                                          sc.on_solver_failure))
             except ValueError as exc:  # settings the scenario allowed but this run cannot use
                 raise RunError(str(exc)) from None
         return RunParts(

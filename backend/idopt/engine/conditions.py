@@ -44,12 +44,14 @@ class AlarmConditions:
             return ca.Function("dcdy", [u, y], [ca.jacobian(self.case.constraint_values(u, y), y)])
 
     def evaluate(self, *, solver_status: str | None, shut_down_at: int | None, identified: str | None,
+                 input_held: bool = True,
                  belief: dict[str, float] | None, mahalanobis2: np.ndarray | None,
                  u: np.ndarray | None, y: np.ndarray | None, margins: dict[str, float]) -> list[Condition]:
         """The conditions that hold.
 
         Args:
             solver_status: the cycle's solver status (None: no decision was made, e.g. shut down).
+            input_held: the failed solve left the input where it was (else IPOPT's point was applied).
             shut_down_at: the cycle the plant was shut down, or None while it runs.
             identified, belief: the identified model and the belief after the cycle (None while shut down).
             mahalanobis2: each model's r^T Sigma^-1 r, shape (M,), or None.
@@ -58,8 +60,8 @@ class AlarmConditions:
         """
         out = []
         if solver_status is not None and solver_status != "ok":
-            out.append(Condition(AlarmKind.solver_failure, Priority.medium,
-                                 f"solver failure ({solver_status}); input held at the previous value",
+            then = "input held at the previous value" if input_held else "the point IPOPT returned was applied"
+            out.append(Condition(AlarmKind.solver_failure, Priority.medium, f"solver failure ({solver_status}); {then}",
                                  {"status": solver_status}))
         if shut_down_at is not None:
             out.append(Condition(AlarmKind.shutdown, Priority.critical,

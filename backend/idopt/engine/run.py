@@ -25,6 +25,7 @@ from idopt.engine.operation import After, Operation
 from idopt.engine.record import ConstraintInfo, CycleRecord, RunResult
 from idopt.engine.recorder import Recorder
 from idopt.engine.summary import summarize
+from idopt.errors import SolverFailure
 from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, Reading, RecordedCycle
 from idopt.scenario.schema import AlgorithmName
 
@@ -150,6 +151,9 @@ class Run:
             ctx = CycleContext(k, obs, self._decision_thetas(k, theta, thetas), predictions, self.modifiers,
                                self.belief, starts)
             decision = self.policy.decide(ctx)
+            if decision.stop:  # on_solver_failure: stop, as the original code did
+                raise SolverFailure(f"cycle {k}: the {self.algorithm.value} solve failed ({decision.status}); "
+                                    f"the run stops (on_solver_failure: {self.scenario.on_solver_failure})")
 
         k_u = self._input_filter(k, obs)
         # On a failure the input is held: no move without a solver behind it.
@@ -160,16 +164,17 @@ class Run:
         belief = self.belief.as_dict()
         margins = self.case.constraint_margins(obs.u, obs.y)
         alarms = self._alarms(solver_status=decision.status, identified=decision.identified, belief=belief,
-                              mahalanobis2=mahalanobis2, u=obs.u, y=obs.y, margins=margins)
+                              mahalanobis2=mahalanobis2, u=obs.u, y=obs.y, margins=margins,
+                              held=decision.u_target is None)
         return self.recorder.operating(k, self.plant_cycle, reading, belief, self.belief.last_skipped, decision,
                                        u_next, mahalanobis2, alarms)
 
     def _alarms(self, solver_status: str | None, identified: str | None = None, belief: dict | None = None,
                 mahalanobis2: np.ndarray | None = None, u: np.ndarray | None = None, y: np.ndarray | None = None,
-                margins: dict | None = None) -> list[dict]:
+                margins: dict | None = None, held: bool = True) -> list[dict]:
         conditions = self.conditions.evaluate(
-            solver_status=solver_status, shut_down_at=self.operation.state.shutdown_cycle, identified=identified,
-            belief=belief,
+            solver_status=solver_status, input_held=held, shut_down_at=self.operation.state.shutdown_cycle,
+            identified=identified, belief=belief,
             mahalanobis2=mahalanobis2, u=u, y=y, margins=margins or {})
         return self.alarms.evaluate(self.cycle, conditions)
 

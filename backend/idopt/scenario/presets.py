@@ -10,6 +10,7 @@ import copy
 METHOD_PRESETS: dict[str, dict] = {
     "paper": {
         "nlp_start": "model_states",
+        "on_solver_failure": "hold",
         "baseline": {"total_modifier": "frobenius"},  # Eq. (7)
         "jsdr": {
             "divergence": "js_variational",  # Eq. (13) with a closed-form approximation
@@ -56,6 +57,8 @@ CASE_PRESETS: dict[str, dict[str, dict]] = {
             "plant": {"impurity": "measured_mean"},
         },
         "as_coded": {
+            # the baseline and ECM code used whatever IPOPT returned; the JSDR code stopped (cstr.md 7, 13)
+            "on_solver_failure": "apply_returned",
             "cycles": 50,
             "initial_input": {"F1": 10.0},
             "noise": {"sigma": 0.02},
@@ -93,6 +96,8 @@ CASE_PRESETS: dict[str, dict[str, dict]] = {
             },
         },
         "as_coded": {
+            # a failed NLP ended the original run with an error (subsea.md 4)
+            "on_solver_failure": "stop",
             "cycles": 250,
             "initial_input": {"v_ch": 0.8, "N": 0.9},
             "noise": {"sigma": 0.01},

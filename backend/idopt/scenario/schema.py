@@ -20,7 +20,7 @@ from pydantic import (
 )
 
 from idopt.cases import CASES, CaseStudy
-from idopt.controller.policies import ALGORITHMS, POLICIES, NlpStart
+from idopt.controller.policies import ALGORITHMS, POLICIES, NlpStart, OnFailure
 from idopt.files import DataFile, resolve_data_file
 
 
@@ -162,6 +162,10 @@ class CommonScenario(Strict):
         default=NlpStart.model_states,
         description="start of every model solve and NLP: the models' own steady states at u_k, or the "
                     "noise-free plant state (as coded; a simulated plant only)")
+    on_solver_failure: OnFailure = Field(
+        default=OnFailure.hold,
+        description="a failed solve: hold the input and alarm, apply the point IPOPT returned (baseline, ECM; "
+                    "JSDR stops), or stop the run (as the original code did)")
     feedforward_disturbance: bool = Field(
         default=True, description="optimize u_{k+1} for the known disturbance of cycle k+1 (else that of cycle k)")
     alarms: AlarmSettings = Field(default_factory=AlarmSettings)

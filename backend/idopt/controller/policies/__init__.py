@@ -6,11 +6,20 @@ schema (its section), the cycle record (its details), the service and the page p
 """
 
 from idopt.controller.policies import baseline, ecm, jsdr
-from idopt.controller.policies.base import Build, CycleContext, Decision, NlpStart, Policy, PolicySpec, Settings
+from idopt.controller.policies.base import (
+    Build,
+    CycleContext,
+    Decision,
+    NlpStart,
+    OnFailure,
+    Policy,
+    PolicySpec,
+    Settings,
+)
 
 POLICIES: dict[str, PolicySpec] = {spec.name: spec for spec in (baseline.SPEC, ecm.SPEC, jsdr.SPEC)}
 #: the algorithm names, in the order the service and the page show them
 ALGORITHMS: tuple[str, ...] = tuple(POLICIES)
 
-__all__ = ["ALGORITHMS", "POLICIES", "Build", "CycleContext", "Decision", "NlpStart", "Policy", "PolicySpec",
-           "Settings"]
+__all__ = ["ALGORITHMS", "POLICIES", "Build", "CycleContext", "Decision", "NlpStart", "OnFailure", "Policy",
+           "PolicySpec", "Settings"]

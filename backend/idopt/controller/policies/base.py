@@ -27,6 +27,18 @@ class Settings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+class OnFailure(StrEnum):
+    """What a run does when the policy's solve fails (IPOPT reports no success)."""
+
+    #: hold the previous input and raise an alarm (the paper method: no move without a solver behind it)
+    hold = "hold"
+    #: baseline and ECM use the point IPOPT returned anyway (the original CSTR code never checked);
+    #: JSDR stops, as its original did
+    apply_returned = "apply_returned"
+    #: the run stops with the solver's error (the original subsea code, and every original JSDR)
+    stop = "stop"
+
+
 class NlpStart(StrEnum):
     """Where every model's steady-state solve and NLP (MA, ECM, JSDR) starts at cycle k."""
 
@@ -78,6 +90,7 @@ class Decision:
         details: the policy's own figures (its ``details`` record), or None.
         target_band: (lower, upper) of the targets the policy weighed, each shape (n_u,), or None
             (JSDR: the optima over its alphas; the engine records them filtered as ``u_band``).
+        stop: the run must stop (``on_solver_failure: stop``, or JSDR under ``apply_returned``).
     """
 
     u_target: np.ndarray | None
@@ -86,6 +99,7 @@ class Decision:
     seconds: float = 0.0
     details: Record | None = None
     target_band: tuple[np.ndarray, np.ndarray] | None = None
+    stop: bool = False
 
 
 class Policy(Protocol):
@@ -118,6 +132,7 @@ class Build:
         seed: the run's seed (a policy's own random stream).
         horizon: the run's number of cycles.
         rebuild: rebuild every NLP at every solve (only to measure what building once saves).
+        on_failure: what a failed solve leads to (the scenario's ``on_solver_failure``).
     """
 
     case: CaseStudy
@@ -127,6 +142,7 @@ class Build:
     seed: int
     horizon: int
     rebuild: bool = False
+    on_failure: OnFailure = OnFailure.hold
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,16 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from idopt.controller.policies.base import Build, CycleContext, Decision, NlpOutcome, PolicySpec, Settings, nlp_outcome
+from idopt.controller.policies.base import (
+    Build,
+    CycleContext,
+    Decision,
+    NlpOutcome,
+    OnFailure,
+    PolicySpec,
+    Settings,
+    nlp_outcome,
+)
 from idopt.controller.policies.ma import MaSteps
 from idopt.data import Named, Record
 
@@ -44,6 +53,7 @@ class Baseline:
         self.inputs = build.case.input_names
         self.total_modifier = TotalModifier(build.settings.total_modifier)
         self.steps = MaSteps(build.case, build.models, build.rebuild)
+        self.on_failure = build.on_failure
 
     def total_modifiers(self, ctx: CycleContext) -> np.ndarray:
         r_y, r_g = ctx.raw_residuals()
@@ -62,8 +72,12 @@ class Baseline:
             total_modifier=dict(zip(self.names, psi.tolist(), strict=True)),
             candidates={name: dict(zip(self.inputs, sol.u.tolist(), strict=True))}, applied_candidate=name,
             nlp={name: nlp_outcome(sol.result)})
-        ok = sol.result.success
-        return Decision(sol.u if ok else None, name, "ok" if ok else sol.result.status, sol.result.seconds, details)
+        if sol.result.success:
+            return Decision(sol.u, name, "ok", sol.result.seconds, details)
+        # as the original CSTR code: whatever IPOPT returned (its status stays in the record)
+        returned = sol.u if self.on_failure is OnFailure.apply_returned and np.all(np.isfinite(sol.u)) else None
+        return Decision(returned, name, sol.result.status, sol.result.seconds, details,
+                        stop=self.on_failure is OnFailure.stop)
 
 
 SPEC = PolicySpec("baseline", Baseline, BaselineDetails, BaselineSettings,

@@ -8,7 +8,15 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from idopt.controller.policies.base import Build, CycleContext, Decision, NlpOutcome, PolicySpec, nlp_outcome
+from idopt.controller.policies.base import (
+    Build,
+    CycleContext,
+    Decision,
+    NlpOutcome,
+    OnFailure,
+    PolicySpec,
+    nlp_outcome,
+)
 from idopt.controller.policies.ma import MaSteps
 from idopt.data import Named, Number, Record
 
@@ -32,6 +40,7 @@ class Ecm:
         self.case, self.models = build.case, build.models
         self.names = [m.name for m in build.models]
         self.steps = MaSteps(build.case, build.models, build.rebuild)
+        self.on_failure = build.on_failure
 
     def expected_cost(self, ctx: CycleContext, u: np.ndarray) -> float:
         """V(u) = sum_m rho_m phi(u, y_ad,m(u)), each model's modified prediction at u."""
@@ -52,7 +61,10 @@ class Ecm:
         identified = ctx.belief.map_estimate()
         sols = [self.steps.solve(ctx, i) for i in range(len(self.models))]
         seconds = sum(s.result.seconds for s in sols)
-        values = np.array([self.expected_cost(ctx, s.u) if s.result.success else np.inf for s in sols])
+        # as the original CSTR code, a failed solve's returned point is scored like the others
+        scored = [s.result.success or (self.on_failure is OnFailure.apply_returned and np.all(np.isfinite(s.u)))
+                  for s in sols]
+        values = np.array([self.expected_cost(ctx, s.u) if ok else np.inf for s, ok in zip(sols, scored, strict=True)])
         inputs = self.case.input_names
         finite = np.any(np.isfinite(values))
         i = int(np.argmin(values)) if finite else None
@@ -61,10 +73,11 @@ class Ecm:
             expected_cost={n: (float(v) if np.isfinite(v) else None) for n, v in zip(self.names, values, strict=True)},
             applied_candidate=None if i is None else self.names[i],
             nlp={n: nlp_outcome(s.result) for n, s in zip(self.names, sols, strict=True)})
+        failed = next((s.result.status for s in sols if not s.result.success), None)
+        stop = failed is not None and self.on_failure is OnFailure.stop
         if i is None:
-            failed = next((s.result.status for s in sols if not s.result.success), "no_finite_candidate")
-            return Decision(None, identified, failed, seconds, details)
-        return Decision(sols[i].u, identified, "ok", seconds, details)
+            return Decision(None, identified, failed or "no_finite_candidate", seconds, details, stop=stop)
+        return Decision(sols[i].u, identified, "ok", seconds, details, stop=stop)
 
 
 SPEC = PolicySpec("ecm", Ecm, EcmDetails, None, "expected cost minimization under the belief")

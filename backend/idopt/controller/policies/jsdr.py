@@ -12,7 +12,7 @@ import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from idopt.controller.jsdr_nlp import Divergence, JsdrInputs, JsdrProblem, JsdrSolution
-from idopt.controller.policies.base import Build, CycleContext, Decision, PolicySpec, Settings
+from idopt.controller.policies.base import Build, CycleContext, Decision, OnFailure, PolicySpec, Settings
 from idopt.data import Number, Record
 from idopt.files import DataFile, resolve_data_file
 from idopt.simulator.noise import STREAM_ALGORITHM, stream
@@ -133,6 +133,8 @@ class Jsdr:
             raise ValueError(f"alpha draws {s.alpha.draws} hold {len(self.draws)} cycles; "
                              f"the run needs {build.horizon}")
         self.seed = build.seed
+        # the original JSDR code stopped the run when any alpha's solve failed
+        self.stop_on_failure = build.on_failure is not OnFailure.hold
 
     def alphas(self, cycle: int) -> tuple[list[float], list[float]]:
         """(candidate alphas for the choice, alphas solved only for the band)."""
@@ -157,9 +159,10 @@ class Jsdr:
         alphas = [AlphaSolve(alpha=s.alpha, u=s.u.tolist(), value=s.value, status=s.result.status,
                              iterations=s.result.iterations, candidate=c) for s, c in solved]
         ok = [s for s, c in solved if c and s.result.success]
-        if not ok:
-            failed = next((s.result.status for s, _ in solved if not s.result.success), "no_candidate")
-            return Decision(None, identified, failed, seconds, JsdrDetails(alphas=alphas))
+        failed = next((s.result.status for s, _ in solved if not s.result.success), None)
+        if not ok or (failed is not None and self.stop_on_failure):
+            return Decision(None, identified, failed or "no_candidate", seconds, JsdrDetails(alphas=alphas),
+                            stop=failed is not None and self.stop_on_failure)
         pick = min if self.alpha.rule is AlphaRule.min_value else max
         best = pick(ok, key=lambda s: s.value)
         good = np.array([s.u for s, _ in solved if s.result.success])
