@@ -14,6 +14,11 @@ import numpy as np
 from idopt.cases import CaseStudy
 from idopt.controller.nlp import NlpResult, ParametricNlp
 from idopt.model import SteadyStateModel
+from idopt.model.shared import Registry
+
+#: plant optima shared by the runs of a process (fast profile): every run of a study meets the
+#: same plant parameters, and the optimum is a pure function of them
+PLANT_OPTIMA: Registry = Registry(capacity=8192)
 
 
 def modified_outputs(h: np.ndarray, x: ca.SX, u: ca.SX, u_k: ca.SX, eps: ca.SX, lam: ca.SX,
@@ -96,16 +101,28 @@ class PlantOptimum:
         key = tuple(np.asarray(plant_theta, dtype=float).tolist())
         if key not in self._cache:
             lb, ub = self.case.u_lb, self.case.u_ub
-            n_y, n_u = self.problem.n_y, self.problem.n_u
-            best = failed = None
-            for u0 in (0.5 * (lb + ub), lb, ub):
-                ss = self.model.solve(u0, plant_theta, self.case.initial_state_guess(u0))
-                if not ss.success:
-                    continue
-                sol = self.problem.solve(u0, plant_theta, np.zeros(n_y), np.zeros((n_y, n_u)), ss.x)
-                if not sol.result.success:
-                    failed = sol
-                elif best is None or sol.phi < best.phi - 1e-12:
-                    best = sol
-            self._cache[key] = best if best is not None else failed
+            starts = [(u0, self.case.initial_state_guess(u0)) for u0 in (0.5 * (lb + ub), lb, ub)]
+            shared = None
+            if self.problem.nlp.key is not None:
+                shared = (self.problem.nlp.key, self.model._memo_key, key,
+                          *(b.tobytes() for b in self.problem.nlp.bounds.values()),
+                          *(a.tobytes() for start in starts for a in start))
+            found = PLANT_OPTIMA.get(shared) if shared else None
+            self._cache[key] = found if found is not None else self._best(plant_theta, starts)
+            if shared:
+                PLANT_OPTIMA.put(shared, self._cache[key])
         return self._cache[key]
+
+    def _best(self, plant_theta: np.ndarray, starts) -> EconomicSolution | None:
+        n_y, n_u = self.problem.n_y, self.problem.n_u
+        best = failed = None
+        for u0, guess in starts:
+            ss = self.model.solve(u0, plant_theta, guess)
+            if not ss.success:
+                continue
+            sol = self.problem.solve(u0, plant_theta, np.zeros(n_y), np.zeros((n_y, n_u)), ss.x)
+            if not sol.result.success:
+                failed = sol
+            elif best is None or sol.phi < best.phi - 1e-12:
+                best = sol
+        return best if best is not None else failed

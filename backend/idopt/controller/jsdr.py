@@ -84,8 +84,10 @@ def _relaxable(rows: list[ca.SX], lower: list[float], upper: list[float], active
 
 
 class JsdrProblem:
-    """Parameters p = (rho[M], alpha, u_k[n_u], active[M], per model: eps[n_y], vec(lam)[n_y n_u], theta);
-    ``active`` tells which models' constraints hold."""
+    """Parameters p = (rho[M], alpha, u_k[n_u], active[M], per model: eps[n_y], vec(lam)[n_y n_u], theta,
+    then the nonzeros of L^-1 (lower triangular, by column)); ``active`` tells which models'
+    constraints hold. L^-1 whitens the predicted observations (Sigma = L L^T); as a parameter it
+    lets runs with different covariance estimates (another seed) share one solver."""
 
     def __init__(self, case: CaseStudy, models: list[SteadyStateModel], cholesky: np.ndarray,
                  settings: JsdrSettings, rebuild: bool = False):
@@ -99,7 +101,11 @@ class JsdrProblem:
         w_parts, p_parts, g_rows, lbg, ubg, lbw, ubw = [u], [rho, alpha, u_k, active], [], [], [], [], []
         lbw += list(case.u_lb)
         ubw += list(case.u_ub)
-        l_inv = ca.DM(np.linalg.inv(cholesky))
+        n_z = cholesky.shape[0]
+        l_inv = ca.SX.sym("l_inv", ca.Sparsity.lower(n_z))
+        # The inverse of a triangular matrix is triangular; LAPACK's leaves rounding noise above the
+        # diagonal, dropped here. Its lower nonzeros by column (CasADi's order):
+        self._l_inv = np.linalg.inv(cholesky).T[np.triu_indices(n_z)]
         costs, whitened = [], []
         for i, model in enumerate(models):
             x = ca.SX.sym(f"x{i}", n_x)
@@ -128,7 +134,7 @@ class JsdrProblem:
         divergence = self._divergence(rho, whitened)
         objective = (alpha * expected_cost / settings.cost_scale
                      - settings.divergence_weight * (1 - alpha) * divergence)
-        w, p = ca.vertcat(*w_parts), ca.vertcat(*p_parts)
+        w, p = ca.vertcat(*w_parts), ca.vertcat(*p_parts, l_inv.nz[:])
         self.nlp = ParametricNlp("jsdr", w, p, objective, ca.vertcat(*g_rows), lbw, ubw, lbg, ubg,
                                  rebuild=rebuild)
         self.terms = ca.Function("jsdr_terms", [w, p], [expected_cost, divergence])
@@ -160,5 +166,6 @@ class JsdrProblem:
             p += [eps[i], lam[i].ravel(order="F"), thetas[i]]
             # S starts at the true sensitivity (also with the as-coded flipped constraint, as coded).
             w0 += [start[i].x, start[i].dxdu.ravel(order="F")]
+        p.append(self._l_inv)
         res = self.nlp.solve(np.concatenate(w0), np.concatenate([np.ravel(v) for v in p]))
         return JsdrSolution(alpha=alpha, u=res.w[: self.n_u], value=res.value, result=res)

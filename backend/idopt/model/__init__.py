@@ -1,4 +1,5 @@
-"""Steady-state models: residual equations, root solves and exact sensitivities."""
+"""Steady-state models: residual equations, root solve, exact sensitivities; and how the
+package's NLPs are evaluated (``numerics``, ``compiled``, ``shared``)."""
 
 from idopt.model.steady_state import IPOPT_OPTIONS, SteadyState, SteadyStateModel
 from idopt.model.symbolic import SYMBOLIC_LOCK
