@@ -10,6 +10,11 @@ from pathlib import Path
 
 import pytest
 
+# The tests' runs use interpreted NLP functions unless a test asks for compiled ones
+# (tests/test_numerics.py shows both give bitwise the same runs): a fresh CI machine would
+# otherwise compile a library for every problem the suite meets, beside the tests.
+os.environ.setdefault("IDOPT_COMPILE", "off")
+
 from idopt.scenario import load_scenario, reference_dir
 
 REPO = Path(__file__).resolve().parents[1]

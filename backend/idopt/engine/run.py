@@ -471,6 +471,7 @@ class Run:
     def result(self) -> dict:
         """The run as JSON-ready data (the ``--out`` file)."""
         from idopt.engine.metrics import summarize
+        from idopt.model import numerics
 
         return {
             "scenario": self.scenario.name, "case": self.case.name, "algorithm": self.algorithm.value,
@@ -482,4 +483,5 @@ class Run:
             "shutdown_cycles": self.shutdown_cycles,
             "shutdown_model": self.scenario.shutdown.model if self.scenario.shutdown else None,
             "summary": summarize(self.case, self.records, self.names),
+            "numerics": numerics.current().describe(),  # how the NLPs were solved (IPOPT options)
         }

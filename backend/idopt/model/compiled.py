@@ -1,26 +1,29 @@
 """NLP functions compiled to C with the system compiler, cached on disk by a hash of the problem.
 
-A library is compiled once per problem and machine: ``<cache>/<key>.so``, where the key hashes
-the problem's symbolic content, the CasADi version and the compiler flags. Two processes that
-need the same library take a file lock, so the second waits for the first instead of compiling
-again. Compiling happens in a background thread (``IDOPT_COMPILE=background``) or before the
-first solve (``wait``); without a compiler, or when a compile fails, the functions stay
+A library is compiled once per problem and machine, into ``<cache>/<key>.so``; the key hashes
+the problem's symbolic content and options, the CasADi version, the compiler and its flags.
+The C code is generated in this process; the compiler runs in a detached job
+(:mod:`idopt.model.compile_job`) that finishes and stores the library even if this process
+ends first, and that two processes needing the same library share through a file lock.
+With ``IDOPT_COMPILE=background`` (the default) solves stay interpreted until the library is
+ready, one compile at a time per process; with ``wait`` the first solve waits for it. Without a
+compiler, or after a failed compile (``<key>.failed`` holds the reason), the functions stay
 interpreted and one log line says so.
 
-The flags keep the arithmetic of the interpreted functions: no fast-math, and no fused
-multiply-add contraction (``-ffp-contract=off``), so compiled and interpreted functions give
-bitwise the same numbers. ``-O1``: ``-O2`` took 20 times longer to compile the JSDR Hessian
-and evaluated it no faster (``benchmarks/profile.py --help`` has the figures).
+The flags keep the interpreter's arithmetic: no fast-math and no fused multiply-add contraction
+(``-ffp-contract=off``), so compiled and interpreted functions give bitwise the same numbers
+(``tests/test_numerics.py``). ``-O1``: on the CSTR JSDR problem ``-O2`` took 20 times longer to
+compile and evaluated no faster; ``-O0`` evaluated no faster than the interpreter.
 """
 
 from __future__ import annotations
 
-import atexit
-import fcntl
 import logging
 import os
+import queue
 import shutil
 import subprocess
+import sys
 import tempfile
 import threading
 from collections.abc import Callable
@@ -28,27 +31,25 @@ from pathlib import Path
 
 import casadi as ca
 
-from idopt.model.shared import content_key
+from idopt.model import compile_job
+from idopt.model.shared import Registry, content_key
 from idopt.model.symbolic import SYMBOLIC_LOCK
 
 log = logging.getLogger(__name__)
 
-FLAGS = ("-O1", "-fPIC", "-shared", "-ffp-contract=off")
-#: bound on one compile (the subsea JSDR NLP takes about 30 s on a loaded 2-core machine)
-COMPILE_TIMEOUT_S = 900.0
-
-#: compiles in progress and their temporary folders (removed at exit)
-_running: dict[subprocess.Popen, str] = {}
-_exiting = threading.Event()
-_libraries: dict[Path, Library] = {}
+_libraries: Registry[Library] = Registry(capacity=1024)
 _registry_lock = threading.Lock()
+_jobs: queue.Queue = queue.Queue()
+_worker: threading.Thread | None = None
 _said: set[str] = set()
 
 
 def _say_once(topic: str, message: str, *args) -> None:
-    if topic not in _said:
+    with _registry_lock:
+        if topic in _said:
+            return
         _said.add(topic)
-        log.warning(message, *args)
+    log.warning(message, *args)
 
 
 def compiler() -> str | None:
@@ -60,17 +61,17 @@ def compiler() -> str | None:
 
 
 class Library:
-    """A compiled library of one problem: ready, being compiled, or failed."""
+    """The compiled library of one problem: ready, being compiled, or failed."""
 
     def __init__(self, path: Path):
         self.path = path
-        self.ok = path.is_file()
         self._done = threading.Event()
-        if self.ok:
-            self._done.set()
+        self.ok = False
 
     @property
     def ready(self) -> bool:
+        if not self._done.is_set() and self.path.is_file():  # e.g. compiled by another process
+            self._finish(True)
         return self._done.is_set() and self.ok
 
     def wait(self, timeout: float | None = None) -> bool:
@@ -85,87 +86,90 @@ class Library:
 
 def library(key: str, functions: Callable[[], list[ca.Function]], cache_dir: Path,
             wait: bool = False) -> Library | None:
-    """The compiled library of the problem ``key``, started if needed; None where none can exist.
+    """The compiled library of the problem ``key``, compiled if need be; None where none will exist.
 
     Args:
         key: content hash of the problem (see :func:`idopt.model.shared.content_key`).
         functions: the CasADi functions to put into the library (the NLP oracle named ``nlp``
             and its derivative functions ``nlp_f``, ``nlp_grad_f``, ``nlp_jac_g``, ...).
         cache_dir: where libraries live.
-        wait: compile now instead of in a background thread.
+        wait: return only when the compile has ended.
     """
     cc = compiler()
-    name = content_key(key, ca.__version__, FLAGS, cc)
-    path = Path(cache_dir) / f"{name}.so"
+    name = content_key(key, ca.__version__, compile_job.FLAGS, cc)
+    path = Path(cache_dir).expanduser() / f"{name}.so"
     with _registry_lock:
         lib = _libraries.get(path)
-        if lib is not None:
-            return lib
-        if path.is_file():
-            lib = _libraries[path] = Library(path)
-            return lib
+        fresh = lib is None
+        if fresh:
+            lib = _libraries.put(path, Library(path))
+    if lib.ready:
+        return lib
+    if fresh:
+        failed = path.with_suffix(".failed")
         if cc is None:
-            _say_once("no-compiler", "no C compiler found (gcc or cc; set CC): NLP functions stay interpreted, "
-                      "which is slower; install gcc to compile them")
-            return None
-        lib = _libraries[path] = Library(path)
+            _say_once("no-compiler", "no C compiler found (gcc or cc; or set CC): the NLP functions stay "
+                      "interpreted, which is slower; install gcc to compile them")
+            lib._finish(False)
+        elif failed.is_file():
+            _say_once(f"failed-{name}", "an earlier compile of %s failed (%s); the NLP functions stay interpreted "
+                      "(delete that file to try again)", path, failed.read_text().strip()[:300])
+            lib._finish(False)
+        elif wait:
+            _compile(lib, cc, functions)
+        else:
+            _submit(lib, cc, functions)
     if wait:
-        _build(lib, cc, functions)
-    else:
-        threading.Thread(target=_build, args=(lib, cc, functions), name=f"idopt-compile-{name[:8]}",
-                         daemon=True).start()
-    return lib
+        lib.wait()
+    return lib if (lib.ready or not lib._done.is_set()) else None
 
 
-def _build(lib: Library, cc: str, functions: Callable[[], list[ca.Function]]) -> None:
+def _submit(lib: Library, cc: str, functions: Callable[[], list[ca.Function]]) -> None:
+    global _worker
+    _jobs.put((lib, cc, functions))
+    with _registry_lock:
+        if _worker is None or not _worker.is_alive():
+            _worker = threading.Thread(target=_work, name="idopt-compile", daemon=True)
+            _worker.start()
+
+
+def _work() -> None:
+    while True:
+        lib, cc, functions = _jobs.get()
+        try:
+            _compile(lib, cc, functions)
+        finally:
+            _jobs.task_done()
+
+
+def _compile(lib: Library, cc: str, functions: Callable[[], list[ca.Function]]) -> None:
+    """Generate the C code here, compile it in a detached job, and wait for that job."""
     ok = False
-    tmp: str | None = None
     try:
         lib.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(lib.path.with_suffix(".lock"), "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)  # another process may be compiling the same library
-            if lib.path.is_file():
-                ok = True
-                return
-            tmp = tempfile.mkdtemp(prefix=f".{lib.path.stem}.", dir=lib.path.parent)
-            with SYMBOLIC_LOCK:  # code generation walks the expression graphs
-                generator = ca.CodeGenerator("idopt_nlp", {"with_header": False})
-                for fn in functions():
-                    generator.add(fn)
-                source = generator.generate(tmp + os.sep)
-            target = Path(tmp) / "nlp.so"
-            proc = subprocess.Popen([cc, *FLAGS, source, "-o", str(target)], stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, text=True)
-            _running[proc] = tmp
-            try:
-                _, err = proc.communicate(timeout=COMPILE_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                _, err = proc.communicate()
-                err = f"timed out after {COMPILE_TIMEOUT_S:.0f} s"
-            finally:
-                _running.pop(proc, None)
-            if proc.returncode == 0 and target.is_file():
-                os.replace(target, lib.path)  # atomic: a library is complete or absent
-                ok = True
-                log.info("compiled NLP functions into %s", lib.path)
-            elif not _exiting.is_set():
-                _say_once(f"failed-{lib.path.name}", "compiling NLP functions failed (%s exit %s): %s; they stay "
-                          "interpreted", cc, proc.returncode, (err or "").strip()[-500:])
-    except OSError as exc:
-        _say_once(f"oserror-{lib.path.parent}", "cannot compile NLP functions into %s (%s); they stay interpreted "
-                  "(IDOPT_CACHE_DIR sets the folder)", lib.path.parent, exc)
+        if lib.path.is_file():
+            ok = True
+            return
+        folder = tempfile.mkdtemp(prefix=f".{lib.path.stem}.", dir=lib.path.parent)
+        with SYMBOLIC_LOCK:  # code generation walks the expression graphs
+            generator = ca.CodeGenerator("idopt_nlp", {"with_header": False})
+            for fn in functions():
+                generator.add(fn)
+            source = generator.generate(folder + os.sep)
+        job = subprocess.Popen([sys.executable, compile_job.__file__, cc, source, str(lib.path)],
+                               stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)  # outlives this process if it must
+        job.wait()
+        ok = lib.path.is_file()
+        if ok:
+            log.info("compiled NLP functions into %s", lib.path)
+        else:
+            failed = lib.path.with_suffix(".failed")
+            reason = failed.read_text().strip()[-500:] if failed.is_file() else f"exit {job.returncode}"
+            _say_once(f"failed-{lib.path.name}", "compiling NLP functions into %s failed (%s); they stay "
+                      "interpreted", lib.path, reason)
+    except (OSError, RuntimeError) as exc:
+        _say_once(f"oserror-{lib.path.parent}", "cannot compile NLP functions into %s (%s); they stay "
+                  "interpreted (IDOPT_CACHE_DIR sets the folder)", lib.path.parent, exc)
     finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
         lib._finish(ok)
-
-
-@atexit.register
-def _stop_compiles() -> None:
-    """A process that ends mid-compile leaves nothing running (and nothing half-written)."""
-    _exiting.set()
-    for proc, tmp in list(_running.items()):
-        proc.kill()
-        proc.wait()
-        shutil.rmtree(tmp, ignore_errors=True)

@@ -86,8 +86,9 @@ class Numerics:
     cache_dir: Path = field(default_factory=default_cache_dir)
 
     def describe(self) -> dict:
-        """JSON-ready, for the run file: the profile and every IPOPT option it sets."""
-        return {"profile": self.profile.value, "compile": self.compile.value,
+        """JSON-ready, for the run file: the profile and every IPOPT option it sets. Not whether
+        functions were compiled: that changes no number of the run."""
+        return {"profile": self.profile.value,
                 "ipopt": {k.removeprefix("ipopt."): v for k, v in self.ipopt.items() if k.startswith("ipopt.")}}
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import threading
+import weakref
 from collections import OrderedDict
 from collections.abc import Callable, Hashable, Iterator
 from contextlib import contextmanager
@@ -71,6 +72,15 @@ class Pool(Generic[T]):
             self._free.append(instance)
 
 
+_REGISTRIES: weakref.WeakSet[Registry] = weakref.WeakSet()
+
+
+def clear_all() -> None:
+    """Forget everything shared so far (tests; a process that must rebuild from scratch)."""
+    for registry in list(_REGISTRIES):
+        registry.clear()
+
+
 class Registry(Generic[T]):
     """A bounded, thread-safe map from content keys to shared objects (least recently used out)."""
 
@@ -78,6 +88,7 @@ class Registry(Generic[T]):
         self.capacity = capacity
         self._items: OrderedDict[Hashable, T] = OrderedDict()
         self._lock = threading.Lock()
+        _REGISTRIES.add(self)
 
     def get(self, key: Hashable) -> T | None:
         with self._lock:
