@@ -7,9 +7,9 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
-import casadi as ca
 import numpy as np
 
+from idopt._lazy import casadi as ca
 from idopt.model import SYMBOLIC_LOCK, SteadyStateModel
 
 if TYPE_CHECKING:

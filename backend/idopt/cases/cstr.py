@@ -9,10 +9,10 @@ from __future__ import annotations
 from enum import StrEnum
 from typing import Literal
 
-import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from idopt._lazy import casadi as ca
 from idopt.cases._base import CaseStudy, ModelParameterEstimator, Variable
 from idopt.model import SteadyStateModel
 

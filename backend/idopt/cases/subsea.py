@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import math
 
-import casadi as ca
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from idopt._lazy import casadi as ca
 from idopt.cases._base import CaseStudy, Constraint, ModelParameterEstimator, Variable
 from idopt.model import SteadyStateModel
 

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
+from idopt._lazy import casadi as ca
 from idopt.cases import CaseStudy
 from idopt.controller.nlp import NlpResult, ParametricNlp
 from idopt.model import SteadyStateModel

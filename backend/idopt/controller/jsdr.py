@@ -23,9 +23,9 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
-import casadi as ca
 import numpy as np
 
+from idopt._lazy import casadi as ca
 from idopt.cases import CaseStudy
 from idopt.controller.economic import constraint_rows, modified_outputs
 from idopt.controller.nlp import NlpResult, ParametricNlp

@@ -12,9 +12,9 @@ import logging
 import time
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
+from idopt._lazy import casadi as ca
 from idopt.model import SYMBOLIC_LOCK, compiled, numerics
 from idopt.model.shared import Pool, Registry, content_key
 
@@ -86,13 +86,14 @@ class SharedSolver:
     def __init__(self, name: str, problem: dict, options: dict, key: str, settings: numerics.Numerics):
         self.name, self._problem, self._options, self.key = name, problem, options, key
         self.pool: Pool[ca.Function] = Pool(self._interpreted)
-        self.pool.prime(self._interpreted())  # built now: a run's set-up, not its first cycle, pays
         self.compiled = False
         self.library: compiled.Library | None = None
         if settings.compile is not numerics.CompileMode.off:
             self.library = compiled.library(key, self._functions, settings.cache_dir,
                                             wait=settings.compile is numerics.CompileMode.wait)
             self.switch_if_ready()
+        if not self.compiled:
+            self.pool.prime(self._interpreted())  # built now: a run's set-up, not its first cycle, pays
 
     def _interpreted(self) -> ca.Function:
         with SYMBOLIC_LOCK:

@@ -17,9 +17,9 @@ import logging
 import time
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
+from idopt._lazy import casadi as ca
 from idopt.cases import CaseStudy, get_case_class
 from idopt.controller.algorithms import (
     AlphaSettings,

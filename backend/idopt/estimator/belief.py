@@ -10,7 +10,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import logsumexp
+
+
+def logsumexp(a: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """SciPy's, imported on first use (SciPy takes a second to import; ``idopt validate`` never needs it)."""
+    from scipy.special import logsumexp as scipy_logsumexp
+
+    return scipy_logsumexp(a, axis=axis)
 
 
 def normalize_log(log_p: np.ndarray) -> np.ndarray:

@@ -6,8 +6,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
-from scipy.linalg import solve_triangular
 
 
 class CovarianceError(ValueError):
@@ -39,6 +37,8 @@ class GaussianObservationModel:
         """L^-1 r for residuals of shape (..., d)."""
         r = np.asarray(r, dtype=float)
         flat = r.reshape(-1, self.dim).T
+        from scipy.linalg import solve_triangular  # on first use: SciPy takes a second to import
+
         return solve_triangular(self.cholesky, flat, lower=True).T.reshape(r.shape)
 
     def mahalanobis2(self, residuals: np.ndarray) -> np.ndarray:
@@ -53,6 +53,8 @@ class GaussianObservationModel:
 
     def outlier_threshold(self, p_value: float) -> float:
         """Mahalanobis^2 above which an observation is improbable at level p (chi-square, d dof)."""
+        from scipy import stats
+
         return float(stats.chi2.isf(p_value, self.dim))
 
 

@@ -29,8 +29,7 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-import casadi as ca
-
+from idopt._lazy import casadi as ca
 from idopt.model import compile_job
 from idopt.model.shared import Registry, content_key
 from idopt.model.symbolic import SYMBOLIC_LOCK

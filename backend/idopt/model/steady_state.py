@@ -11,9 +11,9 @@ import dataclasses
 import logging
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
+from idopt._lazy import casadi as ca
 from idopt.model import numerics
 from idopt.model.numerics import BASE_IPOPT_OPTIONS
 from idopt.model.shared import Pool, Registry, content_key

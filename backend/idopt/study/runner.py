@@ -24,6 +24,7 @@ import yaml
 from idopt import __version__
 from idopt.engine import Run
 from idopt.engine.output import sanitize
+from idopt.model import numerics
 from idopt.scenario import parse_scenario
 from idopt.scenario.loader import read_scenario_text, resolve_scenario_path
 from idopt.study.metrics import run_metrics
@@ -83,7 +84,8 @@ class Task:
 
     @property
     def fingerprint(self) -> str:
-        text = json.dumps([asdict(self), __version__], sort_keys=True, default=str)
+        # The numerics profile too: a stored run solved with other IPOPT options is not reused.
+        text = json.dumps([asdict(self), __version__, numerics.current().describe()], sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -103,7 +105,10 @@ def compact_trajectory(result: dict) -> dict:
 
 
 def execute(task: Task) -> dict:
-    """Run one task (in a worker) and return its row: identity, metrics and trajectory."""
+    """Run one task (in a worker) and return its row: identity, metrics and trajectory.
+
+    A worker process builds each problem's solvers once and reuses them, its steady states and
+    its plant optima for every later run (:mod:`idopt.model.shared`)."""
     scenario = parse_scenario(task.scenario, f"study task {task.key}", task.base_dir)
     result = Run(scenario, algorithm=task.algorithm, seed=task.seed).run()
     return sanitize({
