@@ -11,9 +11,16 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     IDOPT_DATA_DIR=/data \
     IDOPT_PORT=8000 \
     IDOPT_SCENARIOS_DIR=/app/scenarios \
-    IDOPT_FRONTEND_DIR=/app/frontend
+    IDOPT_FRONTEND_DIR=/app/frontend \
+    IDOPT_CACHE_DIR=/data/cache
 
 WORKDIR /app
+# A C compiler: the NLP functions are compiled once per problem into IDOPT_CACHE_DIR (in the
+# data volume, so a restarted container keeps them); without one they stay interpreted.
+# hadolint ignore=DL3008
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends gcc libc6-dev \
+    && rm -rf /var/lib/apt/lists/*
 RUN groupadd --system --gid 10001 idopt \
     && useradd --system --uid 10001 --gid idopt --home-dir /app --no-create-home idopt
 
