@@ -37,8 +37,8 @@ def profile(monkeypatch, tmp_path):
     shared.clear_all()
 
 
-def inputs(result: dict) -> np.ndarray:
-    return np.array([list(c["u_applied"].values()) for c in result["cycles"]])
+def inputs(result) -> np.ndarray:
+    return np.array([list(c.u_applied.values()) for c in result.cycles])
 
 
 @pytest.mark.parametrize(("name", "cycles"), [("cstr_paper", 12), ("subsea_paper", 8)])
@@ -48,9 +48,9 @@ def test_fast_profile_follows_the_reference_trajectory(profile, name, cycles):
     profile("fast")
     fast = Run(load_scenario(SCENARIOS / f"{name}.yaml"), algorithm="jsdr", seed=3, cycles=cycles).run()
     assert np.max(np.abs(inputs(fast) - inputs(reference))) < 1e-6
-    assert [c["identified"] for c in fast["cycles"]] == [c["identified"] for c in reference["cycles"]]
-    assert fast["numerics"]["ipopt"]["mu_init"] == 1e-6
-    assert "mu_init" not in reference["numerics"]["ipopt"]
+    assert [c.identified for c in fast.cycles] == [c.identified for c in reference.cycles]
+    assert fast.numerics["ipopt"]["mu_init"] == 1e-6
+    assert "mu_init" not in reference.numerics["ipopt"]
 
 
 def test_sharing_across_runs_changes_nothing(profile):
@@ -104,7 +104,7 @@ def test_without_a_compiler_functions_stay_interpreted_with_one_log_line(profile
     with caplog.at_level(logging.WARNING, logger="idopt.model.compiled"):
         run = Run(parse_scenario(SMALL), algorithm="ecm", seed=1)
         record = run.step()
-    assert record["solver"]["status"] == "ok"
+    assert record.solver.status == "ok"
     assert not any(p.nlp.compiled for p in run.policy.problems)
     lines = [r for r in caplog.records if r.name == "idopt.model.compiled"]
     assert len(lines) == 1 and "no C compiler" in lines[0].getMessage()

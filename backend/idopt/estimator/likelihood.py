@@ -7,8 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
+from idopt.errors import BadScenario
 
-class CovarianceError(ValueError):
+
+class CovarianceError(BadScenario):
     pass
 
 
