@@ -150,7 +150,10 @@ def test_a_database_of_main_58fcff7_is_upgraded_and_read_back(tmp_path):
         assert_read_back(read_back(client))
 
 
-def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path):
+def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch):
+    # 58fcff7 solved with what is now the reference numerics profile; resumed with the fast one,
+    # the run would continue within 1e-6 of its inputs (tests/test_numerics.py), not bitwise.
+    monkeypatch.setenv("IDOPT_NUMERICS", "reference")
     legacy_copy(tmp_path)
     paused = EXPECTED["run"]["2"]
     assert (paused["status"], paused["cycles"]) == ("paused", 3)

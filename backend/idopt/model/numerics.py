@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
 
+from idopt.errors import InvalidInput
+
 #: IPOPT options of every solver in both profiles: quiet, exact Hessian, IPOPT's tolerances.
 BASE_IPOPT_OPTIONS: dict = {
     "ipopt.print_level": 0,
@@ -58,7 +60,7 @@ class CompileMode(StrEnum):
     off = "off"
 
 
-class NumericsError(ValueError):
+class NumericsError(InvalidInput):
     """A bad IDOPT_NUMERICS / IDOPT_COMPILE value."""
 
 
