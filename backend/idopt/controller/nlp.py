@@ -124,7 +124,7 @@ class SharedSolver:
 
 
 #: solvers shared by the problems of this process (fast profile), by content key
-SOLVERS: Registry[SharedSolver] = Registry(capacity=256)
+SOLVERS: Registry[SharedSolver] = Registry(capacity=64)
 
 
 class ParametricNlp:
