@@ -82,3 +82,11 @@ def test_simulated_runs_take_no_observations(client, recorded):
 def test_advisory_needs_a_covariance_file(client):
     r = client.post("/api/runs", json={"scenario": "cstr_paper", "advisory": True})
     assert r.status_code == 422 and "covariance" in r.text
+
+
+def test_an_advisory_run_of_an_as_coded_start_is_refused_naming_the_field(client, recorded):
+    scenario = {**recorded[0], "name": "cstr_plant_start", "nlp_start": "plant_state"}
+    upload(client, json.dumps(scenario))
+    r = client.post("/api/runs", json={"scenario": "cstr_plant_start", "advisory": True})
+    assert r.status_code == 422 and '"nlp_start"' in r.text
+    assert all(run["scenario"] != "cstr_plant_start" for run in client.get("/api/runs").json())

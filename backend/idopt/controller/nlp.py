@@ -136,17 +136,20 @@ class ParametricNlp:
         f, g: objective and constraint expressions.
         lbw, ubw, lbg, ubg: numeric bounds.
         rebuild: build a new solver at every solve (only to measure what building once saves).
+        fast_start: use the fast profile's IPOPT start options (False: IPOPT's defaults in every
+            profile, for a problem whose local optimum depends on IPOPT's path).
     """
 
     def __init__(self, name: str, w: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, lbw, ubw, lbg, ubg,
-                 rebuild: bool = False):
+                 rebuild: bool = False, fast_start: bool = True):
         self.name = name
         self._problem = {"x": w, "p": p, "f": f, "g": g}
         self.bounds = {"lbx": np.asarray(lbw, float), "ubx": np.asarray(ubw, float),
                        "lbg": np.asarray(lbg, float), "ubg": np.asarray(ubg, float)}
         self.rebuild = rebuild
         self.numerics = numerics.current()
-        self.options = {**self.numerics.ipopt, "record_time": True}
+        ipopt = self.numerics.ipopt if fast_start else numerics.BASE_IPOPT_OPTIONS
+        self.options = {**ipopt, "record_time": True}
         #: content hash of the problem and its options (None where nothing is shared)
         self.key: str | None = None
         self._solver: SharedSolver | None = None
