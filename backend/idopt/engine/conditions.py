@@ -6,9 +6,9 @@ raise and clear events.
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 
+from idopt._lazy import casadi as ca
 from idopt.cases import CaseStudy
 from idopt.engine.alarms import AlarmKind, Condition, Priority
 from idopt.estimator import GaussianObservationModel

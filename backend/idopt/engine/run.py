@@ -26,6 +26,7 @@ from idopt.engine.record import ConstraintInfo, CycleRecord, RunResult
 from idopt.engine.recorder import Recorder
 from idopt.engine.summary import summarize
 from idopt.errors import SolverFailure
+from idopt.model import numerics
 from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, Reading, RecordedCycle
 from idopt.scenario.schema import AlgorithmName
 
@@ -258,6 +259,7 @@ class Run:
             shutdown_cycles=list(self.shutdown_cycles),
             shutdown_model=self.scenario.shutdown.model if self.scenario.shutdown else None,
             summary=summarize(self.case, self.records, self.names),
+            numerics=numerics.current().describe(),
         )
 
 
