@@ -8,7 +8,7 @@ in the scenario overrides its preset.
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Annotated, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 from pydantic import (
     BaseModel,
@@ -21,6 +21,10 @@ from pydantic import (
 
 from idopt.cases import CASES, CaseStudy
 from idopt.controller.policies import ALGORITHMS, POLICIES, NlpStart, OnFailure
+
+if TYPE_CHECKING:
+    from idopt.controller.policies.baseline import BaselineSettings
+    from idopt.controller.policies.jsdr import JsdrSettings
 from idopt.files import DataFile, resolve_data_file
 
 
@@ -201,4 +205,12 @@ def case_scenario(case: type[CaseStudy]) -> type[ScenarioBase]:
 
 #: a scenario of any registered case study, told apart by its ``case`` field
 SCENARIO_MODELS = {name: case_scenario(cls) for name, cls in CASES.items()}
-Scenario = Annotated[Union[tuple(SCENARIO_MODELS.values())], Field(discriminator="case")]  # noqa: UP007
+
+if TYPE_CHECKING:  # the models above are made at run time; to a type checker a scenario is this
+    class Scenario(CommonScenario):
+        case: str
+        plant: Any
+        baseline: BaselineSettings
+        jsdr: JsdrSettings
+else:
+    Scenario = Annotated[Union[tuple(SCENARIO_MODELS.values())], Field(discriminator="case")]  # noqa: UP007
