@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import types
+from typing import TYPE_CHECKING
 
 
 class LazyModule(types.ModuleType):
@@ -23,4 +24,7 @@ class LazyModule(types.ModuleType):
         return getattr(module, attr)
 
 
-casadi = LazyModule("casadi")
+if TYPE_CHECKING:  # checkers see the real module
+    import casadi
+else:
+    casadi = LazyModule("casadi")

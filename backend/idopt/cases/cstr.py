@@ -124,15 +124,18 @@ class CstrCase(CaseStudy):
         feed_a = u * p.ca_in / p.volume
         feed_b = p.f2 * p.cb_in / p.volume
         if kinetics.family == 1:
+            assert kinetics.k1 is not None and kinetics.k2 is not None  # by Kinetics' validator
             r1, r2 = kinetics.k1 * ca_ * cb, kinetics.k2 * cb**2
             f = ca.vertcat(feed_a - dil * ca_ - r1, feed_b - dil * cb - r1 - 2 * r2,
                            -dil * cc + r1, -dil * cd + r2)
         elif kinetics.family == 2:
             # "A + B -> 2C" and "C + 2B -> D", both third order as in the original models.
+            assert kinetics.k3 is not None and kinetics.k4 is not None
             r3, r4 = kinetics.k3 * ca_ * cb**2, kinetics.k4 * cc * cb**2
             f = ca.vertcat(feed_a - dil * ca_ - r3, feed_b - dil * cb - r3 - 2 * r4,
                            -dil * cc + 2 * r3 - r4, -dil * cd + r4)
         else:
+            assert kinetics.k1 is not None
             r1 = kinetics.k1 * ca_ * cb
             f = ca.vertcat(feed_a - dil * ca_ - r1, feed_b - dil * cb - r1,
                            -dil * cc + r1, p.f2 * theta / p.volume - dil * cd)

@@ -115,12 +115,16 @@ class HealthSegment(BaseModel):
 
     @property
     def label(self) -> str:
-        return self.model if self.model is not None else "->".join(self.blend)
+        if self.model is not None:
+            return self.model
+        assert self.blend is not None  # one of the two, by the validator
+        return "->".join(self.blend)
 
     def weights(self, cycle: int) -> dict[str, float]:
         if self.model is not None:
             return {self.model: 1.0}
         first, last = self.cycles
+        assert self.blend is not None and self.weight is not None and last is not None  # by the validator
         frac = 0.0 if last == first else (cycle - first) / (last - first)
         w = self.weight[0] + (self.weight[1] - self.weight[0]) * frac
         return {self.blend[0]: 1.0 - w, self.blend[1]: w}
@@ -206,7 +210,7 @@ class SubseaCase(CaseStudy):
     def check_parameters(self) -> list[tuple[str, str]]:
         out = []
         for i, seg in enumerate(self.parameters.degradation):
-            for name in [seg.model] if seg.model else list(seg.blend):
+            for name in [seg.model] if seg.model else list(seg.blend or ()):
                 if name not in MODEL_NAMES:
                     out.append((f"degradation.{i}", f"unknown model {name!r}; expected one of {list(MODEL_NAMES)}"))
         return out

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 
@@ -77,8 +77,8 @@ class JsdrOptions(Protocol):
 
     divergence: Divergence
     divergence_weight: float  # w in  alpha E[phi] / cost_scale - w (1 - alpha) D
-    modifier_sign: int  # -1 reproduces the CSTR code's sign error in the economic term
-    sensitivity_sign: int  # -1 reproduces the CSTR code's constraint (df/dx) S - df/du = 0
+    modifier_sign: Literal[1, -1]  # -1 reproduces the CSTR code's sign error in the economic term
+    sensitivity_sign: Literal[1, -1]  # -1 reproduces the CSTR code's constraint (df/dx) S - df/du = 0
     output_bounds: bool  # the case's bounds on modified outputs hold for every model
     constraint_belief: float  # a model's constraints hold while its belief is at least this
     inputs: JsdrInputs
@@ -156,12 +156,12 @@ class JsdrProblem:
         n = self.n_m
         kl = [[0.5 * ca.sumsqr(whitened[i] - whitened[j]) for j in range(n)] for i in range(n)]
         if self.settings.divergence is Divergence.pairwise_kl:
-            return sum(rho[i] * rho[j] * kl[i][j] for i in range(n) for j in range(n) if i != j)
+            return ca.SX(sum(rho[i] * rho[j] * kl[i][j] for i in range(n) for j in range(n) if i != j))
         # The tiny constant keeps log finite for a model with zero belief (its term has weight 0).
-        return sum(
+        return ca.SX(sum(
             -rho[i] * ca.log(rho[i] + sum(rho[j] * ca.exp(-kl[i][j]) for j in range(n) if j != i) + 1e-300)
             for i in range(n)
-        )
+        ))
 
     def solve(self, alpha: float, rho: np.ndarray, u_k: np.ndarray, thetas: np.ndarray,
               eps: np.ndarray, lam: np.ndarray, start: list[SteadyState],

@@ -100,6 +100,7 @@ class SharedSolver:
             return ca.nlpsol(self.name, "ipopt", self._problem, self._options)
 
     def _from_library(self) -> ca.Function:
+        assert self.library is not None  # only called once the library is ready
         with SYMBOLIC_LOCK:
             return ca.nlpsol(self.name, "ipopt", str(self.library.path), self._options)
 
@@ -157,9 +158,9 @@ class ParametricNlp:
             return
         if self.numerics.share:
             with SYMBOLIC_LOCK:
-                self.key = content_key(ca.Function("nlp", [w, p], [f, g]), sorted(self.options.items()))
+                key = self.key = content_key(ca.Function("nlp", [w, p], [f, g]), sorted(self.options.items()))
             self._solver = SOLVERS.get_or_create(
-                self.key, lambda: SharedSolver(name, self._problem, self.options, self.key, self.numerics))
+                key, lambda: SharedSolver(name, self._problem, self.options, key, self.numerics))
         else:
             self._solver = SharedSolver(name, self._problem, self.options, "", self.numerics)
 
@@ -173,6 +174,7 @@ class ParametricNlp:
                 solver = ca.nlpsol(self.name, "ipopt", self._problem, self.options)
             return self._solve_with(solver, w0, p, False)
         shared = self._solver
+        assert shared is not None  # built in __init__ unless rebuild
         shared.switch_if_ready()
         is_compiled = shared.compiled
         with shared.pool.lend() as solver:  # stats() belong to this instance's last call
@@ -190,7 +192,7 @@ class ParametricNlp:
         stats = solver.stats()
         w = np.asarray(sol["x"]).ravel()
         value = float(sol["f"])
-        success = bool(stats["success"]) and np.all(np.isfinite(w)) and np.isfinite(value)
+        success = bool(stats["success"]) and bool(np.all(np.isfinite(w))) and bool(np.isfinite(value))
         if not success:
             log.info("NLP %s: %s", self.name, stats["return_status"])
         return NlpResult(w, value, success, str(stats["return_status"]), seconds, int(stats.get("iter_count", 0)),

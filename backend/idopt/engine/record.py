@@ -11,7 +11,7 @@ named vectors are ``{name: value}`` mappings in the case's order.
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Annotated, Any, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 from pydantic import Field
 
@@ -76,8 +76,11 @@ class InputBand(Record):
 
 
 #: the per-cycle figures of the policy that ran, told apart by ``kind`` (each policy's ``details``)
-PolicyDetails = Annotated[Union[tuple(spec.details for spec in POLICIES.values())],  # noqa: UP007
-                          Field(discriminator="kind")]
+if TYPE_CHECKING:  # the union is built from the registry at run time
+    PolicyDetails = Record
+else:
+    PolicyDetails = Annotated[Union[tuple(spec.details for spec in POLICIES.values())],  # noqa: UP007
+                              Field(discriminator="kind")]
 
 
 class CycleRecord(Record):

@@ -95,13 +95,12 @@ def library(key: str, functions: Callable[[], list[ca.Function]], cache_dir: Pat
         wait: return only when the compile has ended.
     """
     cc = compiler()
-    name = content_key(key, ca.__version__, compile_job.FLAGS, cc)
+    name = content_key(key, ca.__version__, compile_job.FLAGS, cc)  # type: ignore[attr-defined]
     path = Path(cache_dir).expanduser() / f"{name}.so"
     with _registry_lock:
-        lib = _libraries.get(path)
-        fresh = lib is None
-        if fresh:
-            lib = _libraries.put(path, Library(path))
+        known = _libraries.get(path)
+        fresh = known is None
+        lib = _libraries.put(path, Library(path)) if known is None else known
     if lib.ready:
         return lib
     if fresh:

@@ -28,6 +28,7 @@ import os
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
+from typing import TypeVar
 
 from idopt.errors import InvalidInput
 
@@ -47,6 +48,9 @@ BASE_IPOPT_OPTIONS: dict = {
 #: states at u_k), so IPOPT's default first barrier parameter 0.1 only pulls the iterate away
 #: from it; 1e-6 halves the iterations on both cases (benchmarks/solver_options.py).
 FAST_IPOPT_OPTIONS: dict = {"ipopt.mu_init": 1e-6}
+
+
+E = TypeVar("E", bound=StrEnum)
 
 
 class Profile(StrEnum):
@@ -94,7 +98,7 @@ class Numerics:
                 "ipopt": {k.removeprefix("ipopt."): v for k, v in self.ipopt.items() if k.startswith("ipopt.")}}
 
 
-def _choice(variable: str, kind: type[StrEnum], default: StrEnum) -> StrEnum:
+def _choice(variable: str, kind: type[E], default: E) -> E:
     raw = os.environ.get(variable, "").strip().lower()
     if not raw:
         return default
