@@ -76,6 +76,31 @@ class RunParts:
     optimum: PlantOptimum | None
 
 
+def initial_input(case: CaseStudy, sc) -> np.ndarray:
+    """u0 of the scenario, shape (n_u,), in the case's input order."""
+    return np.array([sc.initial_input[n] for n in case.input_names], dtype=float)
+
+
+def probe_steps(case: CaseStudy, sc) -> np.ndarray:
+    """The finite-difference probe step h of each input, shape (n_u,)."""
+    return np.array([sc.probe_step[n] if isinstance(sc.probe_step, dict) else sc.probe_step
+                     for n in case.input_names], dtype=float)
+
+
+def simulated_plant(scenario, seed: int | None = None, noise_file: str | None = None,
+                    horizon: int | None = None) -> tuple[SimulatedPlant, str | None]:
+    """The scenario's simulated plant, exactly as a run of it steps it (its noise and schedules),
+    for serving it elsewhere (``idopt plant-server``); and the recorded-noise file it reads."""
+    sc = scenario
+    with SYMBOLIC_LOCK:
+        case = get_case_class(sc.case).from_parameters(sc.plant)
+        plant, noise_source = _plant(case, sc, initial_input(case, sc), probe_steps(case, sc),
+                                     sc.seed if seed is None else int(seed), horizon or sc.cycles, noise_file,
+                                     None, False)
+    assert isinstance(plant, SimulatedPlant)
+    return plant, noise_source
+
+
 def _plant(case: CaseStudy, sc, u0, step, seed, horizon, noise_file, observations, external):
     """The plant and the recorded-noise file it reads (None for seeded noise or no simulation)."""
     if observations is not None:
@@ -123,9 +148,7 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
         case = get_case_class(sc.case).from_parameters(sc.plant)
         models = list(case.candidate_models().values())
         inputs, outputs = case.input_names, case.output_names
-        u0 = np.array([sc.initial_input[n] for n in inputs], dtype=float)
-        step = np.array([sc.probe_step[n] if isinstance(sc.probe_step, dict) else sc.probe_step for n in inputs],
-                        dtype=float)
+        u0, step = initial_input(case, sc), probe_steps(case, sc)
         horizon = int(cycles or sc.cycles)
         if observations is not None:
             horizon = min(horizon, len(observations)) if cycles else len(observations)

@@ -25,7 +25,7 @@ from idopt.engine.operation import After, Operation
 from idopt.engine.record import ConstraintInfo, CycleRecord, RunResult
 from idopt.engine.recorder import Recorder
 from idopt.engine.summary import summarize
-from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, Reading, RecordedCycle
+from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, PlantUnavailable, Reading, RecordedCycle
 from idopt.scenario.schema import AlgorithmName
 
 log = logging.getLogger(__name__)
@@ -86,7 +86,8 @@ class Run:
         """Run cycle ``self.cycle + 1`` and return its record.
 
         ``observation`` (and its true-state ``label``, if known) is required for an external
-        plant (advisory mode) and ignored otherwise.
+        plant (advisory mode) and ignored otherwise. :class:`~idopt.plant.PlantUnavailable` (a
+        plant that cannot be reached) leaves the run at its last cycle, so the step can be retried.
         """
         if self.finished:
             raise RunError("the run is finished")
@@ -101,7 +102,11 @@ class Run:
             alarms = self._alarms(solver_status=None)
             record = self.recorder.shut_down(k, self.plant_cycle, alarms)
         else:
-            record = self._operating_cycle(k)
+            try:
+                record = self._operating_cycle(k)
+            except PlantUnavailable:
+                self.cycle -= 1  # the plant was not reached: nothing of cycle k happened
+                raise
         record = record.model_copy(update={"seconds": time.perf_counter() - started})
         self.records.append(record)
         after = self.operation.after(k)

@@ -54,8 +54,11 @@ class PlantTruth:
 @dataclass(frozen=True)
 class Reading:
     """One cycle read from a plant: the observation, the truth where known, the true-state label
-    where known (a simulated plant's own, or the label of a recorded cycle)."""
+    where known (a simulated plant's own, or the label of a recorded cycle), and the measured
+    outputs of every evaluation where the plant probed (centre, then u + h e_j and u - h e_j per
+    input j; shape (1 + 2 n_u, n_y)), which a plant server publishes."""
 
     observation: Observation
     truth: PlantTruth | None = None
     label: str | None = None
+    evaluations: np.ndarray | None = None

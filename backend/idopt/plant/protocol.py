@@ -6,12 +6,30 @@ from typing import Protocol
 
 import numpy as np
 
-from idopt.errors import SolverFailure
+from idopt.errors import IdoptError, SolverFailure
 from idopt.plant.observation import Reading
 
 
 class PlantFailure(SolverFailure):
     """The plant steady state could not be obtained at the requested input."""
+
+
+class PlantUnavailable(IdoptError, RuntimeError):
+    """The plant could not be read (or written) now: connection lost, a node missing, data not
+    usable. Nothing of the cycle happened; the run stays at its last cycle and may try again.
+
+    ``kind`` says what failed, for the operator's alarm: ``connection``, ``security``,
+    ``node_map``, ``data``, ``write``, or ``interrupted`` (asked to stop waiting; not a fault).
+    ``source`` tells apart faults of one kind (a node, a variable).
+    """
+
+    def __init__(self, message: str, kind: str = "connection", source: str = "") -> None:
+        super().__init__(message)
+        self.kind, self.source = kind, source
+
+    @property
+    def interrupted(self) -> bool:
+        return self.kind == "interrupted"
 
 
 class Plant(Protocol):
@@ -28,7 +46,8 @@ class Plant(Protocol):
 
     def observe(self, cycle: int, u: np.ndarray, plant_cycle: int) -> Reading:
         """Run (or read) cycle ``cycle`` at input u; ``plant_cycle`` is the plant's age.
-        Raises :class:`PlantFailure` when no steady state is found."""
+        Raises :class:`PlantFailure` when no steady state is found, :class:`PlantUnavailable`
+        when the plant cannot be reached (the cycle did not happen)."""
         ...
 
     def known_disturbance(self, cycle: int) -> np.ndarray | None:

@@ -85,4 +85,4 @@ class SimulatedPlant:
         observation = Observation(cycle, u, y_meas[0], gradient, disturbance)
         label = self.case.plant_label(plant_cycle)
         truth = PlantTruth(centre.x, centre.y, centre.dydu, label, self.case.plant_health(plant_cycle), plant_cycle)
-        return Reading(observation, truth, label)
+        return Reading(observation, truth, label, y_meas)
