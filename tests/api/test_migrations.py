@@ -18,7 +18,14 @@ from sqlalchemy import create_engine, inspect
 from idopt import Run, parse_scenario
 from idopt.api import create_app
 from idopt.api.db import Base, Database
-from idopt.api.migrate import PRE_MIGRATION_SCHEMA, SchemaMismatch, current_revision, head_revision, upgrade
+from idopt.api.migrate import (
+    BASELINE,
+    PRE_MIGRATION_SCHEMA,
+    SchemaMismatch,
+    current_revision,
+    head_revision,
+    upgrade,
+)
 from idopt.engine import CycleRecord
 
 from .conftest import make_settings, wait_for
@@ -43,12 +50,17 @@ def revision_of(url: str) -> str | None:
         engine.dispose()
 
 
-def migrate(url: str) -> None:
+def migrate(url: str, revision: str = "head") -> None:
     engine = create_engine(url)
     try:
-        upgrade(engine)
+        upgrade(engine, revision)
     finally:
         engine.dispose()
+
+
+#: the tables and columns the revisions after 0001 add (0003_opcua: a run's plant connection, approvals)
+ADDED_TABLES = {"approvals", "setpoint_audit"}
+CHANGED_TABLES = {"runs"}
 
 
 def legacy_copy(tmp_path: Path) -> Path:
@@ -138,14 +150,18 @@ def test_the_first_revision_makes_the_schema_of_main(tmp_path):
     legacy = sqlite_schema(legacy_copy(tmp_path))  # the file is never opened in place (WAL files)
     assert "alembic_version" not in {r[1] for r in legacy}  # made by create_all
     fresh = tmp_path / "fresh.sqlite3"
-    migrate(f"sqlite:///{fresh}")
+    migrate(f"sqlite:///{fresh}", BASELINE)
     assert sqlite_schema(fresh) == legacy  # the same DDL, constraint by constraint
     engine = create_engine(f"sqlite:///{fresh}")
     with engine.connect() as conn:
-        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []  # models = migrations
         columns = {t: frozenset(c["name"] for c in inspect(conn).get_columns(t)) for t in PRE_MIGRATION_SCHEMA}
     engine.dispose()
     assert columns == PRE_MIGRATION_SCHEMA
+    migrate(f"sqlite:///{fresh}")
+    engine = create_engine(f"sqlite:///{fresh}")
+    with engine.connect() as conn:
+        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []  # models = migrations
+    engine.dispose()
     assert revision_of(f"sqlite:///{fresh}") == head_revision()
 
 
@@ -155,7 +171,9 @@ def test_a_database_of_main_58fcff7_is_upgraded_and_read_back(tmp_path):
     with TestClient(create_app(make_settings(tmp_path))) as client:
         assert_read_back(read_back(client))
     assert revision_of(f"sqlite:///{path}") == head_revision()
-    assert sqlite_schema(path) == before  # stamped and upgraded, not rebuilt
+    after = sqlite_schema(path)  # stamped and upgraded, not rebuilt: only the later revisions' changes
+    assert {r[1] for r in before - after} <= CHANGED_TABLES
+    assert {r[1] for r in after - before} <= CHANGED_TABLES | ADDED_TABLES
     with TestClient(create_app(make_settings(tmp_path))) as client:  # and a second start changes nothing
         assert_read_back(read_back(client))
 

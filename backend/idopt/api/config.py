@@ -34,6 +34,16 @@ class ServiceSettings(Settings):
     default_pace: float | None = Field(default=2.0, gt=0, description="cycles per second; null = as fast as possible")
     log_json: bool = True
     frontend_dir: Path | None = Field(default=None, description="the page's folder; default frontend/ of the repo")
+    plant_server: str | None = Field(default=None, description="serve this scenario's simulated plant over OPC UA "
+                                                               "beside the service (idopt serve --plant-server)")
+    plant_server_endpoint: str = Field(default="opc.tcp://127.0.0.1:4840/idopt/", pattern=r"^opc\.tcp://\S+$")
+    plant_server_seed: int | None = Field(default=None, ge=0, lt=2**63, description="its noise seed; default the "
+                                                                                    "scenario's")
+    plant_server_settle: float = Field(default=1.0, ge=0, le=3600, description="seconds from a setpoint write to "
+                                                                               "the plant's next steady state")
+    plant_server_period: float | None = Field(default=10.0, gt=0, le=86400,
+                                              description="seconds between steady states without a write (null: "
+                                                          "only after writes)")
 
     @field_validator("tokens", mode="before")
     @classmethod
@@ -42,7 +52,7 @@ class ServiceSettings(Settings):
             return {k: Role[r] if isinstance(r, str) and r in Role.__members__ else r for k, r in v.items()}
         return v
 
-    @field_validator("default_pace", mode="before")
+    @field_validator("default_pace", "plant_server_period", mode="before")
     @classmethod
     def _null_pace(cls, v: Any) -> Any:
         return None if isinstance(v, str) and v.strip().lower() in ("", "null", "none") else v

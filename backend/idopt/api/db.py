@@ -30,7 +30,7 @@ from sqlalchemy.engine import Dialect, Engine
 from sqlalchemy.orm import DeclarativeBase, Mapped, Mapper, mapped_column, sessionmaker
 
 from idopt.api.migrate import upgrade
-from idopt.api.states import AlarmState, Priority, RunStatus
+from idopt.api.states import AlarmState, ApprovalStatus, Priority, RunStatus
 
 E = TypeVar("E", bound=StrEnum)
 
@@ -98,6 +98,8 @@ class RunRow(Base):
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, onupdate=utcnow)
+    #: where the plant is (``{"opcua": {...}}``, :class:`idopt.plant.opcua.PlantConnection`); None: simulated
+    plant: Mapped[dict | None] = mapped_column(JSON, nullable=True)
 
 
 class CycleRow(Base):
@@ -159,6 +161,51 @@ class AuditRow(Base):
 @event.listens_for(AuditRow, "before_update")
 def _audit_is_append_only(mapper: Mapper[AuditRow], connection: Any, target: AuditRow) -> None:
     raise RuntimeError("the audit trail is append-only")
+
+
+class ApprovalRow(Base):
+    """A recommended setpoint change of a supervised run: the recommendation, the setpoints when it
+    was proposed, what the limits allow (what is written on approval), and its decision."""
+
+    __tablename__ = "approvals"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"))
+    cycle: Mapped[int] = mapped_column(Integer)  # the cycle whose recommendation it is
+    status: Mapped[ApprovalStatus] = mapped_column(EnumText(ApprovalStatus, 20), default=ApprovalStatus.pending)
+    recommended: Mapped[dict] = mapped_column(JSON)  # {input: value}, the engine's u_next
+    current: Mapped[dict] = mapped_column(JSON)  # {input: value}, the setpoints when proposed
+    proposed: Mapped[dict] = mapped_column(JSON)  # {input: value} within the limits: what an approval writes
+    limited_by: Mapped[dict] = mapped_column(JSON, default=dict)  # {input: why it differs from the recommendation}
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    decided_by: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    decided_role: Mapped[str | None] = mapped_column(String(20), nullable=True)
+    decided_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    comment: Mapped[str | None] = mapped_column(Text, nullable=True)
+    written: Mapped[dict | None] = mapped_column(JSON, nullable=True)  # {input: value} as written
+    written_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    message: Mapped[str | None] = mapped_column(Text, nullable=True)  # why a write failed or it expired
+
+
+class SetpointAuditRow(Base):
+    """Append-only trail of every proposal, decision and setpoint write: who, what, when."""
+
+    __tablename__ = "setpoint_audit"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"))
+    approval_id: Mapped[int] = mapped_column(ForeignKey("approvals.id"))
+    cycle: Mapped[int] = mapped_column(Integer)
+    action: Mapped[str] = mapped_column(String(20))  # proposed, approved, rejected, written, write_failed, expired
+    actor: Mapped[str] = mapped_column(String(100))
+    role: Mapped[str] = mapped_column(String(20))
+    values: Mapped[dict] = mapped_column(JSON, default=dict)
+    comment: Mapped[str | None] = mapped_column(Text, nullable=True)
+
+
+@event.listens_for(SetpointAuditRow, "before_update")
+def _setpoint_audit_is_append_only(mapper: Mapper[SetpointAuditRow], connection: Any,
+                                   target: SetpointAuditRow) -> None:
+    raise RuntimeError("the setpoint audit trail is append-only")
 
 
 class Database:

@@ -10,6 +10,7 @@ from fastapi import Depends, HTTPException, Request, WebSocket, status
 
 from idopt.api.config import Role, ServiceSettings
 from idopt.api.services.alarms import AlarmService
+from idopt.api.services.approvals import ApprovalService
 from idopt.api.services.runs import RunService
 from idopt.api.services.scenarios import ScenarioService
 
@@ -34,6 +35,10 @@ def get_alarms(request: Request) -> AlarmService:
 
 def get_scenarios(request: Request) -> ScenarioService:
     return request.app.state.scenarios
+
+
+def get_approvals(request: Request) -> ApprovalService:
+    return request.app.state.approvals
 
 
 def principal_for(settings: ServiceSettings, token: str | None) -> Principal | None:
@@ -72,6 +77,7 @@ async def websocket_principal(ws: WebSocket) -> Principal | None:
 Runs = Annotated[RunService, Depends(get_runs)]
 Alarms = Annotated[AlarmService, Depends(get_alarms)]
 Scenarios = Annotated[ScenarioService, Depends(get_scenarios)]
+Approvals = Annotated[ApprovalService, Depends(get_approvals)]
 Viewer = Annotated[Principal, Depends(require(Role.viewer))]
 Operator = Annotated[Principal, Depends(require(Role.operator))]
 Engineer = Annotated[Principal, Depends(require(Role.engineer))]

@@ -18,8 +18,11 @@ from idopt.api import http_errors, logs
 from idopt.api.config import Role, ServiceSettings
 from idopt.api.db import Database
 from idopt.api.middleware import RequestId
-from idopt.api.routes import alarms, frontend, groups, health, runs, scenarios, ws
+from idopt.api.routes import alarms, approvals, frontend, groups, health, plant_server, runs, scenarios, ws
 from idopt.api.services.alarms import AlarmService
+from idopt.api.services.approvals import ApprovalService
+from idopt.api.services.plant_link import PlantLinks
+from idopt.api.services.plant_server import start_plant_server
 from idopt.api.services.repository import RunRepository
 from idopt.api.services.runs import RunService
 from idopt.api.services.scenarios import ScenarioService
@@ -47,8 +50,12 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         app.state.broadcaster = broadcaster
         app.state.scenarios = ScenarioService(db, settings)
         app.state.alarms = AlarmService(db, broadcaster)
-        app.state.runs = RunService(RunRepository(db), broadcaster, app.state.scenarios, settings)
+        repo = RunRepository(db)
+        app.state.runs = RunService(repo, broadcaster, app.state.scenarios, settings)
+        app.state.approvals = ApprovalService(db, broadcaster)
+        app.state.runs.plant_worker_factory = PlantLinks(repo, broadcaster, app.state.approvals).worker
         app.state.runs.recover()
+        app.state.plant_server = simulated = await asyncio.to_thread(start_plant_server, settings)
 
         async def expire_shelves() -> None:
             while True:
@@ -64,6 +71,8 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         finally:
             task.cancel()
             await asyncio.to_thread(app.state.runs.close)
+            if simulated is not None:
+                await asyncio.to_thread(simulated.stop)
             db.dispose()
 
     app = FastAPI(title="idopt", version=__version__, description=DESCRIPTION, lifespan=lifespan)
@@ -75,8 +84,8 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
                            allow_methods=["GET", "POST", "PATCH"], allow_headers=["Authorization", "Content-Type"],
                            expose_headers=["X-Request-ID"])
     http_errors.install(app)
-    for router in (health.router, scenarios.router, runs.router, groups.router, alarms.router, ws.router,
-                   frontend.router):
+    for router in (health.router, scenarios.router, runs.router, groups.router, alarms.router, approvals.router,
+                   plant_server.router, ws.router, frontend.router):
         app.include_router(router)
     if app.state.frontend_dir.is_dir():
         app.mount("/static", StaticFiles(directory=app.state.frontend_dir), name="static")

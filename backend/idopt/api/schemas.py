@@ -8,7 +8,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
-from idopt.api.states import AlarmState, Priority, RunStatus
+from idopt.api.states import AlarmState, ApprovalStatus, Priority, RunStatus
+from idopt.plant.opcua.config import PlantConnection
 
 
 def _utc(v: object) -> object:
@@ -33,6 +34,9 @@ class RunCreate(Strict):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
         {"scenario": "cstr_paper", "algorithm": "jsdr", "seed": 3, "pace": 2.0, "start": True},
         {"scenario": "subsea_paper", "algorithm": "ecm", "advisory": True},
+        {"scenario": "cstr_paper", "plant": {"opcua": {"endpoint": "opc.tcp://127.0.0.1:4840/idopt/",
+                                                       "mode": "supervised", "limits": {"F1": {"max_step": 0.5}}}},
+         "start": True},
     ]})
     scenario: str | None = Field(default=None, min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$",
                                  description="name of a built-in or uploaded scenario")
@@ -42,6 +46,8 @@ class RunCreate(Strict):
     pace: float | None = Field(default=None, gt=0, le=1000, description="cycles per second; null: as fast as possible")
     as_fast_as_possible: bool = False
     advisory: bool = Field(default=False, description="an external plant: observations are POSTed per cycle")
+    plant: PlantConnection | None = Field(default=None, description="the plant behind an OPC UA server "
+                                                                    "(advisory or supervised); None: simulated")
     start: bool = False
 
 
@@ -108,6 +114,7 @@ class RunOut(BaseModel):
     error: str | None
     created_at: Time
     updated_at: Time
+    plant: PlantConnection | None = None
     info: CaseInfo | None = None
 
 
@@ -218,3 +225,56 @@ class Problem(BaseModel):
 
 class ErrorOut(BaseModel):
     detail: str | list[Problem]
+
+
+class Approve(Strict):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"operator": "A. Operator", "comment": "within the day's operating envelope"}]})
+    operator: str = Field(min_length=1, max_length=100)
+    comment: str | None = Field(default=None, max_length=2000)
+
+
+class Reject(Strict):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"operator": "A. Operator", "comment": "feed pump on maintenance: hold"}]})
+    operator: str = Field(min_length=1, max_length=100)
+    comment: str = Field(min_length=1, max_length=2000, description="why the setpoints are held")
+
+
+class ApprovalOut(BaseModel):
+    """A recommended setpoint change: the recommendation beside the setpoints the plant held when
+    it was proposed, and ``proposed``, what the limits allow (what an approval writes)."""
+
+    id: int
+    run_id: int
+    cycle: int
+    status: ApprovalStatus
+    recommended: dict[str, float]
+    current: dict[str, float]
+    proposed: dict[str, float]
+    limited_by: dict[str, str]
+    created_at: Time
+    decided_by: str | None
+    decided_role: str | None
+    decided_at: Time | None
+    comment: str | None
+    written: dict[str, float] | None
+    written_at: Time | None
+    message: str | None
+
+    model_config = ConfigDict(from_attributes=True)
+
+
+class SetpointAuditOut(BaseModel):
+    id: int
+    at: Time
+    run_id: int
+    approval_id: int
+    cycle: int
+    action: str
+    actor: str
+    role: str
+    values: dict
+    comment: str | None
+
+    model_config = ConfigDict(from_attributes=True)

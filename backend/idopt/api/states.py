@@ -31,10 +31,21 @@ class AlarmState(StrEnum):
     normal = "normal"  # closed
 
 
+class ApprovalStatus(StrEnum):
+    """A recommended setpoint change of a supervised run (the transitions: :mod:`idopt.api.services.approvals`)."""
+
+    pending = "pending"  # waiting for an operator
+    approved = "approved"  # approved, not yet written
+    written = "written"  # written to the plant
+    failed = "failed"  # approved, but the plant refused the write or could not be reached
+    rejected = "rejected"  # an operator said no: the setpoints are held
+    expired = "expired"  # the plant reached its next steady state (or the run ended) first
+
+
 #: the order an operator works alarms in: unacknowledged first, closed last
 ATTENTION_ORDER = {AlarmState.unacknowledged: 0, AlarmState.rtn_unacknowledged: 1, AlarmState.acknowledged: 2,
                    AlarmState.shelved: 3, AlarmState.suppressed: 4, AlarmState.normal: 5}
 #: the most urgent first
 PRIORITY_ORDER = {Priority.critical: 0, Priority.high: 1, Priority.medium: 2, Priority.low: 3}
 
-__all__ = ["ATTENTION_ORDER", "PRIORITY_ORDER", "AlarmState", "Priority", "RunStatus"]
+__all__ = ["ATTENTION_ORDER", "PRIORITY_ORDER", "AlarmState", "ApprovalStatus", "Priority", "RunStatus"]

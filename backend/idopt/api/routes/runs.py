@@ -37,8 +37,9 @@ def list_runs(runs: Runs, _: Viewer, status_: Annotated[RunStatus | None, Query(
 @router.post("", status_code=201, response_model=RunOut, responses=RESPONSES,
              summary="Create a run from a scenario (and start it with start: true)")
 async def create_run(spec: RunCreate, runs: Runs, who: Operator) -> dict[str, Any]:
-    if (spec.scenario_text is not None or spec.advisory) and who.role < Role.engineer:
-        raise HTTPException(status.HTTP_403_FORBIDDEN, "inline scenarios and advisory runs need the engineer role")
+    if (spec.scenario_text is not None or spec.advisory or spec.plant is not None) and who.role < Role.engineer:
+        raise HTTPException(status.HTTP_403_FORBIDDEN,
+                            "inline scenarios, advisory runs and runs of a plant over OPC UA need the engineer role")
     row = await run_in_threadpool(runs.create, spec)
     return out(runs, row, with_info=True)
 

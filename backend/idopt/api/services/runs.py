@@ -30,10 +30,12 @@ from idopt.api.services.scenarios import ScenarioNotFound, ScenarioService, Scen
 from idopt.api.services.stream import Broadcaster
 from idopt.api.services.worker import RunWorker, ThreadWorker, WorkerFactory
 from idopt.api.states import RunStatus
+from idopt.cases import get_case_class
 from idopt.engine import CycleRecord, Run
 from idopt.engine.output import sanitize
 from idopt.engine.record import NOT_STREAMED
 from idopt.errors import Conflict, InvalidInput, Loc, NotFound
+from idopt.plant.opcua import OpcUaPlant, PlantConnection
 from idopt.scenario import Scenario, ScenarioError
 
 log = logging.getLogger(__name__)
@@ -60,6 +62,8 @@ class RunService:
                  settings: ServiceSettings, worker_factory: WorkerFactory = ThreadWorker) -> None:
         self.repo, self.broadcaster, self.scenarios, self.settings = repo, broadcaster, scenarios, settings
         self.worker_factory = worker_factory
+        #: the workers of runs whose plant is over OPC UA (:mod:`~idopt.api.services.plant_link`)
+        self.plant_worker_factory: WorkerFactory | None = None
         self.workers: dict[int, RunWorker] = {}
         self.advisory: dict[int, Run] = {}  # advisory runs' engines, between observations
         self._lock = threading.RLock()  # control actions and worker ends, one at a time
@@ -89,7 +93,9 @@ class RunService:
     def info(self, row: RunRow) -> dict[str, Any]:
         """Case facts the page needs: variables with units, models, constraints, the schedule."""
         if row.id not in self._info:
-            self._info[row.id] = case_info(self.scenario_of(row), row.horizon, row.advisory)
+            nodes = (row.plant or {}).get("opcua", {}).get("nodes")
+            real = row.advisory or (row.plant is not None and nodes is not None and not nodes.get("truth"))
+            self._info[row.id] = case_info(self.scenario_of(row), row.horizon, real)
         return self._info[row.id]
 
     def group(self, group_id: int) -> tuple[GroupRow, list[RunRow]]:
@@ -114,10 +120,14 @@ class RunService:
             sc = self.scenarios.parse_data(data, source, base_dir)
         except ScenarioError as exc:
             raise scenario_problems(exc, where) from None
-        if spec.advisory:
+        if spec.advisory and spec.plant is not None:
+            raise InvalidInput(problems=[(("body", "advisory"), "'advisory' is for observations POSTed per cycle; "
+                                                                "a plant over OPC UA has its own plant.opcua.mode")])
+        real_plant = spec.advisory or (spec.plant is not None and not self._plant_is_simulated(spec.plant, sc))
+        if real_plant:
             problems: list[tuple[Loc, str]] = []
             if sc.covariance.file is None:
-                problems.append(((*where, "covariance", "file"), "an advisory run needs a covariance file"))
+                problems.append(((*where, "covariance", "file"), "a run of a real plant needs a covariance file"))
             if getattr(sc.plant, "impurity", None) == "true_plant":
                 problems.append(((*where, "plant", "impurity"), "'true_plant' needs a simulated plant"))
             if sc.nlp_start == "plant_state":
@@ -130,12 +140,29 @@ class RunService:
             scenario=sc.name, scenario_data=data, base_dir=base_dir, algorithm=spec.algorithm or sc.algorithm.value,
             seed=sc.seed if spec.seed is None else spec.seed, advisory=spec.advisory,
             status=RunStatus.advisory if spec.advisory else RunStatus.created, pace=pace, group_id=group_id,
-            horizon=sc.cycles))
+            horizon=sc.cycles, plant=None if spec.plant is None else spec.plant.model_dump(mode="json")))
         log.info("run %d created: %s %s seed %d", row.id, row.scenario, row.algorithm, row.seed,
                  extra={"run_id": row.id})
         if spec.start and not spec.advisory:
             return self.control(row.id, RunAction.start)
         return row
+
+    @staticmethod
+    def _plant_is_simulated(plant: PlantConnection, sc: Scenario) -> bool:
+        """Check a plant connection against the scenario's case (InvalidInput naming every bad
+        field); True when its plant is simulated (the server publishes a simulation's truth)."""
+        case = get_case_class(sc.case).from_parameters(sc.plant)
+        conn = plant.opcua
+        problems = [(("body", "plant", "opcua", *loc), msg) for loc, msg in conn.problems(case)]
+        if conn.security is not None:
+            problems += [(("body", "plant", "opcua", *loc), msg) for loc, msg in conn.security.file_problems()]
+            try:
+                conn.security.password()
+            except InvalidInput as exc:
+                problems += [(("body", "plant", "opcua", *loc), msg) for loc, msg in exc.problems]
+        if problems:
+            raise InvalidInput(problems=problems)
+        return conn.node_map(case).truth is not None
 
     def _named_scenario(self, name: str) -> ScenarioSource:
         try:
@@ -170,7 +197,10 @@ class RunService:
                 return row
             worker = self.workers.get(run_id)
             if worker is None and action is not RunAction.stop:
-                worker = self.workers[run_id] = self.worker_factory(run_id, row.pace, self)
+                factory = self.plant_worker_factory if row.plant is not None else self.worker_factory
+                if factory is None:
+                    raise Conflict(f"run {run_id} reads a plant over OPC UA, which this service does not connect to")
+                worker = self.workers[run_id] = factory(run_id, row.pace, self)
             if worker is not None:
                 if action in (RunAction.start, RunAction.resume):
                     worker.resume()
@@ -200,7 +230,12 @@ class RunService:
     def build_engine(self, run_id: int) -> Run:
         """The run's engine, continued from its last committed cycle."""
         row = self.get(run_id)
-        engine = Run(self.scenario_of(row), algorithm=row.algorithm, seed=row.seed, external=row.advisory)
+        sc = self.scenario_of(row)
+        plant = None
+        if row.plant is not None:  # the run reads the plant; it writes only what an operator approved
+            case = get_case_class(sc.case).from_parameters(sc.plant)
+            plant = OpcUaPlant(PlantConnection.model_validate(row.plant).opcua, case, applies_inputs=False)
+        engine = Run(sc, algorithm=row.algorithm, seed=row.seed, external=row.advisory, plant=plant)
         state = self.repo.last_state(run_id)
         if state is not None:
             engine.restore(state, [CycleRecord.model_validate(r) for r in self.records(run_id)])

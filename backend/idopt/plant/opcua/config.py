@@ -154,6 +154,12 @@ class Security(Strict):
             raise ValueError("give 'username' and 'password_env' together")
         return self
 
+    def file_problems(self) -> list[tuple[Loc, str]]:
+        """The security files that are not there (checked where the client runs)."""
+        return [(("security", name), f"file not found: {path}") for name in ("certificate", "private_key",
+                                                                             "server_certificate")
+                if not os.path.isfile(path := getattr(self, name))]
+
     def password(self) -> str | None:
         """The user's password from its environment variable; InvalidInput when it is not set."""
         if self.password_env is None:

@@ -149,7 +149,7 @@ class Link:
     async def _check_nodes(self, client: Client) -> None:
         """Resolve every node id and check that it exists and holds the type its role needs."""
         resolved = [Watched(w.role, w.text, w.kind, await self._resolve(client, w)) for w in watched_nodes(self.nodes)]
-        data_types = await self._request(client.read_attributes([client.get_node(w.node) for w in resolved],
+        data_types = await self._request(client.read_attributes([client.get_node(_id(w)) for w in resolved],
                                                                 ua.AttributeIds.DataType), "reading the node map")
         for w, dv in zip(resolved, data_types, strict=True):
             if dv.StatusCode is not None and not dv.StatusCode.is_good():
@@ -160,7 +160,8 @@ class Link:
             if not ok:
                 raise PlantUnavailable(f"{self.endpoint}: node {w.text} ({w.role}) holds {_type_name(dtype)}; "
                                        f"it must hold {TYPE_WORDS[w.kind]}", kind="node_map", source=w.role)
-            self.watched[w.role] = Watched(w.role, w.text, w.kind, w.node, dtype.Identifier)
+            assert isinstance(dtype, ua.NodeId)
+            self.watched[w.role] = Watched(w.role, w.text, w.kind, w.node, int(dtype.Identifier))
         for name in self.nodes.outputs:
             self.validity[name] = await self._validity(client, name)
 
@@ -181,7 +182,7 @@ class Link:
         given = self.conn.validity.get(output)
         if given is not None:
             return (-math.inf if given.lower is None else given.lower, math.inf if given.upper is None else given.upper)
-        node = client.get_node(self.watched[f"outputs.{output}"].node)
+        node = client.get_node(_id(self.watched[f"outputs.{output}"]))
         try:
             prop = await self._request(node.get_child(ua.QualifiedName("EURange", 0)), "reading EURange")
             value = await self._request(prop.read_value(), "reading EURange")
@@ -394,7 +395,7 @@ class Link:
         self._check_alive()
         assert self._client is not None
         roles = list(values)
-        nodes = [self._client.get_node(self.watched[r].node) for r in roles]
+        nodes = [self._client.get_node(_id(self.watched[r])) for r in roles]
         dvs = [ua.DataValue(_variant(self.watched[r], values[r])) for r in roles]
         try:
             results = await self._request(self._client.uaclient.write_attributes([n.nodeid for n in nodes], dvs,
@@ -406,6 +407,11 @@ class Link:
         if refused:
             raise PlantUnavailable(f"{self.endpoint} refused {what}: {'; '.join(refused)}", kind="write",
                                    source=",".join(roles))
+
+
+def _id(w: Watched) -> ua.NodeId:
+    assert w.node is not None, f"{w.role} is not resolved"
+    return w.node
 
 
 def _variant(w: Watched, value: Any) -> ua.Variant:

@@ -31,6 +31,7 @@ from idopt.plant import Observation, PlantTruth, PlantUnavailable, Reading
 from idopt.plant.opcua.config import OpcUaConnection
 from idopt.plant.opcua.limits import LimitedSetpoints, limit_setpoints
 from idopt.plant.opcua.link import Link
+from idopt.plant.opcua.loop import start_loop, stop_loop
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -60,6 +61,7 @@ class OpcUaPlant:
         self.last_counter: int | None = None  # the plant's counter of the run's last cycle
         self.skipped: list[int] = []  # plant cycles whose data were not used
         self.available = False  # the plant has a steady state the run has not read yet
+        self._lost = True  # no session (or it broke)
         self._listeners: list[Callable[[], None]] = []
         self._link: Link | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -91,7 +93,7 @@ class OpcUaPlant:
         self._call(self._open, 4 * self.timing.request_timeout + self.timing.freshness)
 
     def setpoints(self) -> np.ndarray:
-        """The setpoints as the plant holds them now, shape (n_u,) (NaN where unknown)."""
+        """The setpoints as the plant holds them now, shape (n_u,)."""
         return self._call(self._setpoints, 4 * self.timing.request_timeout + self.timing.freshness)
 
     def limited(self, target: np.ndarray) -> tuple[np.ndarray, LimitedSetpoints]:
@@ -139,10 +141,7 @@ class OpcUaPlant:
                 asyncio.run_coroutine_threadsafe(link.close(), loop).result(timeout)
             except Exception as exc:  # closing a dead session is best effort
                 log.debug("closing the OPC UA session: %s", exc)
-        loop.call_soon_threadsafe(loop.stop)
-        thread.join(timeout)
-        if not thread.is_alive():
-            loop.close()
+        stop_loop(loop, thread, timeout)
         self._loop = self._thread = None
 
     # --- on the plant's loop -------------------------------------------------------------------------------
@@ -151,9 +150,7 @@ class OpcUaPlant:
             if self._interrupted:
                 raise PlantUnavailable("interrupted", kind="interrupted")
             if self._loop is None:
-                self._loop = asyncio.new_event_loop()
-                self._thread = threading.Thread(target=self._loop.run_forever, name="opcua-plant", daemon=True)
-                self._thread.start()
+                self._loop, self._thread = start_loop("opcua-plant")
 
             async def run() -> T:
                 return await fn()
@@ -185,16 +182,25 @@ class OpcUaPlant:
         return link
 
     def _changed(self) -> None:
+        """After a notification: tell the listeners when a new cycle became available or the link broke."""
         link = self._link
         minimum = 1 if self.last_counter is None else self.last_counter + 1
-        self.available = link is not None and link.lost is None and link.cycle_ready(minimum) is not None
-        for listener in self._listeners:
-            listener()
+        available = link is not None and link.lost is None and link.cycle_ready(minimum) is not None
+        lost = link is None or link.lost is not None
+        if available != self.available or lost != self._lost:
+            self.available, self._lost = available, lost
+            for listener in self._listeners:
+                listener()
 
     async def _setpoints(self) -> np.ndarray:
+        """The setpoints the plant holds; refused when one is not readable (no write without it)."""
         link = await self._open()
-        return np.array([np.nan if (v := link.value(f"setpoints.{n}")) is None else v
-                         for n in self.case.input_names])
+        values = {n: link.value(f"setpoints.{n}") for n in self.case.input_names}
+        unknown = [f"setpoints.{n} ({link.watched[f'setpoints.{n}'].text})" for n, v in values.items() if v is None]
+        if unknown:
+            raise PlantUnavailable(f"{self.connection.endpoint}: {', '.join(unknown)} not readable (not Good); "
+                                   "nothing is written without the current setpoint", kind="data", source="setpoints")
+        return np.array([values[n] for n in self.case.input_names], dtype=float)
 
     async def _observe(self, cycle: int, u: np.ndarray) -> Reading:
         link = await self._open()
@@ -216,7 +222,9 @@ class OpcUaPlant:
             raise
         self.last_counter = counter
         self._changed()
-        return self._reading(link, cycle, values)
+        # an input without a node of its applied value ran at its setpoint
+        setpoints = None if all(i.applied for i in self.nodes.inputs.values()) else await self._setpoints()
+        return self._reading(cycle, values, setpoints)
 
     async def _write(self, link: Link, values: np.ndarray) -> None:
         await link.write({f"setpoints.{n}": float(v) for n, v in zip(self.case.input_names, values, strict=True)},
@@ -245,11 +253,11 @@ class OpcUaPlant:
             await link.write(values, "the recommendation")
         return bool(values)
 
-    def _reading(self, link: Link, cycle: int, values: dict[str, Any]) -> Reading:
+    def _reading(self, cycle: int, values: dict[str, Any], setpoints: np.ndarray | None) -> Reading:
         case, nodes = self.case, self.nodes
         ins, outs = case.input_names, case.output_names
-        u = np.array([values[f"applied.{n}"] if nodes.inputs[n].applied else link.value(f"setpoints.{n}")
-                      for n in ins], dtype=float)
+        u = np.array([values[f"applied.{n}"] if nodes.inputs[n].applied or setpoints is None else setpoints[j]
+                      for j, n in enumerate(ins)], dtype=float)
         y = np.array([values[f"outputs.{o}"] for o in outs])
         evaluations = None
         if nodes.probes is not None:

@@ -25,12 +25,12 @@ import asyncio
 import contextlib
 import json
 import logging
-import threading
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
+from urllib.parse import urlparse
 
 import numpy as np
 from asyncua import Node, Server, ua
@@ -38,10 +38,12 @@ from asyncua.common.callback import CallbackType, ServerItemCallback
 from asyncua.crypto.permission_rules import User, UserRole
 from asyncua.crypto.truststore import TrustStore
 from asyncua.crypto.validator import CertificateValidator, CertificateValidatorOptions
+from asyncua.server.user_managers import UserManager
 
 from idopt.cases._base import Variable
 from idopt.plant import PlantFailure, Reading
 from idopt.plant.opcua.config import PLANT_NAMESPACE, node_name
+from idopt.plant.opcua.loop import start_loop, stop_loop
 from idopt.simulator.plant import SimulatedPlant
 
 log = logging.getLogger(__name__)
@@ -63,7 +65,7 @@ class ServerSecurity:
     application_uri: str = "urn:idopt:plant-server"
 
 
-class _Users:
+class _Users(UserManager):
     """asyncua's user manager: a known user name with its password, or nobody."""
 
     def __init__(self, users: dict[str, str]) -> None:
@@ -92,7 +94,17 @@ def _eu(unit: str) -> ua.EUInformation:
 
 
 def _stamped(value: Any, kind: ua.VariantType, ts: datetime) -> ua.DataValue:
-    return ua.DataValue(ua.Variant(value, kind), SourceTimestamp=ts, ServerTimestamp=ts)
+    stamp = cast(ua.DateTime, ts)  # asyncua annotates its own datetime subclass
+    return ua.DataValue(ua.Variant(value, kind), SourceTimestamp=stamp, ServerTimestamp=stamp)
+
+
+def _bad(code: int, ts: datetime) -> ua.DataValue:
+    stamp = cast(ua.DateTime, ts)
+    return ua.DataValue(StatusCode=ua.StatusCode(ua.UInt32(code)), SourceTimestamp=stamp, ServerTimestamp=stamp)
+
+
+def _nid(name: str, idx: int) -> ua.NodeId:
+    return ua.NodeId(ua.String(name), ua.Int16(idx))
 
 
 class PlantServer:
@@ -128,6 +140,7 @@ class PlantServer:
         self._timer: asyncio.Task[None] | None = None
         self._last_cycle_at = 0.0
         self._cycle_event: asyncio.Event | None = None
+        self.writes = 0  # setpoint writes by clients so far
 
     @classmethod
     def from_scenario(cls, scenario, seed: int | None = None, noise_file: str | None = None,
@@ -197,14 +210,14 @@ class PlantServer:
     async def _build(self, server: Server, idx: int) -> None:
         case = self.case
         self._nodes, self._setpoints = {}, {}
-        root = await server.nodes.objects.add_object(ua.NodeId(node_name(), idx), ua.QualifiedName("Plant", idx))
+        root = await server.nodes.objects.add_object(_nid(node_name(), idx), ua.QualifiedName("Plant", idx))
         folders: dict[str, Node] = {}
 
         async def folder(*parts: str) -> Node:
             key = ".".join(parts)
             if key not in folders:
                 parent = await folder(*parts[:-1]) if len(parts) > 1 else root
-                folders[key] = await parent.add_folder(ua.NodeId(node_name(*parts), idx),
+                folders[key] = await parent.add_folder(_nid(node_name(*parts), idx),
                                                        ua.QualifiedName(parts[-1], idx))
             return folders[key]
 
@@ -212,13 +225,13 @@ class PlantServer:
                       meta: Variable | None = None) -> Node:
             parent = await folder(*parts[:-1]) if len(parts) > 1 else root
             name = node_name(*parts)
-            node = await parent.add_variable(ua.NodeId(name, idx), ua.QualifiedName(parts[-1], idx), value)
+            node = await parent.add_variable(_nid(name, idx), ua.QualifiedName(parts[-1], idx), value)
             if writable:
                 await node.set_writable()
             if meta is not None:
-                await node.add_property(ua.NodeId(f"{name}.EngineeringUnits", idx),
+                await node.add_property(_nid(f"{name}.EngineeringUnits", idx),
                                         ua.QualifiedName("EngineeringUnits", 0), _eu(meta.unit))
-                await node.add_property(ua.NodeId(f"{name}.EURange", idx), ua.QualifiedName("EURange", 0),
+                await node.add_property(_nid(f"{name}.EURange", idx), ua.QualifiedName("EURange", 0),
                                         ua.Range(float(meta.lower), float(meta.upper)))
             self._nodes[name] = node
             return node
@@ -241,7 +254,7 @@ class PlantServer:
             await var(("Outputs", y.name), dbl(), meta=y)
         for j, u in enumerate(case.inputs):
             probes = await folder("Probes", u.name)
-            await probes.add_property(ua.NodeId(f"{node_name('Probes', u.name)}.ProbeStep", idx),
+            await probes.add_property(_nid(f"{node_name('Probes', u.name)}.ProbeStep", idx),
                                       ua.QualifiedName("ProbeStep", idx), float(self.plant.step[j]))
             for side in ("Plus", "Minus"):
                 for y in case.outputs:
@@ -261,8 +274,11 @@ class PlantServer:
         written = [w.NodeId for w, status in zip(event.request_params.NodesToWrite, event.response_params, strict=True)
                    if status.is_good() and w.AttributeId == ua.AttributeIds.Value]
         if not any(nid in self._setpoints for nid in written):
+            self._wake()  # a recommendation was published
             return
+        self.writes += 1
         await self._write(node_name("SteadyState"), _stamped(False, ua.VariantType.Boolean, datetime.now(UTC)))
+        self._wake()
         if self.settle is None:
             return
         if self._pending is not None:
@@ -307,23 +323,34 @@ class PlantServer:
             self.history.append(PublishedCycle(k, u.copy(), reading, error))
             del self.history[:-HISTORY]
             self._last_cycle_at = asyncio.get_running_loop().time()
-            if self._cycle_event is not None:
-                self._cycle_event.set()
-                self._cycle_event = asyncio.Event()
+            self._wake()
             return k
 
-    async def wait_cycle(self, counter: int, timeout: float) -> None:
-        """Wait (at most ``timeout`` s) until cycle ``counter`` is published."""
+    async def wait_for(self, what: str, done: Callable[[], bool], timeout: float) -> None:
+        """Wait (at most ``timeout`` s) until ``done()``, checked after every cycle and write."""
         async def reached() -> None:
-            while self.counter < counter:
+            while not done():
                 assert self._cycle_event is not None
                 await self._cycle_event.wait()
 
         try:
             await asyncio.wait_for(reached(), timeout)
         except TimeoutError:
-            raise TimeoutError(f"the plant server did not publish cycle {counter} within {timeout} s "
-                               f"(it is at {self.counter})") from None
+            raise TimeoutError(f"the plant server: {what} did not happen within {timeout} s (at cycle "
+                               f"{self.counter}, {self.writes} setpoint writes)") from None
+
+    async def wait_cycle(self, counter: int, timeout: float) -> None:
+        """Wait (at most ``timeout`` s) until cycle ``counter`` is published."""
+        await self.wait_for(f"cycle {counter}", lambda: self.counter >= counter, timeout)
+
+    async def wait_writes(self, count: int, timeout: float) -> None:
+        """Wait (at most ``timeout`` s) until clients wrote the setpoints ``count`` times in all."""
+        await self.wait_for(f"setpoint write {count}", lambda: self.writes >= count, timeout)
+
+    def _wake(self) -> None:
+        if self._cycle_event is not None:
+            self._cycle_event.set()
+            self._cycle_event = asyncio.Event()
 
     async def _publish(self, k: int, u: np.ndarray, reading: Reading | None) -> None:
         case, ts = self.case, datetime.now(UTC)
@@ -362,8 +389,7 @@ class PlantServer:
             return
         if value is None or fault == "bad":  # no value (no steady state) or a failed sensor
             code = ua.StatusCodes.BadSensorFailure if fault == "bad" else ua.StatusCodes.BadDeviceFailure
-            await self._write(name, ua.DataValue(StatusCode=ua.StatusCode(code), SourceTimestamp=ts,
-                                                 ServerTimestamp=ts))
+            await self._write(name, _bad(code, ts))
             return
         shown = float(fault) if isinstance(fault, float) else float(value)  # a fault's value: a sensor out of range
         await self._write(name, _stamped(shown, ua.VariantType.Double, ts))
@@ -372,6 +398,17 @@ class PlantServer:
         assert self._server is not None
         self._last[name] = value
         await self._server.write_attribute_value(self._nodes[name].nodeid, value)
+
+    @property
+    def port(self) -> int:
+        port = urlparse(self.endpoint).port
+        assert port is not None, f"no port in {self.endpoint}"
+        return port
+
+    def value(self, *parts: str) -> Any:
+        """The current value of ``Plant.<parts>`` (None when it has none or is Bad)."""
+        dv = self.server.read_attribute_value(self.node_id(*parts))
+        return dv.Value.Value if dv.Value is not None else None
 
     def node_id(self, *parts: str) -> ua.NodeId:
         """The node id of ``Plant.<parts>`` on the running server."""
@@ -389,12 +426,14 @@ class PlantServerThread:
 
     def __init__(self, server: PlantServer) -> None:
         self.server = server
-        self._loop = asyncio.new_event_loop()
-        self._thread = threading.Thread(target=self._loop.run_forever, name="plant-server", daemon=True)
+        self._loop, self._thread = start_loop("plant-server")
 
     def start(self, timeout: float = 60.0) -> PlantServerThread:
-        self._thread.start()
-        self.call(self.server.start, timeout)
+        try:
+            self.call(self.server.start, timeout)
+        except BaseException:
+            stop_loop(self._loop, self._thread, timeout)
+            raise
         return self
 
     def call(self, fn: Callable[[], Awaitable[T]], timeout: float = 30.0) -> T:
@@ -410,10 +449,7 @@ class PlantServerThread:
         try:
             self.call(self.server.stop, timeout)
         finally:
-            self._loop.call_soon_threadsafe(self._loop.stop)
-            self._thread.join(timeout)
-            if not self._thread.is_alive():
-                self._loop.close()
+            stop_loop(self._loop, self._thread, timeout)
 
 
 __all__ = ["PlantServer", "PlantServerThread", "PublishedCycle", "ServerSecurity"]
