@@ -1,4 +1,5 @@
-"""The ``idopt`` command: run, replay and validate scenarios (and serve the dashboard)."""
+"""The ``idopt`` command: run, replay and validate scenarios, serve the dashboard, serve a simulated
+plant over OPC UA."""
 
 from __future__ import annotations
 
@@ -226,7 +227,71 @@ def cmd_score(args) -> int:
 def cmd_serve(args) -> int:
     from idopt.api.main import serve
 
+    if args.plant_server:  # the setting the service reads (IDOPT_PLANT_SERVER)
+        os.environ["IDOPT_PLANT_SERVER"] = args.plant_server
     return serve(host=args.host, port=args.port)
+
+
+def _server_security(args):
+    """Basic256Sha256 from ``--security DIR`` (the server's pair made there if absent)."""
+    from idopt.plant.opcua import ServerSecurity
+    from idopt.plant.opcua.certificates import make_certificate
+
+    if args.security is None:
+        if args.user:
+            raise RunError("--user needs --security DIR (a password is never sent without encryption)")
+        return None
+    folder = Path(args.security)
+    cert, key = folder / "server.der", folder / "server.pem"
+    if not (cert.is_file() and key.is_file()):
+        make_certificate(folder, "server", "urn:idopt:plant-server", server=True)
+        err.print(f"made the server certificate {cert} and its key {key}")
+    trusted = folder / "trusted"
+    trusted.mkdir(parents=True, exist_ok=True)
+    users = {}
+    if args.user:
+        password = os.environ.get("IDOPT_PLANT_SERVER_PASSWORD")
+        if not password:
+            raise RunError("--user needs its password in the environment variable IDOPT_PLANT_SERVER_PASSWORD")
+        users[args.user] = password
+    return ServerSecurity(cert, key, (trusted,), users)
+
+
+def cmd_plant_server(args) -> int:
+    """Serve a scenario's simulated plant over OPC UA until interrupted."""
+    import asyncio
+    import json
+
+    from idopt.cases import get_case_class
+    from idopt.plant.opcua import PlantServer, standard_node_map
+
+    scenario = _load(args)
+    security = _server_security(args)
+    server = PlantServer.from_scenario(scenario, seed=args.seed, noise_file=args.noise, endpoint=args.endpoint,
+                                       settle=args.settle, period=args.period or None, security=security)
+    if args.node_map:
+        case = get_case_class(scenario.case).from_parameters(scenario.plant)
+        Path(args.node_map).write_text(json.dumps(standard_node_map(case).model_dump(exclude_none=True), indent=2))
+
+    async def serve() -> None:
+        async with server:
+            err.print(f"plant {scenario.name} (seed {server.info['Seed']}) at {args.endpoint}: a steady state "
+                      f"{args.settle:g} s after each setpoint write" +
+                      (f" and every {args.period:g} s" if args.period else "") +
+                      ("; Basic256Sha256 SignAndEncrypt" if security else "; no security") + ". Ctrl-C stops it.")
+            await asyncio.Event().wait()
+
+    asyncio.run(serve())
+    return 0
+
+
+def cmd_certificate(args) -> int:
+    """A self-signed OPC UA application certificate and its key."""
+    from idopt.plant.opcua.certificates import make_certificate
+
+    cert, key = make_certificate(Path(args.folder), args.name, args.uri, server=args.server, days=args.days)
+    Console().print(f"certificate {cert} and key {key} for {args.uri}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -291,7 +356,34 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("serve", help="start the operator service")
     s.add_argument("--host", default=None)
     s.add_argument("--port", type=int, default=None)
+    s.add_argument("--plant-server", metavar="SCENARIO",
+                   help="also serve this scenario's simulated plant over OPC UA (IDOPT_PLANT_SERVER_* settings)")
     s.set_defaults(func=cmd_serve)
+
+    ps = sub.add_parser("plant-server", help="serve a scenario's simulated plant over OPC UA")
+    ps.add_argument("scenario", help="scenario file, or the name of one in scenarios/")
+    settable(ps)
+    ps.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
+    ps.add_argument("--noise", help="recorded standard normals (reference/noise format)")
+    ps.add_argument("--endpoint", default="opc.tcp://127.0.0.1:4840/idopt/", help="where to listen")
+    ps.add_argument("--settle", type=float, default=1.0,
+                    help="seconds from a setpoint write to the next steady state (default 1)")
+    ps.add_argument("--period", type=float, default=10.0,
+                    help="seconds between steady states without a write (default 10; 0: only after writes)")
+    ps.add_argument("--security", metavar="DIR", help="Basic256Sha256 SignAndEncrypt only: the server's "
+                    "certificate DIR/server.der and key DIR/server.pem (made if absent), the trusted client "
+                    "certificates in DIR/trusted/")
+    ps.add_argument("--user", help="admit this user name only (its password: IDOPT_PLANT_SERVER_PASSWORD)")
+    ps.add_argument("--node-map", metavar="FILE", help="write the node map of a run against this server (JSON)")
+    ps.set_defaults(func=cmd_plant_server)
+
+    cert = sub.add_parser("certificate", help="make a self-signed OPC UA application certificate and key")
+    cert.add_argument("folder")
+    cert.add_argument("name", help="file names: NAME.der (certificate), NAME.pem (key)")
+    cert.add_argument("--uri", default="urn:idopt:client", help="application URI (default urn:idopt:client)")
+    cert.add_argument("--server", action="store_true", help="a server's certificate (else a client's)")
+    cert.add_argument("--days", type=int, default=365)
+    cert.set_defaults(func=cmd_certificate)
     return p
 
 

@@ -71,9 +71,17 @@ def legacy_copy(tmp_path: Path) -> Path:
     return data / "idopt.sqlite3"
 
 
+#: run fields added since 58fcff7, left out of a run that has them at their default
+ADDED_RUN_FIELDS = {"plant": None}
+
+
+def as_then(run: dict) -> dict:
+    return {k: v for k, v in run.items() if k not in ADDED_RUN_FIELDS or v != ADDED_RUN_FIELDS[k]}
+
+
 def read_back(client: TestClient) -> dict:
     """What the service says about the database, in the shape of EXPECTED."""
-    runs = client.get("/api/runs").json()
+    runs = [as_then(r) for r in client.get("/api/runs").json()]
     messages = {}
     for r in runs:
         with client.websocket_connect(f"/ws/runs/{r['id']}?resume_from=0") as ws:
@@ -82,12 +90,12 @@ def read_back(client: TestClient) -> dict:
     return {
         "commit": EXPECTED["commit"],
         "runs": runs,
-        "run": {str(r["id"]): client.get(f"/api/runs/{r['id']}").json() for r in runs},
+        "run": {str(r["id"]): as_then(client.get(f"/api/runs/{r['id']}").json()) for r in runs},
         "cycles": {str(r["id"]): client.get(f"/api/runs/{r['id']}/cycles").json() for r in runs},
         "messages": messages,
         "alarms": client.get("/api/alarms").json(),
         "audit": client.get("/api/alarms/audit").json(),
-        "groups": client.get("/api/groups").json(),
+        "groups": [{**g, "runs": [as_then(r) for r in g["runs"]]} for g in client.get("/api/groups").json()],
         "scenario": client.get("/api/scenarios/cstr_fixture").json(),
     }
 
