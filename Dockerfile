@@ -2,6 +2,8 @@
 #   docker build -t idopt .
 #   docker run --rm -p 8000:8000 -v idopt-data:/data idopt
 # With no IDOPT_TOKENS the service makes one engineer token and logs the URL that carries it.
+# -e IDOPT_PLANT_SERVER=cstr_paper also serves that scenario's simulated plant over OPC UA inside the
+# container (opc.tcp://127.0.0.1:4840/idopt/; GET /api/plant-server says how to run against it).
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
@@ -25,7 +27,7 @@ COPY frontend ./frontend
 RUN mkdir -p /data && chown 10001:10001 /data
 
 USER 10001:10001
-EXPOSE 8000
+EXPOSE 8000 4840
 VOLUME ["/data"]
 HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
     CMD ["python", "-c", "import os, urllib.request; urllib.request.urlopen(f\"http://127.0.0.1:{os.environ['IDOPT_PORT']}/healthz\", timeout=4)"]

@@ -28,6 +28,7 @@ from .opcua_helpers import (
     server_security,
 )
 
+pytestmark = pytest.mark.slow  # a real OPC UA server each
 CSTR = load_scenario("cstr_paper")
 SUBSEA = load_scenario("subsea_paper")
 
@@ -289,3 +290,56 @@ def _catch(fn, into: list[BaseException]) -> None:
         fn()
     except BaseException as exc:  # reported to the test thread
         into.append(exc)
+
+
+def test_the_plant_server_command_with_security_on(tmp_path, monkeypatch):
+    """``idopt plant-server --security DIR --user NAME`` in its own process, the client certificate
+    made by ``idopt certificate``, the node map from ``--node-map``: the in-process run again."""
+    import json
+    import os
+    import shutil
+    import subprocess
+    import sys
+    import time
+
+    pki = tmp_path / "pki"
+    made = subprocess.run([sys.executable, "-m", "idopt", "certificate", str(pki / "client"), "client"],
+                          capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0, made.stderr
+    (pki / "trusted").mkdir()
+    shutil.copy(pki / "client" / "client.der", pki / "trusted" / "client.der")
+    ep, nodes = endpoint(free_port()), tmp_path / "nodes.json"
+    log = (tmp_path / "plant-server.log").open("w")
+    proc = subprocess.Popen([sys.executable, "-m", "idopt", "plant-server", "cstr_paper", "--seed", "8", "--endpoint",
+                             ep, "--settle", "0", "--period", "0", "--security", str(pki), "--user", "rto",
+                             "--node-map", str(nodes)], env={**os.environ, "IDOPT_PLANT_SERVER_PASSWORD": "s3cret"},
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    monkeypatch.setenv("IDOPT_TEST_OPCUA_PASSWORD", "s3cret")
+    files = {"client_cert": pki / "client" / "client.der", "client_key": pki / "client" / "client.pem",
+             "server_cert": pki / "server.der"}
+    case = case_of(CSTR)
+    try:
+        deadline, plant = time.monotonic() + 180, None
+        while plant is None:  # until the server listens (bounded)
+            assert proc.poll() is None, (tmp_path / "plant-server.log").read_text()
+            candidate = OpcUaPlant(connection(ep, nodes=json.loads(nodes.read_text()) if nodes.exists() else None,
+                                              security=client_security(files)), case, applies_inputs=True)
+            try:
+                candidate.connect()
+                plant = candidate
+            except PlantUnavailable:
+                candidate.close()
+                assert time.monotonic() < deadline, (tmp_path / "plant-server.log").read_text()
+                time.sleep(0.2)
+        try:
+            run = Run(CSTR, algorithm="baseline", seed=8, cycles=3, plant=plant)
+            run.run()
+        finally:
+            plant.close()
+    finally:
+        proc.terminate()
+        proc.wait(30)
+        log.close()
+    assert_same_records(records(run), in_process(CSTR, "baseline", 8, 3))
+    assert "Basic256Sha256 SignAndEncrypt" in (tmp_path / "plant-server.log").read_text()
+

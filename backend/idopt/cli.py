@@ -16,6 +16,7 @@ from rich.text import Text
 
 from idopt.engine import CycleRecord, Run, RunError, RunResult
 from idopt.engine.output import write_result
+from idopt.errors import InvalidInput
 from idopt.estimator import CovarianceError
 from idopt.plant import PlantFailure, RecordedCycle, ReplayError
 from idopt.plant.recorded import read_observations, write_observations
@@ -25,7 +26,7 @@ from idopt.simulator.noise import RecordedNoiseError
 
 ALGORITHMS = ("baseline", "ecm", "jsdr")
 #: errors that are the user's input, reported in one line each with exit code 2
-INPUT_ERRORS = (ScenarioError, RunError, ReplayError, RecordedNoiseError, CovarianceError)
+INPUT_ERRORS = (ScenarioError, InvalidInput, ReplayError, RecordedNoiseError, CovarianceError)
 
 err = Console(stderr=True)
 

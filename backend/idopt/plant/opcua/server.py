@@ -41,6 +41,7 @@ from asyncua.crypto.validator import CertificateValidator, CertificateValidatorO
 from asyncua.server.user_managers import UserManager
 
 from idopt.cases._base import Variable
+from idopt.errors import InvalidInput
 from idopt.plant import PlantFailure, Reading
 from idopt.plant.opcua.config import PLANT_NAMESPACE, node_name
 from idopt.plant.opcua.loop import start_loop, stop_loop
@@ -54,8 +55,8 @@ HISTORY = 100_000
 
 @dataclass(frozen=True)
 class ServerSecurity:
-    """Basic256Sha256 sign-and-encrypt only: the server's certificate and key, the client
-    certificates it trusts (files or folders of DER/PEM files), and user names with passwords
+    """Basic256Sha256 sign-and-encrypt only: the server's certificate and key, the folders of the
+    client certificates it trusts (DER or PEM files, nothing else), and user names with passwords
     (none: anonymous users are admitted over the secure channel)."""
 
     certificate: Path
@@ -170,7 +171,11 @@ class PlantServer:
             await server.load_certificate(str(sec.certificate))
             await server.load_private_key(str(sec.private_key))
             store = TrustStore(list(sec.trusted), [])
-            await store.load()
+            try:
+                await store.load()
+            except ValueError:  # asyncua: "can't create an empty store"
+                raise InvalidInput(f"no trusted client certificate (DER or PEM) in {', '.join(map(str, sec.trusted))}: "
+                                   "put each client's certificate there") from None
             server.set_certificate_validator(CertificateValidator(
                 CertificateValidatorOptions.TRUSTED_VALIDATION | CertificateValidatorOptions.PEER_CLIENT, store))
         idx = await server.register_namespace(PLANT_NAMESPACE)
