@@ -109,10 +109,13 @@ def test_subsea_jsdr_alpha095_reproduces_to_the_shutdown(tmp_path, reference, re
     assert result["resolved_scenario"]["jsdr"]["alpha"]["values"] == [0.95]
 
 
-def test_one_shared_jsdr_input_ends_in_another_local_optimum(scenario, reference, reference_run):
+def test_one_shared_jsdr_input_ends_in_another_local_optimum(scenario, reference, reference_run, monkeypatch):
     """The cause of the divergence on main: at cycle 18 the joint NLP has a local optimum at
     v_ch = 0.678 (P_co active, as recorded) and one at v_ch = 1.0. With the original's input
-    copies u_1 = u_m IPOPT ends at the first, with one shared input at the second."""
+    copies u_1 = u_m IPOPT ends at the first, with one shared input at the second. (From IPOPT's
+    default start, as on main: the fast numerics profile's small barrier parameter starts the
+    shared input elsewhere; the copies keep the default start in every profile.)"""
+    monkeypatch.setenv("IDOPT_NUMERICS", "reference")
     ref = reference_run("subsea_jsdr_alpha095")
     u17, u18 = (np.array(list(ref["u_applied"][k].values())) for k in (17, 18))
     recorded_target = u17 + (u18 - u17) / 0.25  # the input filter undone

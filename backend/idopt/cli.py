@@ -14,9 +14,10 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 from rich.text import Text
 
+from idopt.controller.policies import ALGORITHMS
 from idopt.engine import CycleRecord, Run, RunError, RunResult
 from idopt.engine.output import write_result
-from idopt.errors import InvalidInput
+from idopt.errors import InvalidInput, SolverFailure
 from idopt.estimator import CovarianceError
 from idopt.plant import PlantFailure, RecordedCycle, ReplayError
 from idopt.plant.recorded import read_observations, write_observations
@@ -24,7 +25,6 @@ from idopt.scenario import ScenarioError, load_scenario
 from idopt.scenario.loader import parse_assignment, resolved_dict
 from idopt.simulator.noise import RecordedNoiseError
 
-ALGORITHMS = ("baseline", "ecm", "jsdr")
 #: errors that are the user's input, reported in one line each with exit code 2
 INPUT_ERRORS = (ScenarioError, InvalidInput, ReplayError, RecordedNoiseError, CovarianceError)
 
@@ -398,7 +398,10 @@ def main(argv: list[str] | None = None) -> int:
         err.print(Text("error: ", style="red") + Text(str(exc)), soft_wrap=True)
         return 2
     except PlantFailure as exc:
-        err.print(Text("plant failure: ", style="red") + Text(str(exc)))
+        err.print(Text("plant failure: ", style="red") + Text(str(exc)), soft_wrap=True)
+        return 1
+    except SolverFailure as exc:  # on_solver_failure: stop
+        err.print(Text("solver failure: ", style="red") + Text(str(exc)), soft_wrap=True)
         return 1
     except KeyboardInterrupt:
         err.print("interrupted")

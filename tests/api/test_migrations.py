@@ -28,7 +28,7 @@ from idopt.api.migrate import (
 )
 from idopt.engine import CycleRecord
 
-from .conftest import make_settings, wait_for
+from .conftest import make_settings, receive_json, wait_for
 
 LEGACY = Path(__file__).with_name("legacy_db")
 LEGACY_DB = LEGACY / "idopt-58fcff7.sqlite3"
@@ -85,8 +85,9 @@ def read_back(client: TestClient) -> dict:
     messages = {}
     for r in runs:
         with client.websocket_connect(f"/ws/runs/{r['id']}?resume_from=0") as ws:
-            assert ws.receive_json()["type"] == "hello"
-            messages[str(r["id"])] = [ws.receive_json() for _ in range(r["last_seq"])]
+            assert receive_json(ws, f"the hello of run {r['id']}")["type"] == "hello"
+            messages[str(r["id"])] = [receive_json(ws, f"message {n} of run {r['id']}'s backlog")
+                                      for n in range(1, r["last_seq"] + 1)]
     return {
         "commit": EXPECTED["commit"],
         "runs": runs,
@@ -129,23 +130,25 @@ def same(new, old, added_ok: bool = False) -> bool:
     return drop(new, old) == old
 
 
-def assert_read_back(got: dict) -> None:
-    """The service's answers equal those of 58fcff7, with every record in the typed layout."""
+def assert_read_back(got: dict, normalize=lambda value: value) -> None:
+    """The service's answers equal those of 58fcff7, with every record in the typed layout;
+    ``normalize`` is applied to both first (e.g. times as instants)."""
+    got, expected = normalize(got), normalize(EXPECTED)
     assert {k: v for k, v in got.items() if k not in ("cycles", "messages", "scenario")} == \
-        {k: v for k, v in EXPECTED.items() if k not in ("cycles", "messages", "scenario")}
+        {k: v for k, v in expected.items() if k not in ("cycles", "messages", "scenario")}
     # the resolved scenario is computed when read: fields added since 58fcff7 appear, the old ones are unchanged
     assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == \
-        {k: v for k, v in EXPECTED["scenario"].items() if k != "resolved"}
-    assert same(got["scenario"]["resolved"], EXPECTED["scenario"]["resolved"], added_ok=True)
-    assert got["cycles"].keys() == EXPECTED["cycles"].keys()
+        {k: v for k, v in expected["scenario"].items() if k != "resolved"}
+    assert same(got["scenario"]["resolved"], expected["scenario"]["resolved"], added_ok=True)
+    assert got["cycles"].keys() == expected["cycles"].keys()
     for run_id, records in got["cycles"].items():
         for record in records:
             CycleRecord.model_validate(record)  # what the engine and the page read
-        assert len(records) == len(EXPECTED["cycles"][run_id])
-        assert all(same(flat(r), old) for r, old in zip(records, EXPECTED["cycles"][run_id], strict=True))
-    assert got["messages"].keys() == EXPECTED["messages"].keys()
+        assert len(records) == len(expected["cycles"][run_id])
+        assert all(same(flat(r), old) for r, old in zip(records, expected["cycles"][run_id], strict=True))
+    assert got["messages"].keys() == expected["messages"].keys()
     for run_id, messages in got["messages"].items():
-        old = EXPECTED["messages"][run_id]
+        old = expected["messages"][run_id]
         assert [m["seq"] for m in messages] == [m["seq"] for m in old]
         for new, before in zip(messages, old, strict=True):
             if before["type"] == "cycle":
@@ -186,7 +189,10 @@ def test_a_database_of_main_58fcff7_is_upgraded_and_read_back(tmp_path):
         assert_read_back(read_back(client))
 
 
-def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path):
+def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch):
+    # 58fcff7 solved with what is now the reference numerics profile; resumed with the fast one,
+    # the run would continue within 1e-6 of its inputs (tests/test_numerics.py), not bitwise.
+    monkeypatch.setenv("IDOPT_NUMERICS", "reference")
     legacy_copy(tmp_path)
     paused = EXPECTED["run"]["2"]
     assert (paused["status"], paused["cycles"]) == ("paused", 3)

@@ -9,6 +9,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
 from idopt.api.states import AlarmState, ApprovalStatus, Priority, RunStatus
+from idopt.controller.policies import ALGORITHMS
 from idopt.plant.opcua.config import PlantConnection
 
 
@@ -20,7 +21,8 @@ def _utc(v: object) -> object:
 
 
 Time = Annotated[datetime, BeforeValidator(_utc)]
-Algorithm = Literal["baseline", "ecm", "jsdr"]
+#: a policy of the registry (idopt.controller.policies)
+Algorithm = Literal[ALGORITHMS]  # type: ignore[valid-type]
 Name = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
 
 

@@ -29,10 +29,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Protocol
 
-import casadi as ca
 import numpy as np
 
+from idopt._lazy import casadi as ca
 from idopt.cases import CaseStudy
 from idopt.controller.economic import constraint_rows, modified_outputs
 from idopt.controller.nlp import NlpResult, ParametricNlp
@@ -55,34 +56,6 @@ class JsdrInputs(StrEnum):
 
 
 @dataclass(frozen=True)
-class JsdrSettings:
-    """Options of the joint NLP.
-
-    Attributes:
-        divergence: which divergence (see module docstring).
-        divergence_weight: w in  alpha * E[phi] / phi_scale - w (1 - alpha) * divergence.
-        cost_scale: phi_scale; 1 reproduces the original code, the case's nominal |phi| makes
-            the weight unit-free (1 nat of information against |phi_scale| of cost).
-        modifier_sign: -1 reproduces the CSTR code's sign error in the economic term.
-        sensitivity_sign: -1 reproduces the CSTR code's constraint (df/dx) S - df/du = 0.
-        output_bounds: apply the case's bounds on modified outputs to every model.
-        constraint_belief: the constraints of a model hold only while its belief is at least
-            this (0: every model, as coded). A model the belief has excluded can have modified
-            outputs outside their bounds at every input, which would make the joint NLP infeasible.
-        inputs: one shared input, or one copy per model with coupling constraints (as coded).
-    """
-
-    divergence: Divergence = Divergence.js_variational
-    divergence_weight: float = 1.0
-    cost_scale: float = 1.0
-    modifier_sign: float = 1.0
-    sensitivity_sign: float = 1.0
-    output_bounds: bool = True
-    constraint_belief: float = 0.0
-    inputs: JsdrInputs = JsdrInputs.shared
-
-
-@dataclass(frozen=True)
 class JsdrSolution:
     alpha: float
     u: np.ndarray
@@ -99,12 +72,26 @@ def _relaxable(rows: list[ca.SX], lower: list[float], upper: list[float], active
     return active * r + (1 - active) * ca.DM(inside)
 
 
+class JsdrOptions(Protocol):
+    """The options the joint NLP is built with (the scenario's ``jsdr`` section has them)."""
+
+    divergence: Divergence
+    divergence_weight: float  # w in  alpha E[phi] / cost_scale - w (1 - alpha) D
+    modifier_sign: int  # -1 reproduces the CSTR code's sign error in the economic term
+    sensitivity_sign: int  # -1 reproduces the CSTR code's constraint (df/dx) S - df/du = 0
+    output_bounds: bool  # the case's bounds on modified outputs hold for every model
+    constraint_belief: float  # a model's constraints hold while its belief is at least this
+    inputs: JsdrInputs
+
+
 class JsdrProblem:
-    """Parameters p = (rho[M], alpha, u_k[n_u], active[M], per model: eps[n_y], vec(lam)[n_y n_u], theta);
-    ``active`` tells which models' constraints hold."""
+    """Parameters p = (rho[M], alpha, u_k[n_u], active[M], per model: eps[n_y], vec(lam)[n_y n_u], theta,
+    then the nonzeros of L^-1 (lower triangular, by column)); ``active`` tells which models'
+    constraints hold. L^-1 whitens the predicted observations (Sigma = L L^T); as a parameter it
+    lets runs with different covariance estimates (another seed) share one solver."""
 
     def __init__(self, case: CaseStudy, models: list[SteadyStateModel], cholesky: np.ndarray,
-                 settings: JsdrSettings, rebuild: bool = False):
+                 settings: JsdrOptions, cost_scale: float, rebuild: bool = False):
         self.case, self.models, self.settings = case, models, settings
         m0 = models[0]
         n_x, n_u, n_y, n_th = m0.n_x, m0.n_u, m0.output_matrix.shape[0], m0.n_theta
@@ -118,7 +105,11 @@ class JsdrProblem:
             w_parts.append(u_shared)
             lbw += list(case.u_lb)
             ubw += list(case.u_ub)
-        l_inv = ca.DM(np.linalg.inv(cholesky))
+        n_z = cholesky.shape[0]
+        l_inv = ca.SX.sym("l_inv", ca.Sparsity.lower(n_z))
+        # The inverse of a triangular matrix is triangular; LAPACK's leaves rounding noise above the
+        # diagonal, dropped here. Its lower nonzeros by column (CasADi's order):
+        self._l_inv = np.linalg.inv(cholesky).T[np.triu_indices(n_z)]
         costs, whitened, copies = [], [], []
         for i, model in enumerate(models):
             x = ca.SX.sym(f"x{i}", n_x)
@@ -152,11 +143,13 @@ class JsdrProblem:
             ubg += [0.0] * (n_u * (self.n_m - 1))
         expected_cost = sum(rho[i] * costs[i] for i in range(self.n_m))
         divergence = self._divergence(rho, whitened)
-        objective = (alpha * expected_cost / settings.cost_scale
+        objective = (alpha * expected_cost / cost_scale
                      - settings.divergence_weight * (1 - alpha) * divergence)
-        w, p = ca.vertcat(*w_parts), ca.vertcat(*p_parts)
+        w, p = ca.vertcat(*w_parts), ca.vertcat(*p_parts, l_inv.nz[:])
+        # With an input copy per model, where IPOPT's path decides between local optima (item 15 of
+        # docs/method.md), IPOPT keeps its default start, as the original code's.
         self.nlp = ParametricNlp("jsdr", w, p, objective, ca.vertcat(*g_rows), lbw, ubw, lbg, ubg,
-                                 rebuild=rebuild)
+                                 rebuild=rebuild, fast_start=not self.per_model)
         self.terms = ca.Function("jsdr_terms", [w, p], [expected_cost, divergence])
 
     def _divergence(self, rho: ca.SX, whitened: list[ca.SX]) -> ca.SX:
@@ -190,6 +183,7 @@ class JsdrProblem:
             # S starts at the true sensitivity (also with the as-coded flipped constraint, as coded).
             w0 += [x0, u_k] if self.per_model else [x0]
             w0.append(start[i].dxdu.ravel(order="F"))
+        p.append(self._l_inv)
         res = self.nlp.solve(np.concatenate(w0), np.concatenate([np.ravel(v) for v in p]))
         u = res.w[self.n_x: self.n_x + self.n_u] if self.per_model else res.w[: self.n_u]  # u_1, as coded
         return JsdrSolution(alpha=alpha, u=u, value=res.value, result=res)
