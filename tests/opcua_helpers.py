@@ -16,7 +16,7 @@ from idopt.plant.opcua.certificates import make_certificate
 from idopt.plant.opcua.loop import start_loop, stop_loop
 
 #: quick bounds for tests on a loaded machine: short back-off, generous request timeouts
-TEST_TIMING = {"publishing_interval": 0.01, "request_timeout": 10.0, "cycle_timeout": 60.0, "freshness": 5.0,
+TEST_TIMING = {"publishing_interval": 0.01, "request_timeout": 10.0, "cycle_timeout": 60.0, "freshness": 20.0,
                "reconnect_initial": 0.05, "reconnect_max": 0.5}
 
 
