@@ -69,7 +69,9 @@ def test_an_nlp_failure_holds_the_input_and_raises_an_alarm():
     assert bad.u_next == bad.u_applied
     raised = [a for a in bad.alarms if a.event == "raised"]
     assert [a.kind for a in raised] == ["solver_failure"]
-    cleared = [a for a in records[3].alarms if a.event == "cleared"]
+    # It returns to normal after its off-delay (2 cycles without a failure), at cycle 5.
+    assert not [a for a in records[3].alarms if a.event == "cleared"]
+    cleared = [a for a in records[4].alarms if a.event == "cleared"]
     assert [a.id for a in cleared] == [raised[0].id]
     assert records[3].solver.status == "ok" and len(records) == 8
 

@@ -157,14 +157,25 @@ class Observation(Strict):
 
 class Acknowledge(Strict):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"operator": "A. Operator", "comment": "compressor inspection requested"}]})
+        {"operator": "A. Operator", "comment": "compressor inspection requested"}, {"operator": "A. Operator"}]})
     operator: str = Field(min_length=1, max_length=100)
-    comment: str = Field(min_length=1, max_length=2000)
+    comment: str | None = Field(default=None, max_length=2000, description="optional")
 
 
-class Shelve(Acknowledge):
+class AcknowledgeMany(Acknowledge):
+    """Acknowledge the alarms an operator sees: those listed that are unacknowledged change, the
+    others are left as they are."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"operator": "A. Operator", "ids": [3, 4, 9], "comment": "seen, following up"}]})
+    ids: list[Annotated[int, Field(ge=1, le=2**62)]] = Field(min_length=1, max_length=10_000)
+
+
+class Shelve(Strict):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
         {"operator": "A. Operator", "comment": "known during maintenance", "minutes": 60}]})
+    operator: str = Field(min_length=1, max_length=100)
+    comment: str = Field(min_length=1, max_length=2000, description="why it is shelved (required)")
     minutes: float = Field(gt=0, le=7 * 24 * 60, description="shelved for this long, then it annunciates again")
 
 

@@ -1,7 +1,10 @@
 """Which abnormal conditions hold at a cycle: the alarm rules of the engine.
 
 The :class:`~idopt.engine.alarms.AlarmTracker` turns the conditions of successive cycles into
-raise and clear events.
+raise, update and clear events (with on- and off-delays and chattering suppression). The deadbands
+are here: an active alarm's condition holds more easily than it starts (a constraint violation
+until the margin is back within ``constraint_clear_sigmas``, a belief policy's degraded state
+down to ``degraded_belief - degraded_belief_deadband``).
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ import casadi as ca
 import numpy as np
 
 from idopt.cases import CaseStudy
-from idopt.engine.alarms import AlarmKind, Condition, Priority
+from idopt.engine.alarms import AlarmKind, AlarmRules, Condition, Delays, Priority
 from idopt.estimator import GaussianObservationModel
 from idopt.model import SYMBOLIC_LOCK
 
@@ -24,10 +27,14 @@ class AlarmConditions:
             chi-square level of the outside-model-set test.
         settings: the scenario's ``alarms`` section.
         shutdown: the scenario's shutdown rule (for the message), or None.
+        uses_belief: the policy decides by the belief (ECM, JSDR); the baseline identifies by the
+            least total modifier, so its degraded-state alarm says that and is not gated by a belief.
     """
 
-    def __init__(self, case: CaseStudy, observation_model: GaussianObservationModel, settings, shutdown):
+    def __init__(self, case: CaseStudy, observation_model: GaussianObservationModel, settings, shutdown,
+                 uses_belief: bool = True):
         self.case = case
+        self.uses_belief = uses_belief
         self.settings = settings
         self.shutdown = shutdown
         n_y = len(case.outputs)
@@ -43,9 +50,18 @@ class AlarmConditions:
             y = ca.SX.sym("y", len(self.case.outputs))
             return ca.Function("dcdy", [u, y], [ca.jacobian(self.case.constraint_values(u, y), y)])
 
+    def rules(self) -> AlarmRules:
+        """The on/off-delays and chattering rule of the scenario's ``alarms`` section."""
+        s = self.settings
+        return AlarmRules(delays={k: Delays(on=d.on, off=d.off) for k, d in s.delays.items()},
+                          chatter_activations=s.chatter_activations, chatter_window=s.chatter_window,
+                          chatter_off_delay=s.chatter_off_delay)
+
     def evaluate(self, *, solver_status: str | None, shut_down_at: int | None, identified: str | None,
                  belief: dict[str, float] | None, mahalanobis2: np.ndarray | None,
-                 u: np.ndarray | None, y: np.ndarray | None, margins: dict[str, float]) -> list[Condition]:
+                 u: np.ndarray | None, y: np.ndarray | None, margins: dict[str, float],
+                 total_modifier: dict[str, float] | None = None,
+                 active: frozenset[tuple[str, str]] = frozenset()) -> list[Condition]:
         """The conditions that hold.
 
         Args:
@@ -55,6 +71,8 @@ class AlarmConditions:
             mahalanobis2: each model's r^T Sigma^-1 r, shape (M,), or None.
             u, y: applied input (n_u,) and measured outputs (n_y,), or None.
             margins: measured constraint margins by name.
+            total_modifier: the baseline's total modifier of each model (how it identifies), or None.
+            active: the keys of the alarms active before this cycle (for the deadbands).
         """
         out = []
         if solver_status is not None and solver_status != "ok":
@@ -67,11 +85,21 @@ class AlarmConditions:
                                  f"{self.shutdown.consecutive} cycles in a row",
                                  {"shutdown_cycle": shut_down_at}))
         severity = self.case.model_alarm_priority().get(identified) if identified else None
-        if severity is not None and identified is not None and belief is not None:
-            p = belief[identified]
+        degraded_active = (AlarmKind.degraded_state.value, "") in active
+        if severity is not None and identified is not None and not self.uses_belief:
+            values: dict[str, float | str] = {"model": identified}
+            if total_modifier and identified in total_modifier:
+                values["total_modifier"] = float(total_modifier[identified])
             out.append(Condition(AlarmKind.degraded_state, Priority(severity),
-                                 f"degraded state {identified} identified (belief {p:.2f})",
-                                 {"model": identified, "belief": p}, source=identified))
+                                 f"degraded state {identified} identified (least total modifier)", values,
+                                 source=identified))
+        elif severity is not None and identified is not None and belief is not None:
+            p = belief[identified]
+            floor = self.settings.degraded_belief - (self.settings.degraded_belief_deadband if degraded_active else 0)
+            if p >= floor:
+                out.append(Condition(AlarmKind.degraded_state, Priority(severity),
+                                     f"degraded state {identified} identified (belief {p:.2f})",
+                                     {"model": identified, "belief": p}, source=identified))
         if mahalanobis2 is not None and np.all(mahalanobis2 > self.outside_limit):
             out.append(Condition(AlarmKind.outside_model_set, Priority.medium,
                                  "no candidate model explains the observation",
@@ -80,8 +108,10 @@ class AlarmConditions:
             dcdy = np.asarray(self._jacobian(u, y))
             c_sigma = np.sqrt((dcdy**2) @ self.output_sigma**2)
             deadband = self.settings.constraint_deadband_sigmas
+            clear = self.settings.constraint_clear_sigmas
             for (name, margin), s in zip(margins.items(), c_sigma, strict=True):
-                if margin < -deadband * s:
+                held = (AlarmKind.constraint_violation.value, name) in active
+                if margin < -(clear if held else deadband) * s:
                     c = next(c for c in self.case.constraints() if c.name == name)
                     out.append(Condition(AlarmKind.constraint_violation, Priority.high,
                                          f"{name} outside [{c.lower}, {c.upper}] {c.unit} by {-margin:.4g}",

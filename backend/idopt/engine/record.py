@@ -35,10 +35,11 @@ class SolverOutcome(Record):
 
 
 class AlarmEvent(Record):
-    """An alarm condition raised or cleared at this cycle (the service drives the ISA-18.2 life cycle)."""
+    """An alarm raised, updated (its model or priority changed) or cleared at this cycle (the service
+    drives the ISA-18.2 life cycle)."""
 
-    id: int = Field(description="engine alarm id, stable between 'raised' and its 'cleared'")
-    event: Literal["raised", "cleared"]
+    id: int = Field(description="engine alarm id: one per condition and run, kept when it re-activates")
+    event: Literal["raised", "updated", "cleared"]
     cycle: int
     kind: str = Field(description="degraded_state, shutdown, solver_failure, constraint_violation, outside_model_set")
     source: str = Field(description="tells apart conditions of one kind (the model, the constraint)")
@@ -161,7 +162,7 @@ class CycleRecord(Record):
 #: record fields left out of the live stream (large, and the page does not draw them)
 NOT_STREAMED: dict[str, Any] = {
     "dydu_measured": True, "mahalanobis2": True,
-    "policy": {"alphas": True, "expected_cost": True, "total_modifier": True},
+    "policy": {"alphas": True, "expected_cost": True},
 }
 
 

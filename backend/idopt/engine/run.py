@@ -63,9 +63,10 @@ class Run:
         self.observation_model = parts.observation_model
         self.belief, self.modifiers, self.estimator = parts.belief, parts.modifiers, parts.estimator
         self.operation = Operation(sc.shutdown, sc.maintenance, self.horizon, can_repair=self.plant.applies_inputs)
-        self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown)
+        self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown,
+                                          uses_belief=self.algorithm is not AlgorithmName.baseline)
         self.recorder = Recorder(self.case, self.names, self.algorithm.value, parts.optimum, sc.filters.k_u)
-        self.alarms = AlarmTracker()
+        self.alarms = AlarmTracker(self.conditions.rules())
         self.cycle = 0
         self.u = self.u0.copy()
         self._model_x = [self.case.initial_state_guess(self.u0) for _ in self.models]
@@ -156,17 +157,18 @@ class Run:
         belief = self.belief.as_dict()
         margins = self.case.constraint_margins(obs.u, obs.y)
         alarms = self._alarms(solver_status=decision.status, identified=decision.identified, belief=belief,
-                              mahalanobis2=mahalanobis2, u=obs.u, y=obs.y, margins=margins)
+                              mahalanobis2=mahalanobis2, u=obs.u, y=obs.y, margins=margins,
+                              total_modifier=(decision.details or {}).get("total_modifier"))
         return self.recorder.operating(k, self.plant_cycle, reading, belief, self.belief.last_skipped, decision,
                                        u_next, mahalanobis2, alarms)
 
     def _alarms(self, solver_status: str | None, identified: str | None = None, belief: dict | None = None,
                 mahalanobis2: np.ndarray | None = None, u: np.ndarray | None = None, y: np.ndarray | None = None,
-                margins: dict | None = None) -> list[dict]:
+                margins: dict | None = None, total_modifier: dict | None = None) -> list[dict]:
         conditions = self.conditions.evaluate(
             solver_status=solver_status, shut_down_at=self.operation.state.shutdown_cycle, identified=identified,
-            belief=belief,
-            mahalanobis2=mahalanobis2, u=u, y=y, margins=margins or {})
+            belief=belief, mahalanobis2=mahalanobis2, u=u, y=y, margins=margins or {},
+            total_modifier=total_modifier, active=frozenset(self.alarms.active_keys()))
         return self.alarms.evaluate(self.cycle, conditions)
 
     def _upcoming_disturbance(self, k: int) -> np.ndarray:

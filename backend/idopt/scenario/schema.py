@@ -177,11 +177,45 @@ class JsdrScenario(Strict):
     alpha: AlphaScenario
 
 
+#: on- and off-delay (cycles) of each alarm kind by default: a degraded state must be identified
+#: 3 cycles in a row to alarm and be gone 5; a solver failure or a shutdown alarms at once
+DEFAULT_ALARM_DELAYS = {"degraded_state": (3, 5), "constraint_violation": (2, 3), "outside_model_set": (2, 3),
+                        "solver_failure": (1, 2), "shutdown": (1, 1)}
+
+
+class AlarmDelay(Strict):
+    on: int = Field(default=1, ge=1, le=10_000, description="cycles a condition must hold before it alarms")
+    off: int = Field(default=1, ge=1, le=10_000, description="cycles it must be absent to return to normal")
+
+
 class AlarmSettings(Strict):
     outside_model_set_p_value: float = Field(default=1e-3, gt=0, lt=1,
                                              description="chi-square level below which no model explains f")
     constraint_deadband_sigmas: float = Field(default=3.0, ge=0,
                                               description="violation only beyond this many noise sigmas")
+    constraint_clear_sigmas: float = Field(default=1.0, ge=0, description="an active violation returns to normal "
+                                           "only within this many sigmas of the limit (deadband)")
+    degraded_belief: float = Field(default=0.5, ge=0, le=1, description="a belief policy's degraded-state alarm "
+                                   "needs at least this belief in the identified model")
+    degraded_belief_deadband: float = Field(default=0.2, ge=0, le=1, description="an active degraded-state alarm "
+                                            "holds down to degraded_belief minus this")
+    delays: dict[str, AlarmDelay] = Field(
+        default_factory=lambda: {k: AlarmDelay(on=on, off=off) for k, (on, off) in DEFAULT_ALARM_DELAYS.items()},
+        description="on- and off-delay in cycles per alarm kind (a kind left out keeps its default)")
+    chatter_activations: int = Field(default=3, ge=2, description="activations within chatter_window that make "
+                                     "an alarm chattering (latched)")
+    chatter_window: int = Field(default=50, ge=1, description="cycles over which activations are counted")
+    chatter_off_delay: int = Field(default=20, ge=1, description="cycles without its condition a chattering "
+                                   "alarm needs to return to normal")
+
+    @field_validator("delays")
+    @classmethod
+    def _known_kinds(cls, v: dict[str, AlarmDelay]) -> dict[str, AlarmDelay]:
+        unknown = sorted(set(v) - set(DEFAULT_ALARM_DELAYS))
+        if unknown:
+            raise ValueError(f"unknown alarm kinds {unknown}; known: {sorted(DEFAULT_ALARM_DELAYS)}")
+        defaults = {k: AlarmDelay(on=on, off=off) for k, (on, off) in DEFAULT_ALARM_DELAYS.items()}
+        return {**defaults, **v}  # a kind left out keeps its default
 
 
 class ShutdownSettings(Strict):

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Path, Query
 from idopt.api.db import AlarmRow, AuditRow
 from idopt.api.deps import Alarms, Operator, Viewer
 from idopt.api.http_errors import RESPONSES
-from idopt.api.schemas import Acknowledge, AlarmOut, AuditOut, Shelve, Unshelve
+from idopt.api.schemas import Acknowledge, AcknowledgeMany, AlarmOut, AuditOut, Shelve, Unshelve
 from idopt.api.services import alarms as rules
 from idopt.api.services.alarms import AlarmService
 from idopt.api.states import AlarmState, Priority
@@ -26,7 +26,7 @@ def _act(alarms: AlarmService, alarm_id: int, action: rules.Action, *args: Any) 
 
 
 @router.get("", response_model=list[AlarmOut],
-            summary="Alarms, unacknowledged first, then by priority (filter by run, state, priority)")
+            summary="Alarms by priority, unacknowledged first within one (filter by run, state, priority)")
 def list_alarms(alarms: Alarms, _: Viewer, run_id: Annotated[int | None, Query(ge=1, le=2**62)] = None,
                 state: AlarmState | None = None, priority: Priority | None = None,
                 active: bool = False) -> list[AlarmRow]:
@@ -41,6 +41,13 @@ def audit(alarms: Alarms, _: Viewer, alarm_id: Annotated[int | None, Query(ge=1,
     return alarms.audit(alarm_id, run_id, after, limit)
 
 
+@router.post("/acknowledge", response_model=list[AlarmOut], responses=RESPONSES,
+             summary="Acknowledge the listed alarms (those the operator sees); returns the ones that changed")
+def acknowledge_many(body: AcknowledgeMany, alarms: Alarms, who: Operator) -> list[dict[str, Any]]:
+    changed = alarms.act_many(body.ids, rules.acknowledge, body.operator, who.name, body.comment)
+    return [AlarmOut.model_validate(a).model_dump() for a in changed]
+
+
 @router.get("/{alarm_id}", response_model=AlarmOut, responses=RESPONSES)
 def get_alarm(alarm_id: AlarmId, alarms: Alarms, _: Viewer) -> AlarmRow:
     alarm = alarms.get(alarm_id)
@@ -50,7 +57,7 @@ def get_alarm(alarm_id: AlarmId, alarms: Alarms, _: Viewer) -> AlarmRow:
 
 
 @router.post("/{alarm_id}/acknowledge", response_model=AlarmOut, responses=RESPONSES,
-             summary="Acknowledge (operator name and comment required; acknowledging twice changes nothing)")
+             summary="Acknowledge (operator name required, comment optional; acknowledging twice changes nothing)")
 def acknowledge(alarm_id: AlarmId, body: Acknowledge, alarms: Alarms, who: Operator) -> dict[str, Any]:
     return _act(alarms, alarm_id, rules.acknowledge, body.operator, who.name, body.comment)
 

@@ -17,10 +17,10 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from idopt.api import schemas
-from idopt.api.db import AlarmRow, AuditRow, Database
+from idopt.api.db import AlarmRow, AuditRow, Database, RunRow
 from idopt.api.services.repository import append_message, locked_run
 from idopt.api.services.stream import Broadcaster
-from idopt.api.states import ATTENTION_ORDER, PRIORITY_ORDER, AlarmState, Priority
+from idopt.api.states import ATTENTION_ORDER, PRIORITY_ORDER, AlarmState, Priority, RunStatus
 from idopt.engine.alarms import AlarmKind
 from idopt.errors import Conflict, InvalidInput
 
@@ -29,6 +29,13 @@ BACKLOG = 100_000
 #: where an alarm goes when its condition clears
 RETURN_TO_NORMAL = {AlarmState.unacknowledged: AlarmState.rtn_unacknowledged,
                     AlarmState.acknowledged: AlarmState.normal, AlarmState.suppressed: AlarmState.normal}
+#: what an operator reads for each state (the page takes these from /api/console)
+STATE_TEXT = {AlarmState.unacknowledged: "Active, not acknowledged",
+              AlarmState.acknowledged: "Active, acknowledged",
+              AlarmState.rtn_unacknowledged: "Cleared, not acknowledged",
+              AlarmState.shelved: "Shelved",
+              AlarmState.suppressed: "Suppressed (plant shut down)",
+              AlarmState.normal: "Normal"}
 SHELVABLE = frozenset({AlarmState.unacknowledged, AlarmState.acknowledged, AlarmState.rtn_unacknowledged,
                        AlarmState.shelved})
 #: an alarm and the audit entry of its transition
@@ -75,33 +82,68 @@ def _audit(s: Session, alarm: AlarmRow, actor: str, role: str, action: str, befo
     return row
 
 
+def _activate(alarm: AlarmRow, ev: dict[str, Any], suppressed: bool) -> None:
+    alarm.kind, alarm.source, alarm.priority = ev["kind"], ev.get("source", ""), Priority(ev["priority"])
+    alarm.message, alarm.active, alarm.raised_cycle, alarm.cleared_cycle = ev["message"], True, ev["cycle"], None
+    alarm.values = {**ev.get("values", {}), "activations": int((alarm.values or {}).get("activations", 0)) + 1,
+                    "first_cycle": (alarm.values or {}).get("first_cycle", ev["cycle"])}
+    if alarm.state is not AlarmState.shelved:  # a shelved alarm stays hidden until its shelving ends
+        alarm.state = AlarmState.suppressed if suppressed else AlarmState.unacknowledged
+        alarm.acked_by = alarm.ack_comment = alarm.acked_at = None
+
+
 def apply_engine_events(s: Session, run_id: int, events: list[dict[str, Any]],
                         plant_running: bool) -> list[Change]:
-    """Activation and return to normal from a cycle's engine records; returns (alarm, audit) pairs."""
+    """Activation, update and return to normal from a cycle's engine records; returns (alarm,
+    audit) pairs. One alarm per condition and run: a condition that comes back re-activates its
+    alarm (found by its engine id) instead of raising a new one."""
     changes: list[Change] = []
     for ev in events:
+        raised = s.scalar(select(AlarmRow).where(AlarmRow.run_id == run_id, AlarmRow.engine_id == ev["id"]))
         if ev["event"] == "raised":
             suppressed = not plant_running and ev["kind"] != AlarmKind.shutdown
-            alarm = AlarmRow(run_id=run_id, engine_id=ev["id"], kind=ev["kind"], source=ev.get("source", ""),
-                             priority=Priority(ev["priority"]),
-                             state=AlarmState.suppressed if suppressed else AlarmState.unacknowledged, active=True,
-                             message=ev["message"], values=ev.get("values", {}), raised_cycle=ev["cycle"])
-            s.add(alarm)
+            if raised is None:
+                raised = AlarmRow(run_id=run_id, engine_id=ev["id"], state=AlarmState.normal, values={})
+                s.add(raised)
+            before = None if raised.id is None else raised.state
+            _activate(raised, ev, suppressed)
             s.flush()
-            changes.append((alarm, _audit(s, alarm, "engine", "system", "activate", None)))
+            action = "activate" if before is None else "reactivate"
+            changes.append((raised, _audit(s, raised, "engine", "system", action, before)))
             continue
-        raised = s.scalar(select(AlarmRow).where(AlarmRow.run_id == run_id, AlarmRow.engine_id == ev["id"]))
         if raised is None or not raised.active:
             continue
         before = raised.state
-        raised.active = False
-        raised.cleared_cycle = ev["cycle"]
-        raised.state = RETURN_TO_NORMAL.get(before, before)
-        changes.append((raised, _audit(s, raised, "engine", "system", "return_to_normal", before)))
+        if ev["event"] == "updated":
+            escalated = PRIORITY_ORDER[Priority(ev["priority"])] < PRIORITY_ORDER[raised.priority]
+            raised.source, raised.priority, raised.message = ev.get("source", ""), Priority(ev["priority"]), ev["message"]
+            raised.values = {**(raised.values or {}), **ev.get("values", {})}
+            if escalated and before is AlarmState.acknowledged:
+                raised.state = AlarmState.unacknowledged  # a higher priority annunciates again
+                raised.acked_by = raised.ack_comment = raised.acked_at = None
+            changes.append((raised, _audit(s, raised, "engine", "system", "escalate" if escalated else "update",
+                                           before, ev["message"])))
+            continue
+        changes.append(_return_to_normal(s, raised, ev["cycle"], "engine", None))
     return changes
 
 
-def acknowledge(s: Session, alarm: AlarmRow, operator: str, role: str, comment: str) -> AuditRow | None:
+def _return_to_normal(s: Session, alarm: AlarmRow, cycle: int | None, actor: str, comment: str | None) -> Change:
+    before = alarm.state
+    alarm.active = False
+    alarm.cleared_cycle = cycle
+    alarm.state = RETURN_TO_NORMAL.get(before, before)
+    return alarm, _audit(s, alarm, actor, "system", "return_to_normal", before, comment)
+
+
+def end_run(s: Session, run_id: int, cycle: int | None, why: str) -> list[Change]:
+    """A run ended (finished, stopped, failed): its active alarms return to normal (an
+    unacknowledged one still waits for its acknowledgement, as ISA-18.2 asks)."""
+    rows = s.scalars(select(AlarmRow).where(AlarmRow.run_id == run_id, AlarmRow.active.is_(True)))
+    return [_return_to_normal(s, a, cycle, "engine", why) for a in rows]
+
+
+def acknowledge(s: Session, alarm: AlarmRow, operator: str, role: str, comment: str | None) -> AuditRow | None:
     """Acknowledge; None when it was already acknowledged (idempotent)."""
     before = alarm.state
     if before == AlarmState.acknowledged or (before == AlarmState.normal and alarm.acked_by is not None):
@@ -143,6 +185,34 @@ def expire_shelves(s: Session) -> list[Change]:
 
 #: an operator action: (session, alarm, *arguments) -> its audit entry, or None when nothing changed
 Action = Callable[..., AuditRow | None]
+#: the statuses of a run that has ended (its alarms' conditions can no longer hold)
+ENDED = (RunStatus.finished, RunStatus.stopped, RunStatus.failed)
+
+
+def _publish(broadcaster: Broadcaster, run_msgs: list[tuple[int, dict[str, Any]]],
+             stream_msgs: list[dict[str, Any]]) -> None:
+    for run_id, msg in run_msgs:
+        broadcaster.publish(f"run:{run_id}", msg)
+    for msg in stream_msgs:
+        broadcaster.publish("alarms", msg)
+
+
+def close_ended_runs(db: Database, broadcaster: Broadcaster, run_id: int | None = None) -> int:
+    """Return to normal the active alarms of ended runs (of ``run_id`` only, if given): a run that
+    finished, stopped or failed has no condition left. Returns how many alarms changed."""
+    with db.write_lock, db.sessions.begin() as s:
+        q = select(AlarmRow).join(RunRow, RunRow.id == AlarmRow.run_id).where(
+            AlarmRow.active.is_(True), RunRow.status.in_([st.value for st in ENDED]))
+        if run_id is not None:
+            q = q.where(AlarmRow.run_id == run_id)
+        changes = []
+        for alarm in s.scalars(q):
+            run = locked_run(s, alarm.run_id)
+            changes.append(_return_to_normal(s, alarm, run.cycles or None, "engine", f"run {run.status}"))
+        run_msgs = [(a.run_id, append_message(s, locked_run(s, a.run_id), alarm_change(a, e))) for a, e in changes]
+        stream_msgs = [alarm_message(a, e) for a, e in changes]
+    _publish(broadcaster, run_msgs, stream_msgs)
+    return len(changes)
 
 
 class AlarmService:
@@ -154,7 +224,8 @@ class AlarmService:
 
     def find(self, run_id: int | None = None, state: AlarmState | None = None, priority: Priority | None = None,
              active_only: bool = False) -> list[AlarmRow]:
-        """Unacknowledged first, then by priority, newest first (the order an operator works in)."""
+        """By priority, unacknowledged first within a priority, then newest first (ISA-101's alarm
+        summary: an acknowledged critical alarm stays above an unacknowledged medium one)."""
         self.expire()
         with self.db.sessions() as s:
             q = select(AlarmRow)
@@ -167,7 +238,7 @@ class AlarmService:
             if active_only:
                 q = q.where(AlarmRow.state != AlarmState.normal)
             rows = list(s.scalars(q))
-        return sorted(rows, key=lambda a: (ATTENTION_ORDER[a.state], PRIORITY_ORDER.get(a.priority, 9), -a.id))
+        return sorted(rows, key=lambda a: (PRIORITY_ORDER.get(a.priority, 9), ATTENTION_ORDER[a.state], -a.id))
 
     def get(self, alarm_id: int) -> AlarmRow | None:
         with self.db.sessions() as s:
@@ -209,6 +280,33 @@ class AlarmService:
             self.broadcaster.publish(f"run:{alarm.run_id}", run_msg)
             self.broadcaster.publish("alarms", stream_msg)
         return alarm, entry
+
+    def act_many(self, alarm_ids: list[int], action: Action, *args: Any) -> list[AlarmRow]:
+        """Apply ``action`` to each alarm that exists and allows it, in one transaction (e.g.
+        acknowledge every alarm the operator sees); returns the alarms that changed."""
+        changed: list[AlarmRow] = []
+        run_msgs: list[tuple[int, dict[str, Any]]] = []
+        stream_msgs: list[dict[str, Any]] = []
+        with self.db.write_lock, self.db.sessions.begin() as s:
+            for alarm_id in dict.fromkeys(alarm_ids):
+                alarm = s.get(AlarmRow, alarm_id)
+                if alarm is None:
+                    continue
+                try:
+                    entry = action(s, alarm, *args)
+                except IllegalTransition:
+                    continue
+                if entry is None:
+                    continue
+                changed.append(alarm)
+                run_msgs.append((alarm.run_id, append_message(s, locked_run(s, alarm.run_id),
+                                                              alarm_change(alarm, entry))))
+                stream_msgs.append(alarm_message(alarm, entry))
+        _publish(self.broadcaster, run_msgs, stream_msgs)
+        return changed
+
+    def close_ended_runs(self, run_id: int | None = None) -> int:
+        return close_ended_runs(self.db, self.broadcaster, run_id)
 
     def expire(self) -> None:
         """Unshelve the alarms whose shelving expired (called on reads and by a periodic task)."""

@@ -191,6 +191,8 @@ class RunService:
 
     def _set_status(self, run_id: int, status: RunStatus, error: str | None = None) -> RunRow:
         self.broadcaster.publish(f"run:{run_id}", self.repo.set_status(run_id, status, error))
+        if status in TERMINAL:  # an ended run's alarms return to normal
+            alarm_rules.close_ended_runs(self.repo.db, self.broadcaster, run_id)
         return self.get(run_id)
 
     # --- stepping (the worker's host) ------------------------------------------------------------
@@ -272,6 +274,7 @@ class RunService:
     # --- service life cycle ----------------------------------------------------------------------
     def recover(self) -> list[int]:
         """After a restart, runs that were running come back paused at their last committed cycle."""
+        alarm_rules.close_ended_runs(self.repo.db, self.broadcaster)  # runs that ended before alarms closed
         ids = [r.id for r in self.find(status=RunStatus.running)]
         for run_id in ids:
             self._set_status(run_id, RunStatus.paused)
