@@ -100,3 +100,52 @@ def test_audit_trail_is_append_only(session):
     with pytest.raises(RuntimeError, match="append-only"):
         session.flush()
     session.rollback()
+
+
+def test_a_condition_that_returns_reactivates_its_alarm(session):
+    a = raise_(session)
+    rules.acknowledge(session, a, "op", "operator", None)  # the comment is optional
+    clear(session)
+    assert a.state == "normal"
+    again = raise_(session)  # the same engine id: the same alarm, not a new one
+    assert again is a and (a.state, a.active, a.acked_by) == ("unacknowledged", True, None)
+    assert a.values["activations"] == 2
+    actions = [e.action for e in session.scalars(select(AuditRow).order_by(AuditRow.id))]
+    assert actions == ["activate", "acknowledge", "return_to_normal", "reactivate"]
+
+
+def test_a_higher_priority_annunciates_again(session):
+    a = raise_(session)
+    rules.acknowledge(session, a, "op", "operator", "seen")
+    update = {"event": "updated", "id": 1, "cycle": 9, "kind": "degraded_state", "source": "D2", "priority": "high",
+              "message": "D2 identified", "values": {}}
+    (changed, entry), = rules.apply_engine_events(session, 1, [update], True)
+    assert changed is a and (a.source, a.priority, a.state) == ("D2", "high", "unacknowledged")
+    assert entry.action == "escalate"
+
+
+def test_alarms_of_an_ended_run_return_to_normal(tmp_path):
+    db = Database(f"sqlite:///{tmp_path / 'a.db'}")
+
+    class Sink:
+        def __init__(self):
+            self.published = []
+
+        def publish(self, topic, msg):
+            self.published.append((topic, msg))
+
+    with db.sessions.begin() as s:
+        s.add(RunRow(id=1, scenario="t", scenario_data={}, base_dir=".", algorithm="ecm", seed=0, horizon=10,
+                     status="finished", cycles=10))
+        s.flush()
+        a = raise_(s)
+        b = raise_(s, engine_id=2, kind="shutdown")
+        rules.acknowledge(s, b, "op", "operator", "seen")
+    sink = Sink()
+    assert rules.close_ended_runs(db, sink) == 2
+    with db.sessions() as s:
+        a, b = s.get(rules.AlarmRow, a.id), s.get(rules.AlarmRow, b.id)
+        assert (a.state, a.active, b.state, b.active) == ("rtn_unacknowledged", False, "normal", False)
+    assert {t for t, _ in sink.published} == {"run:1", "alarms"}
+    assert rules.close_ended_runs(db, sink) == 0
+    db.dispose()

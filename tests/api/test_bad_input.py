@@ -94,7 +94,8 @@ def test_bad_alarm_actions(client):
     wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished")
     alarm = client.get("/api/alarms", params={"run_id": run["id"]}).json()[0]
     aid = alarm["id"]
-    assert client.post(f"/api/alarms/{aid}/acknowledge", json={"operator": "op"}).status_code == 422
+    # An acknowledgement's comment is optional (issue 17); shelving still needs a reason.
+    assert client.post(f"/api/alarms/{aid}/shelve", json={"operator": "op", "minutes": 5}).status_code == 422
     assert client.post(f"/api/alarms/{aid}/acknowledge", json={"operator": "", "comment": "c"}).status_code == 422
     assert client.post(f"/api/alarms/{aid}/shelve", json={"operator": "o", "comment": "c", "minutes": 0}
                        ).status_code == 422

@@ -103,10 +103,41 @@ def same(new: dict, old: dict) -> bool:
     return drop(new, old) == old
 
 
+def closed_at_start(alarms: list[dict], audit: list[dict]) -> tuple[list[dict], list[dict]]:
+    """The alarms and audit trail of 58fcff7 as the service has them after its first start: the
+    active alarms of ended runs returned to normal (issue 17), by id, each change audited."""
+    ended = {r["id"] for r in EXPECTED["runs"] if r["status"] in ("finished", "stopped", "failed")}
+    closing = [a for a in audit[len(EXPECTED["audit"]):] if a["action"] == "return_to_normal"]
+    assert audit[:len(EXPECTED["audit"])] == EXPECTED["audit"]
+    assert len(closing) == len(audit) - len(EXPECTED["audit"])
+    assert {a["alarm_id"] for a in closing} == {a["id"] for a in EXPECTED["alarms"]
+                                                 if a["active"] and a["run_id"] in ended}
+    changed = {a["alarm_id"]: a["to_state"] for a in closing}
+    unchanged = ("active", "state", "cleared_cycle", "updated_at")
+    for old, new in zip(sorted(EXPECTED["alarms"], key=lambda a: a["id"]), alarms, strict=True):
+        assert {k: v for k, v in new.items() if k not in unchanged} == {k: v for k, v in old.items()
+                                                                        if k not in unchanged}
+        if old["id"] in changed:
+            assert not new["active"] and new["state"] == changed[old["id"]]
+        else:
+            assert new == old
+    return alarms, audit
+
+
 def assert_read_back(got: dict) -> None:
-    """The service's answers equal those of 58fcff7, with every record in the typed layout."""
-    assert {k: v for k, v in got.items() if k not in ("cycles", "messages")} == \
-        {k: v for k, v in EXPECTED.items() if k not in ("cycles", "messages")}
+    """The service's answers equal those of 58fcff7, with every record in the typed layout (but
+    for the alarms that ended runs left active, now returned to normal)."""
+    closed_at_start(sorted(got["alarms"], key=lambda a: a["id"]), got["audit"])
+    skip = ("cycles", "messages", "alarms", "audit", "scenario")
+    assert {k: v for k, v in got.items() if k not in skip} == {k: v for k, v in EXPECTED.items() if k not in skip}
+    # The resolved scenario has today's alarm settings besides those 58fcff7 had.
+    old_alarms, new_alarms = EXPECTED["scenario"]["resolved"]["alarms"], got["scenario"]["resolved"]["alarms"]
+    assert {k: new_alarms[k] for k in old_alarms} == old_alarms
+
+    def without_alarms(sc: dict) -> dict:
+        return {**sc, "resolved": {k: v for k, v in sc["resolved"].items() if k != "alarms"}}
+
+    assert without_alarms(got["scenario"]) == without_alarms(EXPECTED["scenario"])
     assert got["cycles"].keys() == EXPECTED["cycles"].keys()
     for run_id, records in got["cycles"].items():
         for record in records:
@@ -165,9 +196,11 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path):
     uninterrupted = [c.to_json() for c in Run(scenario, algorithm="baseline", seed=5).run().cycles]
 
     def strip(record: dict) -> dict:
-        """Without the wall-clock seconds, and without the blend weights that 58fcff7 did not store."""
+        """Without the wall-clock seconds, without the blend weights that 58fcff7 did not store, and
+        without the alarm events (58fcff7's alarm tracker had no delays: its stored state resumes
+        into today's rules, which an uninterrupted run applies from cycle 1)."""
         return {k: strip(v) if isinstance(v, dict) else v for k, v in record.items()
-                if k != "seconds" and k != "health"}
+                if k not in ("seconds", "health", "alarms")}
 
     assert [strip(c) for c in cycles] == [strip(c) for c in uninterrupted]
 

@@ -9,16 +9,16 @@ import logging
 import secrets
 from collections.abc import AsyncIterator
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.staticfiles import StaticFiles
 
 from idopt import __version__
 from idopt.api import http_errors, logs
 from idopt.api.config import Role, ServiceSettings
 from idopt.api.db import Database
 from idopt.api.middleware import RequestId
-from idopt.api.routes import alarms, frontend, groups, health, runs, scenarios, ws
+from idopt.api.query import reject_unknown_query
+from idopt.api.routes import alarms, console, frontend, groups, health, runs, scenarios, ws
 from idopt.api.services.alarms import AlarmService
 from idopt.api.services.repository import RunRepository
 from idopt.api.services.runs import RunService
@@ -66,7 +66,9 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
             await asyncio.to_thread(app.state.runs.close)
             db.dispose()
 
-    app = FastAPI(title="idopt", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    # The docs pages are routes of routes/frontend.py (their scripts served from local files).
+    app = FastAPI(title="idopt", version=__version__, description=DESCRIPTION, lifespan=lifespan, docs_url=None,
+                  redoc_url=None, dependencies=[Depends(reject_unknown_query)])
     app.state.settings = settings
     app.state.frontend_dir = settings.frontend_dir or REPO_FRONTEND
     app.add_middleware(RequestId)
@@ -75,11 +77,9 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
                            allow_methods=["GET", "POST", "PATCH"], allow_headers=["Authorization", "Content-Type"],
                            expose_headers=["X-Request-ID"])
     http_errors.install(app)
-    for router in (health.router, scenarios.router, runs.router, groups.router, alarms.router, ws.router,
-                   frontend.router):
+    for router in (health.router, scenarios.router, runs.router, groups.router, alarms.router, console.router,
+                   ws.router, frontend.router):
         app.include_router(router)
-    if app.state.frontend_dir.is_dir():
-        app.mount("/static", StaticFiles(directory=app.state.frontend_dir), name="static")
     return app
 
 

@@ -6,7 +6,7 @@ import math
 from datetime import UTC, datetime
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
 
 from idopt.api.states import AlarmState, Priority, RunStatus
 
@@ -39,10 +39,23 @@ class RunCreate(Strict):
     scenario_text: str | None = Field(default=None, max_length=262144, description="an inline scenario (YAML)")
     algorithm: Algorithm | None = Field(default=None, description="default: the scenario's")
     seed: int | None = Field(default=None, ge=0, lt=2**63)
-    pace: float | None = Field(default=None, gt=0, le=1000, description="cycles per second; null: as fast as possible")
-    as_fast_as_possible: bool = False
+    pace: float | None = Field(default=None, gt=0, le=1000, description="cycles per second; null: as fast as "
+                               "possible; left out: the service's default pace (IDOPT_DEFAULT_PACE)")
+    as_fast_as_possible: bool = Field(default=False, description="the same as pace: null")
     advisory: bool = Field(default=False, description="an external plant: observations are POSTed per cycle")
-    start: bool = False
+    start: bool = Field(default=False, description="false (the default): the run is created and waits for "
+                        "start, step or resume; true: it starts stepping at once")
+
+    def requested_pace(self, default: float | None) -> float | None:
+        """The pace asked for: null (or as_fast_as_possible) is as fast as possible, a pace left
+        out is ``default``."""
+        return requested_pace(self, default)
+
+
+def requested_pace(spec: RunCreate | GroupCreate, default: float | None) -> float | None:
+    if spec.as_fast_as_possible or ("pace" in spec.model_fields_set and spec.pace is None):
+        return None
+    return default if spec.pace is None else spec.pace
 
 
 class GroupCreate(Strict):
@@ -52,15 +65,29 @@ class GroupCreate(Strict):
         {"scenario": "subsea_paper", "seed": 1, "pace": 5.0, "start": True}]})
     scenario: str = Name
     seed: int | None = Field(default=None, ge=0, lt=2**63)
-    pace: float | None = Field(default=None, gt=0, le=1000)
-    as_fast_as_possible: bool = False
-    start: bool = False
+    pace: float | None = Field(default=None, gt=0, le=1000, description="cycles per second of each run; null: as "
+                               "fast as possible; left out: the service's default pace")
+    as_fast_as_possible: bool = Field(default=False, description="the same as pace: null")
+    start: bool = Field(default=False, description="false (the default): created, waiting for start; true: started")
 
 
 class RunUpdate(Strict):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"pace": 10.0}]})
-    pace: float | None = Field(default=None, gt=0, le=1000)
-    as_fast_as_possible: bool = False
+    """A new pace: ``pace`` in cycles per second, or null (or ``as_fast_as_possible``) for as fast as possible."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"pace": 10.0}, {"pace": None}]})
+    pace: float | None = Field(default=None, gt=0, le=1000, description="cycles per second; null: as fast as possible")
+    as_fast_as_possible: bool = Field(default=False, description="the same as pace: null")
+
+    @model_validator(mode="after")
+    def _something(self) -> RunUpdate:
+        if "pace" not in self.model_fields_set and not self.as_fast_as_possible:
+            raise ValueError("give 'pace' (cycles per second, or null for as fast as possible) "
+                             "or 'as_fast_as_possible': true")
+        return self
+
+    @property
+    def new_pace(self) -> float | None:
+        return None if self.as_fast_as_possible else self.pace
 
 
 class VariableOut(BaseModel):
@@ -229,3 +256,43 @@ class Problem(BaseModel):
 
 class ErrorOut(BaseModel):
     detail: str | list[Problem]
+
+
+class Named(BaseModel):
+    value: str
+    text: str
+
+
+class PriorityOut(Named):
+    rank: int = Field(description="0 is the most urgent")
+    label: str = Field(description="the short label of its badge")
+    shape: Literal["diamond", "triangle", "square", "circle"] = Field(description="the badge's shape")
+
+
+class AlarmStateOut(Named):
+    rank: int = Field(description="attention order: 0 needs the operator most")
+    needs_ack: bool
+    actions: list[Literal["acknowledge", "shelve", "unshelve"]] = Field(description="operator actions allowed")
+
+
+class RunStatusOut(Named):
+    actions: list[str] = Field(description="control actions allowed from this status")
+    ended: bool
+
+
+class AlgorithmOut(Named):
+    uses_belief: bool = Field(description="decides by the belief (else: by the least total modifier)")
+
+
+class ConsoleOut(BaseModel):
+    """The service's constants the operator page uses: states, priorities, kinds, the run life
+    cycle, the algorithms (one source: the page copies none of them)."""
+
+    priorities: list[PriorityOut]
+    alarm_states: list[AlarmStateOut]
+    alarm_kinds: list[Named]
+    alarm_actions: list[Named]
+    run_statuses: list[RunStatusOut]
+    run_actions: list[Named]
+    algorithms: list[AlgorithmOut]
+    default_pace: float | None = Field(description="cycles per second of a new run; null: as fast as possible")

@@ -53,7 +53,7 @@ class AlarmConditions:
     def rules(self) -> AlarmRules:
         """The on/off-delays and chattering rule of the scenario's ``alarms`` section."""
         s = self.settings
-        return AlarmRules(delays={k: Delays(on=d.on, off=d.off) for k, d in s.delays.items()},
+        return AlarmRules(delays={k: Delays(on=d.on_delay, off=d.off_delay) for k, d in s.delays.items()},
                           chatter_activations=s.chatter_activations, chatter_window=s.chatter_window,
                           chatter_off_delay=s.chatter_off_delay)
 

@@ -184,8 +184,8 @@ DEFAULT_ALARM_DELAYS = {"degraded_state": (3, 5), "constraint_violation": (2, 3)
 
 
 class AlarmDelay(Strict):
-    on: int = Field(default=1, ge=1, le=10_000, description="cycles a condition must hold before it alarms")
-    off: int = Field(default=1, ge=1, le=10_000, description="cycles it must be absent to return to normal")
+    on_delay: int = Field(default=1, ge=1, le=10_000, description="cycles a condition must hold before it alarms")
+    off_delay: int = Field(default=1, ge=1, le=10_000, description="cycles it must be absent to return to normal")
 
 
 class AlarmSettings(Strict):
@@ -200,7 +200,8 @@ class AlarmSettings(Strict):
     degraded_belief_deadband: float = Field(default=0.2, ge=0, le=1, description="an active degraded-state alarm "
                                             "holds down to degraded_belief minus this")
     delays: dict[str, AlarmDelay] = Field(
-        default_factory=lambda: {k: AlarmDelay(on=on, off=off) for k, (on, off) in DEFAULT_ALARM_DELAYS.items()},
+        default_factory=lambda: {k: AlarmDelay(on_delay=on, off_delay=off)
+                                 for k, (on, off) in DEFAULT_ALARM_DELAYS.items()},
         description="on- and off-delay in cycles per alarm kind (a kind left out keeps its default)")
     chatter_activations: int = Field(default=3, ge=2, description="activations within chatter_window that make "
                                      "an alarm chattering (latched)")
@@ -214,7 +215,7 @@ class AlarmSettings(Strict):
         unknown = sorted(set(v) - set(DEFAULT_ALARM_DELAYS))
         if unknown:
             raise ValueError(f"unknown alarm kinds {unknown}; known: {sorted(DEFAULT_ALARM_DELAYS)}")
-        defaults = {k: AlarmDelay(on=on, off=off) for k, (on, off) in DEFAULT_ALARM_DELAYS.items()}
+        defaults = {k: AlarmDelay(on_delay=on, off_delay=off) for k, (on, off) in DEFAULT_ALARM_DELAYS.items()}
         return {**defaults, **v}  # a kind left out keeps its default
 
 

@@ -35,7 +35,7 @@ def list_runs(runs: Runs, _: Viewer, status_: Annotated[RunStatus | None, Query(
 
 
 @router.post("", status_code=201, response_model=RunOut, responses=RESPONSES,
-             summary="Create a run from a scenario (and start it with start: true)")
+             summary="Create a run from a scenario: created waiting for start (start: true starts it at once)")
 async def create_run(spec: RunCreate, runs: Runs, who: Operator) -> dict[str, Any]:
     if (spec.scenario_text is not None or spec.advisory) and who.role < Role.engineer:
         raise HTTPException(status.HTTP_403_FORBIDDEN, "inline scenarios and advisory runs need the engineer role")
@@ -50,7 +50,7 @@ def get_run(run_id: RunId, runs: Runs, _: Viewer) -> dict[str, Any]:
 
 @router.patch("/{run_id}", response_model=RunOut, responses=RESPONSES, summary="Change the pace of a run")
 def update_run(run_id: RunId, change: RunUpdate, runs: Runs, _: Operator) -> dict[str, Any]:
-    return out(runs, runs.set_pace(run_id, None if change.as_fast_as_possible else change.pace))
+    return out(runs, runs.set_pace(run_id, change.new_pace))
 
 
 @router.get("/{run_id}/cycles", response_model=list[CycleRecord], responses=RESPONSES,

@@ -116,7 +116,8 @@ def apply_engine_events(s: Session, run_id: int, events: list[dict[str, Any]],
         before = raised.state
         if ev["event"] == "updated":
             escalated = PRIORITY_ORDER[Priority(ev["priority"])] < PRIORITY_ORDER[raised.priority]
-            raised.source, raised.priority, raised.message = ev.get("source", ""), Priority(ev["priority"]), ev["message"]
+            raised.source, raised.priority = ev.get("source", ""), Priority(ev["priority"])
+            raised.message = ev["message"]
             raised.values = {**(raised.values or {}), **ev.get("values", {})}
             if escalated and before is AlarmState.acknowledged:
                 raised.state = AlarmState.unacknowledged  # a higher priority annunciates again
@@ -199,7 +200,11 @@ def _publish(broadcaster: Broadcaster, run_msgs: list[tuple[int, dict[str, Any]]
 
 def close_ended_runs(db: Database, broadcaster: Broadcaster, run_id: int | None = None) -> int:
     """Return to normal the active alarms of ended runs (of ``run_id`` only, if given): a run that
-    finished, stopped or failed has no condition left. Returns how many alarms changed."""
+    finished, stopped or failed has no condition left. Returns how many alarms changed.
+
+    For one run (it just ended) the changes go on its stream too; for all (at start, alarms that
+    runs ended with before this rule existed) only on the alarm stream, so the ended runs' streams
+    and their ``last_seq`` are left as they were."""
     with db.write_lock, db.sessions.begin() as s:
         q = select(AlarmRow).join(RunRow, RunRow.id == AlarmRow.run_id).where(
             AlarmRow.active.is_(True), RunRow.status.in_([st.value for st in ENDED]))
@@ -207,9 +212,10 @@ def close_ended_runs(db: Database, broadcaster: Broadcaster, run_id: int | None 
             q = q.where(AlarmRow.run_id == run_id)
         changes = []
         for alarm in s.scalars(q):
-            run = locked_run(s, alarm.run_id)
+            run = s.get_one(RunRow, alarm.run_id)
             changes.append(_return_to_normal(s, alarm, run.cycles or None, "engine", f"run {run.status}"))
-        run_msgs = [(a.run_id, append_message(s, locked_run(s, a.run_id), alarm_change(a, e))) for a, e in changes]
+        run_msgs = [] if run_id is None else [
+            (a.run_id, append_message(s, locked_run(s, a.run_id), alarm_change(a, e))) for a, e in changes]
         stream_msgs = [alarm_message(a, e) for a, e in changes]
     _publish(broadcaster, run_msgs, stream_msgs)
     return len(changes)

@@ -122,7 +122,7 @@ class RunService:
                 problems.append(((*where, "plant", "impurity"), "'true_plant' needs a simulated plant"))
             if problems:
                 raise InvalidInput(problems=problems)
-        pace = None if spec.as_fast_as_possible else (spec.pace or self.settings.default_pace)
+        pace = spec.requested_pace(self.settings.default_pace)
         row = self.repo.add(RunRow(
             scenario=sc.name, scenario_data=data, base_dir=base_dir, algorithm=spec.algorithm or sc.algorithm.value,
             seed=sc.seed if spec.seed is None else spec.seed, advisory=spec.advisory,
@@ -149,9 +149,9 @@ class RunService:
             raise scenario_problems(exc, ("body", "scenario")) from None
         seed = sc.seed if spec.seed is None else spec.seed
         group = self.repo.add_group(sc.name, seed)
-        runs = [self.create(schemas.RunCreate(scenario=spec.scenario, algorithm=alg, seed=seed, pace=spec.pace,
-                                              as_fast_as_possible=spec.as_fast_as_possible), group_id=group.id)
-                for alg in ALGORITHMS]
+        pace = schemas.requested_pace(spec, self.settings.default_pace)
+        runs = [self.create(schemas.RunCreate(scenario=spec.scenario, algorithm=alg, seed=seed, pace=pace),
+                            group_id=group.id) for alg in ALGORITHMS]
         if spec.start:
             runs = [self.control(r.id, RunAction.start) for r in runs]
         return group, runs
