@@ -17,7 +17,7 @@ from pathlib import Path
 from fastapi import Request, Response
 
 try:  # brotli is a dependency; without it gzip alone is offered
-    import brotli
+    import brotli  # type: ignore[import-untyped]
 except ImportError:  # pragma: no cover
     brotli = None
 

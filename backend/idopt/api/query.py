@@ -10,7 +10,7 @@ from idopt.errors import InvalidInput
 
 
 def _declared(route: APIRoute) -> set[str]:
-    names = set()
+    names: set[str] = set()
     stack = [route.dependant]
     while stack:
         dep = stack.pop()
