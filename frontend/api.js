@@ -1,5 +1,8 @@
+// @ts-check
 // REST access: the bearer token (from #token=..., kept in sessionStorage), JSON requests and
 // API errors rendered in words.
+
+import { icon } from "./icons.js";
 
 const TOKEN_KEY = "idopt.token";
 
@@ -23,6 +26,7 @@ export function token() {
 
 /** An error from the API (non-2xx) or from the network, with a readable message. */
 export class ApiError extends Error {
+  /** @param {number} status @param {any} detail @param {string[]} lines */
   constructor(status, detail, lines) {
     super(lines.join("\n"));
     this.status = status;
@@ -31,7 +35,9 @@ export class ApiError extends Error {
   }
 }
 
-/** The lines an operator reads for a `detail`: a string as is, a 422 list as "field.path: message". */
+/** The lines an operator reads for a `detail`: a string as is, a 422 list as "field.path: message".
+ * @param {any} detail
+ * @returns {string[]} */
 export function detailLines(detail) {
   if (detail == null) return [];
   if (typeof detail === "string") return [detail];
@@ -50,11 +56,15 @@ export function detailLines(detail) {
   return [JSON.stringify(detail)];
 }
 
-/** JSON request to the service; throws ApiError with words for every failure. */
+/** JSON request to the service; throws ApiError with words for every failure.
+ * @param {string} method @param {string} path @param {unknown} [body]
+ * @returns {Promise<any>} */
 export async function api(method, path, body) {
+  /** @type {Record<string, string>} */
   const headers = { Accept: "application/json" };
   const t = token();
   if (t) headers.Authorization = `Bearer ${t}`;
+  /** @type {RequestInit} */
   const init = { method, headers, cache: "no-store" };
   if (body !== undefined) {
     headers["Content-Type"] = "application/json";
@@ -64,7 +74,7 @@ export async function api(method, path, body) {
   try {
     response = await fetch(path, init);
   } catch (exc) {
-    throw new ApiError(0, null, [`the service cannot be reached (${exc.message || exc})`]);
+    throw new ApiError(0, null, [`the service cannot be reached (${exc instanceof Error ? exc.message : exc})`]);
   }
   let data = null;
   const text = await response.text();
@@ -84,7 +94,8 @@ export async function api(method, path, body) {
   return data;
 }
 
-/** The websocket URL of a stream path, with the token when there is one. */
+/** The websocket URL of a stream path, with the token when there is one.
+ * @param {string} path @param {Record<string, unknown>} [params] */
 export function wsUrl(path, params = {}) {
   const q = new URLSearchParams();
   for (const [k, v] of Object.entries(params)) if (v !== null && v !== undefined) q.set(k, String(v));
@@ -95,10 +106,14 @@ export function wsUrl(path, params = {}) {
   return `${proto}//${location.host}${path}${qs ? `?${qs}` : ""}`;
 }
 
-/** Show an error (or clear it) in a control group's aria-live region. */
+/** Show an error (or clear it) in a control group's aria-live region.
+ * @param {HTMLElement | null} region
+ * @param {ApiError | Error | {message: string} | null} error
+ * @param {string} [prefix] */
 export function showError(region, error, prefix) {
   if (!region) return;
   region.replaceChildren();
+  region.classList.remove("ok");
   if (!error) {
     region.classList.remove("shown");
     return;
@@ -106,7 +121,8 @@ export function showError(region, error, prefix) {
   const lines = error instanceof ApiError ? error.lines : [String(error.message || error)];
   const head = document.createElement("p");
   head.className = "error-head";
-  head.textContent = `${prefix || "Refused"}${error.status ? ` (HTTP ${error.status})` : ""}:`;
+  const status = error instanceof ApiError && error.status ? ` (HTTP ${error.status})` : "";
+  head.append(icon("warning"), `${prefix || "Refused"}${status}:`);
   region.append(head);
   const list = document.createElement("ul");
   for (const line of lines) {
@@ -118,10 +134,19 @@ export function showError(region, error, prefix) {
   region.classList.add("shown");
 }
 
-/** Fields named by a 422 detail list (e.g. "seed"), to mark as invalid. */
+/** A confirmation (e.g. "pace set to 5 cycles/s") in a control group's aria-live region.
+ * @param {HTMLElement} region @param {string} text */
+export function showOk(region, text) {
+  region.replaceChildren(text);
+  region.classList.remove("shown");
+  region.classList.add("ok");
+}
+
+/** Fields named by a 422 detail list (e.g. "seed"), to mark as invalid.
+ * @param {unknown} error @returns {string[]} */
 export function fieldsOf(error) {
   if (!(error instanceof ApiError) || !Array.isArray(error.detail)) return [];
   return error.detail
-    .map((p) => (p && Array.isArray(p.loc) ? p.loc.filter((x) => x !== "body")[0] : null))
+    .map((/** @type {any} */ p) => (p && Array.isArray(p.loc) ? p.loc.filter((/** @type {unknown} */ x) => x !== "body")[0] : null))
     .filter((x) => typeof x === "string");
 }

@@ -1,40 +1,67 @@
+// @ts-check
 // Live Plotly charts of one run, or of a comparison group (three runs on the same axes).
 //
-// Each chart is drawn once with Plotly.newPlot; new cycles are appended with Plotly.extendTraces,
-// and a fresh snapshot (after a reload or a gap) redraws it with Plotly.react. Every layout has a
-// constant uirevision, so the operator's zoom and pan survive both.
+// Each chart is drawn once with Plotly.newPlot; new cycles are appended with Plotly.extendTraces
+// while a trace is short, and the whole figure is redrawn with Plotly.react (decimated to at most
+// DRAW_LIMIT points a trace) after a snapshot, for long runs, and when its shapes change. One
+// Plotly call per chart and update; the page calls Dashboard.update once per animation frame with
+// a time budget, the charts on screen first. Every layout has a constant uirevision, so the
+// operator's zoom and pan survive. Overlays (true state, shutdowns, repairs) come from the records.
 //
 // A chart is a list of "series": a Plotly trace plus how to get its points from a run's records.
 // A series remembers how many records it has drawn; appending draws the rest.
 
-const P = () => window.Plotly;
+/** @typedef {import("./types/cycle").CycleRecord} CycleRecord */
+/** @typedef {import("./types/api").RunOut} RunOut */
+/** @typedef {import("./types/api").CaseInfo} CaseInfo */
+/**
+ * A watched run as the charts read it.
+ * @typedef {object} RunView
+ * @property {number} id
+ * @property {RunOut} run
+ * @property {CaseInfo} info
+ * @property {CycleRecord[]} records
+ * @property {number[]} cumProduction
+ */
 
-// Okabe-Ito palette (colour-blind safe), plus a neutral grey.
-export const OI = {
-  black: "#000000", orange: "#E69F00", sky: "#56B4E9", green: "#009E73", yellow: "#F0E442",
-  blue: "#0072B2", vermillion: "#D55E00", purple: "#CC79A7", grey: "#999999",
+const P = () => /** @type {any} */ (window).Plotly;
+
+// ISA-101: muted colours for normal data; distinct in lightness too, so that they read in greyscale.
+// Saturated colour is kept for alarms (a constraint violation is drawn in the critical red).
+export const MUTED = {
+  ink: "#111111", dark: "#3a3a3a", grey: "#7a7a7a", light: "#b5b5b5",
+  blue: "#2f4f6f", steel: "#5e7d9a", sky: "#8da9c4", tan: "#9c8a66", sand: "#c4b48f", plum: "#4f4563",
 };
-const GENERIC_MODEL_COLOURS = [OI.orange, OI.sky, OI.green, OI.yellow, OI.blue, OI.vermillion, OI.purple, OI.grey,
-  OI.black];
-const SUBSEA_MODEL_COLOURS = { H: OI.blue, D1: OI.yellow, D2: OI.vermillion };
+export const VIOLATION = "#c8102e";
+const GENERIC_MODEL_COLOURS = ["#8da9c4", "#5e7d9a", "#34506b", "#c4b48f", "#8c7b5c", "#5c4f38", "#b5b5b5",
+  "#7a7a7a", "#4a4a4a"];
+/** @type {Record<string, string>} */
+const SUBSEA_MODEL_COLOURS = { H: "#a9bfd3", D1: "#9c8a66", D2: "#4f4563" };
 const SYMBOLS = ["circle", "square", "diamond", "triangle-up", "x", "triangle-down", "star", "cross", "hexagon"];
+/** @type {Record<string, {label: string, colour: string, symbol: string, dash: string}>} */
 export const ALGORITHMS = {
-  baseline: { label: "baseline", colour: OI.orange, symbol: "circle", dash: "solid" },
-  ecm: { label: "ECM", colour: OI.blue, symbol: "square", dash: "solid" },
-  jsdr: { label: "JSDR", colour: OI.purple, symbol: "diamond", dash: "solid" },
+  baseline: { label: "baseline", colour: "#3a3a3a", symbol: "circle", dash: "dot" },
+  ecm: { label: "ECM", colour: "#2f5f8f", symbol: "square", dash: "solid" },
+  jsdr: { label: "JSDR", colour: "#8a6a2a", symbol: "diamond", dash: "dash" },
 };
 const CYCLE_AXIS = "SS cycle (steady-state period, count)";
 const PLOT_CONFIG = {
-  displaylogo: false, responsive: true, scrollZoom: false,
+  displaylogo: false, responsive: true, scrollZoom: false, displayModeBar: "hover",
   modeBarButtonsToRemove: ["lasso2d", "select2d", "toImage"],
 };
+/** Above this many points a trace is drawn decimated (every k-th cycle and the last); hover on the
+ * chart shows the hovered cycle's full record in the readouts, and the CSV export has every cycle. */
+export const DRAW_LIMIT = 400;
 
+/** @param {string} algorithm */
 export function algoStyle(algorithm) {
-  return ALGORITHMS[algorithm] || { label: algorithm, colour: OI.grey, symbol: "circle", dash: "solid" };
+  return ALGORITHMS[algorithm] || { label: algorithm, colour: MUTED.grey, symbol: "circle", dash: "solid" };
 }
 
+/** @param {string[]} models @returns {Record<string, string>} */
 export function modelColours(models) {
   const subsea = models.every((m) => m in SUBSEA_MODEL_COLOURS);
+  /** @type {Record<string, string>} */
   const out = {};
   models.forEach((m, i) => {
     out[m] = subsea ? SUBSEA_MODEL_COLOURS[m] : GENERIC_MODEL_COLOURS[i % GENERIC_MODEL_COLOURS.length];
@@ -42,26 +69,55 @@ export function modelColours(models) {
   return out;
 }
 
+/** @param {string} hex @param {number} alpha */
 function rgba(hex, alpha) {
   const n = parseInt(hex.slice(1), 16);
   return `rgba(${(n >> 16) & 255},${(n >> 8) & 255},${n & 255},${alpha})`;
 }
 
-const num = (v) => (typeof v === "number" && Number.isFinite(v) ? v : null);
-const running = (r) => r.plant_state !== "shutdown";
-const unitText = (u) => (u && u !== "-" ? u : "–, dimensionless");
-const pretty = (state) => String(state).replaceAll("->", "→");
-/** P_co_min -> P_co: the quantity a bound constrains. */
+/** Black or white text, whichever reads better on ``hex`` (WCAG relative luminance). @param {string} hex */
+export function inkOn(hex) {
+  const n = parseInt(hex.slice(1), 16);
+  const lin = (/** @type {number} */ c) => {
+    const v = c / 255;
+    return v <= 0.03928 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4;
+  };
+  const l = 0.2126 * lin((n >> 16) & 255) + 0.7152 * lin((n >> 8) & 255) + 0.0722 * lin(n & 255);
+  return (l + 0.05) / 0.05 >= 1.05 / (l + 0.05) ? "#000000" : "#ffffff";
+}
+
+const num = (/** @type {unknown} */ v) => (typeof v === "number" && Number.isFinite(v) ? v : null);
+const running = (/** @type {CycleRecord} */ r) => r.plant_state !== "shutdown";
+const unitText = (/** @type {string} */ u) => (u && u !== "-" ? u : "–, dimensionless");
+const pretty = (/** @type {string} */ state) => String(state).replaceAll("->", "→");
+/** P_co_min -> P_co: the quantity a bound constrains. @param {string} name */
 const constrainedName = (name) => name.replace(/_(min|max|lower|upper)$/, "");
 
 // ---- series -------------------------------------------------------------------------------------
 
+/**
+ * A chart's series: a Plotly trace and how to get its points.
+ * @typedef {object} Series
+ * @property {Record<string, any>} trace
+ * @property {number} drawn  points drawn so far (records read)
+ * @property {() => number} available
+ * @property {(i: number) => [number, number | null] | null} point
+ * @property {(i: number) => string} [label]  a text drawn at the point (trace mode "text")
+ */
+
 /** A series over a run's records: y(record) (null: a gap), x(record) (default: its cycle),
- * include(record) (false: no point at all). */
+ * include(record) (false: no point at all).
+ * @param {RunView} run @param {Record<string, any>} trace
+ * @param {(r: CycleRecord, i: number) => number | null | undefined} y
+ * @param {{x?: (r: CycleRecord) => number, include?: (r: CycleRecord) => boolean,
+ *   text?: (r: CycleRecord, i: number) => string}} [opts]
+ * @returns {Series} */
 function recordSeries(run, trace, y, opts = {}) {
+  const text = opts.text;
   return {
     trace, drawn: 0,
     available: () => run.records.length,
+    label: text ? (i) => text(run.records[i], i) : undefined,
     point(i) {
       const r = run.records[i];
       if (!r || (opts.include && !opts.include(r))) return null;
@@ -71,7 +127,8 @@ function recordSeries(run, trace, y, opts = {}) {
   };
 }
 
-/** phi of a run minus phi of the group's baseline at the same cycle (both must have got there). */
+/** phi of a run minus phi of the group's baseline at the same cycle (both must have got there).
+ * @param {RunView} run @param {RunView} base @param {Record<string, any>} trace @returns {Series} */
 function diffSeries(run, base, trace) {
   return {
     trace, drawn: 0,
@@ -85,55 +142,69 @@ function diffSeries(run, base, trace) {
 }
 
 /** A fixed line (x[i], y[i]): a reference drawn as a trace rather than a shape, so that its axis
- * always holds data (Plotly draws an axis holding none at NaN positions, beside axes that do). */
+ * always holds data (Plotly draws an axis holding none at NaN positions, beside axes that do).
+ * @param {Record<string, any>} trace @param {number[]} x @param {number[]} y @returns {Series} */
 function fixedSeries(trace, x, y) {
   return { trace, drawn: x.length, available: () => x.length, point: (i) => [x[i], y[i]] };
 }
 
-function pointsOf(series, from, to) {
-  const x = [], y = [];
+/** The points of records ``from``..``to`` (every ``stride``-th, the labelled ones, and always
+ * the last), with their labels when ``withText``.
+ * @param {Series} series @param {number} from @param {number} to @param {number} [stride] @param {boolean} [withText] */
+function pointsOf(series, from, to, stride = 1, withText = false) {
+  /** @type {number[]} */
+  const x = [];
+  /** @type {(number | null)[]} */
+  const y = [];
+  /** @type {string[]} */
+  const text = [];
   for (let i = from; i < to; i += 1) {
+    const label = series.label ? series.label(i) : "";
+    if (stride > 1 && i % stride !== 0 && i !== to - 1 && !label) continue;
     const p = series.point(i);
     if (p) {
       x.push(p[0]);
       y.push(p[1]);
+      if (withText) text.push(label);
     }
   }
-  return { x, y };
+  return { x, y, text };
 }
 
 // ---- layout helpers -------------------------------------------------------------------------------
 
+/** @param {string} title @param {number} height @param {number} horizon @returns {Record<string, any>} */
 function baseLayout(title, height, horizon) {
   return {
     uirevision: "operator", // constant: user zoom/pan are kept across react and extendTraces
     height,
     autosize: true,
-    margin: { l: 78, r: 18, t: 40, b: 46 },
-    title: { text: title, x: 0.01, xanchor: "left", font: { size: 15 } },
-    font: { family: "system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif", size: 12, color: "#1a1a1a" },
-    paper_bgcolor: "#ffffff",
-    plot_bgcolor: "#ffffff",
+    margin: { l: 74, r: 16, t: 34, b: 44 },
+    title: { text: title, x: 0.01, xanchor: "left", font: { size: 14 } },
+    font: { family: "system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif", size: 12, color: "#111111" },
+    paper_bgcolor: "#e8e8e8",
+    plot_bgcolor: "#f2f2f2",
     hovermode: "closest",
     showlegend: true,
     legend: { orientation: "h", x: 0, y: -0.2, yanchor: "top", font: { size: 11 }, tracegroupgap: 2 },
     xaxis: {
       title: { text: CYCLE_AXIS, standoff: 6 }, range: [0.5, horizon + 1.5], autorange: false,
-      gridcolor: "#e6e6e6", zeroline: false, linecolor: "#444", ticks: "outside", mirror: true, showline: true,
+      gridcolor: "#d2d2d2", zeroline: false, linecolor: "#444", ticks: "outside", mirror: true, showline: true,
     },
     shapes: [],
     annotations: [],
   };
 }
 
+/** @param {string} title @param {number[]} domain @param {Record<string, any>} [extra] */
 function yAxis(title, domain, extra = {}) {
   return {
-    title: { text: title, standoff: 4 }, domain, gridcolor: "#e6e6e6", zeroline: false, linecolor: "#444",
+    title: { text: title, standoff: 4 }, domain, gridcolor: "#d2d2d2", zeroline: false, linecolor: "#444",
     ticks: "outside", mirror: true, showline: true, automargin: true, exponentformat: "e", ...extra,
   };
 }
 
-/** Stacked subplots (rows) sharing the x axis: [domain of row 0 (top), ...]. */
+/** Stacked subplots (rows) sharing the x axis: [domain of row 0 (top), ...]. @param {number} n @param {number} [gap] */
 function rowDomains(n, gap = 0.1) {
   const h = (1 - gap * (n - 1)) / n;
   return Array.from({ length: n }, (_, i) => {
@@ -142,73 +213,98 @@ function rowDomains(n, gap = 0.1) {
   });
 }
 
-/** The shared x axis sits under the bottom row; the legend under it. */
+/** The shared x axis sits under the bottom row; the legend under it. @param {Record<string, any>} layout @param {number} rows */
 function finishRows(layout, rows) {
   layout.xaxis.anchor = axisRef(rows - 1);
   layout.legend.y = -0.08 - 40 / layout.height;
 }
 
-const axisKey = (i) => (i === 0 ? "yaxis" : `yaxis${i + 1}`);
-const axisRef = (i) => (i === 0 ? "y" : `y${i + 1}`);
+const axisKey = (/** @type {number} */ i) => (i === 0 ? "yaxis" : `yaxis${i + 1}`);
+const axisRef = (/** @type {number} */ i) => (i === 0 ? "y" : `y${i + 1}`);
 
-/** The plant's true state per cycle (info.schedule) as labelled bands above the belief stack,
- * with dotted lines where it changed. */
-function scheduleShapes(info, colours, band) {
-  const sched = (info && info.schedule) || [];
-  if (!sched.length) return [];
-  const segments = [];
-  for (const s of sched) {
-    const last = segments[segments.length - 1];
-    if (last && last.state === s.state) last.to = s.cycle;
-    else segments.push({ state: s.state, from: s.cycle, to: s.cycle });
+/**
+ * Runs of consecutive records with one value of ``key(record)`` (null: no segment).
+ * @param {CycleRecord[]} records @param {(r: CycleRecord) => string | null} key
+ * @returns {{value: string, from: number, to: number}[]}
+ */
+export function segments(records, key) {
+  /** @type {{value: string, from: number, to: number}[]} */
+  const out = [];
+  for (const r of records) {
+    const v = key(r);
+    const last = out[out.length - 1];
+    if (v === null) continue;
+    if (last && last.value === v && last.to === r.cycle - 1) last.to = r.cycle;
+    else out.push({ value: v, from: r.cycle, to: r.cycle });
   }
-  const shapes = [];
-  segments.forEach((seg, i) => {
-    const parts = String(seg.state).split("->");
-    const target = parts[parts.length - 1];
+  return out;
+}
+
+/** The states a run's plant can be in (its schedule's, in order), for the band's traces.
+ * @param {RunView} run @returns {string[]} */
+function plantStates(run) {
+  const states = [];
+  for (const s of /** @type {{state: string}[]} */ (run.info.schedule || [])) if (!states.includes(s.state)) states.push(s.state);
+  for (const r of run.records) if (r.true_state && !states.includes(r.true_state)) states.push(r.true_state);
+  return states;
+}
+
+/** The plant's true state as a band above the belief stack: one thick line per state through the
+ * cycles the records say the plant was in it (``true_state`` of each record, so a repair shows a
+ * renewed plant), labelled where each stretch begins. Traces, not shapes: a new cycle extends them.
+ * @param {RunView} run @param {Record<string, string>} colours @param {string[]} states @returns {Series[]} */
+function trueStateSeries(run, colours, states) {
+  return states.map((state) => {
+    const parts = state.split("->");
+    const colour = colours[parts[parts.length - 1]] || MUTED.grey;
     const blend = parts.length > 1;
-    const colour = colours[target] || OI.grey;
-    shapes.push({
-      type: "rect", xref: "x", yref: "y", x0: seg.from - 0.5, x1: seg.to + 0.5, y0: band[0], y1: band[1],
-      fillcolor: rgba(colour, blend ? 0.3 : 0.65), line: { color: "#333", width: 0.5 }, layer: "above",
-      label: { text: pretty(seg.state), font: { size: 10, color: "#000" }, textposition: "middle center" },
-      name: "schedule",
+    return recordSeries(run, {
+      type: "scatter", mode: "lines+text", name: `true state ${pretty(state)}`, showlegend: false,
+      line: { color: blend ? rgba(colour, 0.45) : colour, width: 13 }, connectgaps: false,
+      textposition: "middle right", textfont: { size: 10, color: blend ? "#000000" : inkOn(colour) },
+      hovertemplate: `true state: ${pretty(state)}<extra>cycle %{x}</extra>`,
+      meta: { band: state },
+    }, (r) => (running(r) && r.true_state === state ? TRUE_STATE_Y : null), {
+      text: (r, i) => {
+        const prev = run.records[i - 1];
+        return running(r) && r.true_state === state && (!prev || prev.true_state !== state || !running(prev))
+          ? pretty(state) : "";
+      },
     });
-    if (i > 0) {
+  });
+}
+
+/** Dashed lines where the unit was replaced (the record's ``plant_cycle`` restarted at 1).
+ * @param {RunView} run */
+function repairShapes(run) {
+  const shapes = [];
+  for (let i = 1; i < run.records.length; i += 1) {
+    const r = run.records[i];
+    if (r.plant_cycle === 1 && run.records[i - 1].plant_cycle !== 1) {
       shapes.push({
-        type: "line", xref: "x", yref: "y", x0: seg.from - 0.5, x1: seg.from - 0.5, y0: 0, y1: band[1],
-        line: { color: "#222", width: 1.2, dash: "dot" }, layer: "above", name: "schedule-change",
+        type: "line", xref: "x", yref: "paper", x0: r.cycle - 0.5, x1: r.cycle - 0.5, y0: 0, y1: 1,
+        line: { color: "#000", width: 1.6, dash: "dash" }, layer: "above", name: "unit-replaced",
+        label: { text: "unit replaced", font: { size: 10, color: "#000" }, textposition: "end", textangle: -90,
+          xanchor: "right" },
       });
     }
-  });
-  return shapes;
-}
-
-/** Grey bands over the cycles the plant was shut down (from the records). */
-function shutdownShapes(run, label = true, position = "middle center") {
-  const shapes = [];
-  let start = null, prev = null;
-  const close = () => {
-    if (start === null) return;
-    shapes.push({
-      type: "rect", xref: "x", yref: "paper", x0: start - 0.5, x1: prev + 0.5, y0: 0, y1: 1,
-      fillcolor: "rgba(80,80,80,0.16)", line: { width: 0 }, layer: "below",
-      label: label ? { text: "plant shut down", font: { size: 11, color: "#222" }, textposition: position,
-        textangle: -90 } : undefined,
-      name: "shutdown",
-    });
-    start = null;
-  };
-  for (const r of run.records) {
-    if (r.plant_state === "shutdown") {
-      if (start === null) start = r.cycle;
-      prev = r.cycle;
-    } else close();
   }
-  close();
   return shapes;
 }
 
+/** Grey bands over the cycles the plant was shut down (from the records).
+ * @param {RunView} run @param {boolean} [label] @param {string} [position] */
+function shutdownShapes(run, label = true, position = "middle center") {
+  return segments(run.records, (r) => (r.plant_state === "shutdown" ? "shutdown" : null)).map((seg) => ({
+    type: "rect", xref: "x", yref: "paper", x0: seg.from - 0.5, x1: seg.to + 0.5, y0: 0, y1: 1,
+    fillcolor: "rgba(60,60,60,0.18)", line: { width: 0 }, layer: "below",
+    label: label ? { text: "plant shut down", font: { size: 11, color: "#111" }, textposition: position,
+      textangle: -90 } : undefined,
+    name: "shutdown",
+  }));
+}
+
+/** @param {number} y @param {string} yref @param {string} text @param {string} [dash] */
 function hline(y, yref, text, dash = "dash") {
   return {
     type: "line", xref: "paper", x0: 0, x1: 1, yref, y0: y, y1: y, layer: "above",
@@ -217,86 +313,136 @@ function hline(y, yref, text, dash = "dash") {
   };
 }
 
-/** A readable label on a limit line (right end, on a white ground). */
+/** A readable label on a limit line (right end, on a light ground). @param {number} y @param {string} yref @param {string} text */
 function limitNote(y, yref, text) {
   return {
     xref: "paper", x: 1, xanchor: "right", yref, y, yanchor: "bottom", text, showarrow: false,
-    font: { size: 11, color: "#000" }, bgcolor: "rgba(255,255,255,0.85)", bordercolor: "#000", borderwidth: 1,
+    font: { size: 11, color: "#000" }, bgcolor: "rgba(242,242,242,0.9)", bordercolor: "#000", borderwidth: 1,
     borderpad: 2,
   };
 }
 
 // ---- a chart ---------------------------------------------------------------------------------------
 
+/** Plotly's toolbar is reached with the mouse; its buttons are no tab stops (the keyboard user has
+ * the page's own export and the charts' readouts). @param {HTMLElement} el */
+function untabModebar(el) {
+  for (const a of el.querySelectorAll(".modebar-btn")) a.setAttribute("tabindex", "-1");
+}
+
 class Chart {
-  constructor(el, layout, series, dynamicShapes = () => []) {
-    this.el = el;
-    this.layout = layout; // the constant part; shapes = layout.shapes + dynamicShapes()
+  /**
+   * @param {HTMLElement} el
+   * @param {Record<string, any>} layout  the constant part; shapes = layout.shapes + dynamicShapes()
+   * @param {Series[]} series
+   * @param {() => Record<string, any>[]} [dynamicShapes]
+   * @param {(cycle: number | null) => void} [onHover]
+   */
+  constructor(el, layout, series, dynamicShapes = () => [], onHover = undefined) {
+    this.el = /** @type {any} */ (el);
+    this.layout = layout;
     this.series = series;
     this.dynamicShapes = dynamicShapes;
+    this.onHover = onHover;
     this.shapesKey = "";
     this.needsReset = true;
     this.created = false;
+    this.stride = 1;
+    /** @type {number[]} records available at the last draw, per series */
+    this.seen = [];
   }
 
-  _figure() {
+  /** Something to draw: new records, a reset, or (cheaply told) a change of shapes. */
+  dirty() {
+    return this.needsReset || !this.created || this.series.some((s) => s.available() !== s.drawn);
+  }
+
+  /** The stride that keeps every trace at most DRAW_LIMIT points. */
+  _stride() {
+    const n = Math.max(0, ...this.series.map((s) => s.available()));
+    return Math.max(1, Math.ceil(n / DRAW_LIMIT));
+  }
+
+  _draw() {
+    const stride = this._stride();
+    const withText = this.series.some((s) => s.label);
     const traces = this.series.map((s) => {
       const n = s.available();
-      const { x, y } = pointsOf(s, 0, n);
+      const { x, y, text } = pointsOf(s, 0, n, stride, withText);
       s.drawn = n;
-      return { ...s.trace, x, y };
+      return withText ? { ...s.trace, x, y, text } : { ...s.trace, x, y };
     });
     const dyn = this.dynamicShapes();
     this.shapesKey = JSON.stringify(dyn);
     const layout = structuredClone(this.layout);
     layout.shapes = [...layout.shapes, ...dyn];
-    return { traces, layout };
-  }
-
-  async draw() {
-    const { traces, layout } = this._figure();
+    this.stride = stride;
     if (!this.created) {
-      await P().newPlot(this.el, traces, layout, PLOT_CONFIG);
+      P().newPlot(this.el, traces, layout, PLOT_CONFIG);
       this.created = true;
+      if (this.onHover) {
+        const hover = this.onHover;
+        this.el.on("plotly_hover", (/** @type {any} */ ev) => hover(ev.points && ev.points[0] ? ev.points[0].x : null));
+        this.el.on("plotly_unhover", () => hover(null));
+      }
+      this.el.on("plotly_afterplot", () => untabModebar(this.el));
+      untabModebar(this.el);
     } else {
-      await P().react(this.el, traces, layout, PLOT_CONFIG);
+      P().react(this.el, traces, layout, PLOT_CONFIG);
     }
     this.needsReset = false;
   }
 
-  async extend() {
-    if (this.needsReset || !this.created) return this.draw();
-    const xs = [], ys = [], idx = [];
+  /** Draw what is new, with one Plotly call: appended points (extendTraces) while the traces are
+   * short and the shapes unchanged, else the whole (decimated) figure (react). */
+  update() {
+    if (!this.dirty()) return;
+    if (this.needsReset || !this.created || this._stride() > 1) {
+      this._draw();
+      return;
+    }
+    if (this.series.some((s) => s.available() < s.drawn)) {
+      this._draw();
+      return;
+    }
+    const dyn = this.dynamicShapes();
+    if (JSON.stringify(dyn) !== this.shapesKey) {
+      this._draw();
+      return;
+    }
+    /** @type {number[][]} */
+    const xs = [];
+    /** @type {(number | null)[][]} */
+    const ys = [];
+    /** @type {string[][]} */
+    const texts = [];
+    /** @type {number[]} */
+    const idx = [];
+    const withText = this.series.some((s) => s.label);
     this.series.forEach((s, i) => {
       const n = s.available();
-      if (n < s.drawn) {
-        this.needsReset = true;
-        return;
-      }
       if (n === s.drawn) return;
-      const { x, y } = pointsOf(s, s.drawn, n);
+      const { x, y, text } = pointsOf(s, s.drawn, n, 1, withText);
       s.drawn = n;
       if (x.length) {
         xs.push(x);
         ys.push(y);
+        texts.push(text);
         idx.push(i);
       }
     });
-    if (this.needsReset) return this.draw();
-    if (idx.length) await P().extendTraces(this.el, { x: xs, y: ys }, idx);
-    const dyn = this.dynamicShapes();
-    const key = JSON.stringify(dyn);
-    if (key !== this.shapesKey) {
-      this.shapesKey = key;
-      await P().relayout(this.el, { shapes: [...structuredClone(this.layout.shapes), ...dyn] });
-    }
-    return undefined;
+    if (idx.length) P().extendTraces(this.el, withText ? { x: xs, y: ys, text: texts } : { x: xs, y: ys }, idx);
   }
 
-  /** Points in trace i (as Plotly holds them). */
+  /** Points in trace i (as Plotly holds them). @param {number} [i] */
   points(i = 0) {
     const d = this.el.data && this.el.data[i];
     return d && d.x ? d.x.length : 0;
+  }
+
+  /** Records drawn by series i (what the chart shows, decimated or not). @param {number} [i] */
+  drawn(i = 0) {
+    return this.series[i] ? this.series[i].drawn : 0;
   }
 
   destroy() {
@@ -306,50 +452,59 @@ class Chart {
 
 // ---- chart builders --------------------------------------------------------------------------------
 
-const BELIEF_BAND = [1.1, 1.22];
+const TRUE_STATE_Y = 1.16;
 const IDENTIFIED_Y = 1.05;
 
-function beliefChart(el, run, { title, legend = true, shutdownLabel = true }) {
+/**
+ * @param {HTMLElement} el @param {RunView} run
+ * @param {{title: string, legend?: boolean, shutdownLabel?: boolean, onHover?: (cycle: number | null) => void}} opts
+ */
+function beliefChart(el, run, { title, legend = true, shutdownLabel = true, onHover }) {
   const info = run.info;
   const models = info.models;
   const colours = modelColours(models);
+  /** @type {Series[]} */
   const series = [];
   models.forEach((m) => {
     series.push(recordSeries(run, {
       type: "scatter", mode: "lines", name: m, legendgroup: m, stackgroup: "belief",
-      line: { width: 0.6, color: colours[m] }, fillcolor: rgba(colours[m], 0.78),
+      line: { width: 0.6, color: "#222" }, fillcolor: colours[m],
       hovertemplate: `P(${m}) = %{y:.3f}<extra>cycle %{x}</extra>`,
     }, (r) => (r.belief ? num(r.belief[m]) ?? 0 : 0)));
   });
   models.forEach((m, j) => {
     series.push(recordSeries(run, {
       type: "scatter", mode: "markers", name: `identified ${m}`, legendgroup: m, showlegend: false,
-      marker: { symbol: SYMBOLS[j % SYMBOLS.length], size: 7, color: colours[m], line: { color: "#000", width: 0.8 } },
+      marker: { symbol: SYMBOLS[j % SYMBOLS.length], size: 7, color: colours[m], line: { color: "#000", width: 1 } },
       hovertemplate: `identified: ${m}<extra>cycle %{x}</extra>`,
     }, () => IDENTIFIED_Y, { include: (r) => r.identified === m }));
   });
-  const hasSchedule = info.schedule && info.schedule.length;
-  const layout = baseLayout(title, 330, run.run.horizon);
+  // A simulated plant knows its true state (each record's true_state); an external one may not.
+  const hasTruth = !run.run.advisory;
+  if (hasTruth) series.push(...trueStateSeries(run, colours, plantStates(run)));
+  const layout = baseLayout(title, 300, run.run.horizon);
   layout.showlegend = legend;
   layout.legend = { orientation: "v", x: 1.01, y: 1, xanchor: "left", font: { size: 11 }, title: { text: "model" },
     tracegroupgap: 2 };
-  layout.margin.r = legend ? 70 : 18;
+  layout.margin.r = legend ? 70 : 16;
   layout.yaxis = yAxis("belief P(model) (probability, –)", [0, 1], {
-    range: [0, hasSchedule ? 1.24 : 1.09], autorange: false,
-    tickvals: [0, 0.25, 0.5, 0.75, 1, IDENTIFIED_Y, ...(hasSchedule ? [1.16] : [])],
-    ticktext: ["0", "0.25", "0.5", "0.75", "1", "identified", ...(hasSchedule ? ["true state"] : [])],
+    range: [0, hasTruth ? 1.24 : 1.09], autorange: false,
+    tickvals: [0, 0.25, 0.5, 0.75, 1, IDENTIFIED_Y, ...(hasTruth ? [1.16] : [])],
+    ticktext: ["0", "0.25", "0.5", "0.75", "1", "identified", ...(hasTruth ? ["true state"] : [])],
   });
-  layout.shapes = scheduleShapes(info, colours, BELIEF_BAND);
-  return new Chart(el, layout, series, () => shutdownShapes(run, shutdownLabel, "middle center"));
+  return new Chart(el, layout, series, () => [...repairShapes(run), ...shutdownShapes(run, shutdownLabel, "middle center")],
+    onHover);
 }
 
-function inputsChart(el, runs, { compare }) {
+/** @param {HTMLElement} el @param {RunView[]} runs @param {{compare: boolean, onHover?: (c: number | null) => void}} opts */
+function inputsChart(el, runs, { compare, onHover }) {
   const first = runs[0];
   const inputs = first.info.inputs;
   const doms = rowDomains(inputs.length, 0.14);
   const rowH = 190;
   const layout = baseLayout(compare ? "Applied inputs of the three algorithms, with the plant optimum"
     : "Inputs: applied, recommended next, plant optimum", inputs.length * rowH + 110, first.run.horizon);
+  /** @type {Series[]} */
   const series = [];
   inputs.forEach((inp, k) => {
     layout[axisKey(k)] = yAxis(`${inp.name} (${unitText(inp.unit)})`, doms[k]);
@@ -362,22 +517,22 @@ function inputsChart(el, runs, { compare }) {
         const band = (side) => (r) => (running(r) && r.policy?.u_band ? num(r.policy.u_band[side][inp.name]) : null);
         series.push(recordSeries(run, {
           type: "scatter", mode: "lines", yaxis: yax, name: "α band lower", showlegend: false, legendgroup: "band",
-          line: { width: 0, color: OI.sky }, hovertemplate: `α band lower %{y:.4g}<extra>for cycle %{x}</extra>`,
+          line: { width: 0, color: MUTED.sky }, hovertemplate: `α band lower %{y:.4g}<extra>for cycle %{x}</extra>`,
         }, band("lower"), { x: (r) => r.cycle + 1 }));
         series.push(recordSeries(run, {
           type: "scatter", mode: "lines", yaxis: yax, name: "JSDR α band", showlegend: legend, legendgroup: "band",
-          fill: "tonexty", fillcolor: rgba(OI.sky, 0.45), line: { width: 0, color: OI.sky },
+          fill: "tonexty", fillcolor: rgba(MUTED.sky, 0.45), line: { width: 0, color: MUTED.sky },
           hovertemplate: `α band upper %{y:.4g}<extra>for cycle %{x}</extra>`,
         }, band("upper"), { x: (r) => r.cycle + 1 }));
       }
       series.push(recordSeries(run, {
         type: "scatter", mode: "lines+markers", yaxis: yax, name: "applied", legendgroup: "applied", showlegend: legend,
-        line: { color: OI.blue, width: 2.2 }, marker: { size: 4, color: OI.blue },
+        line: { color: MUTED.blue, width: 2.2 }, marker: { size: 4, color: MUTED.blue },
         hovertemplate: `applied ${inp.name} = %{y:.4g} ${inp.unit}<extra>cycle %{x}</extra>`,
       }, u("u_applied")));
       series.push(recordSeries(run, {
         type: "scatter", mode: "lines", yaxis: yax, name: "recommended next (u_next)", legendgroup: "next",
-        showlegend: legend, line: { color: OI.vermillion, width: 2, dash: "dash" },
+        showlegend: legend, line: { color: MUTED.steel, width: 2, dash: "dash" },
         hovertemplate: `recommended ${inp.name} = %{y:.4g} ${inp.unit}<extra>for cycle %{x}</extra>`,
       }, u("u_next"), { x: (r) => r.cycle + 1 }));
     } else {
@@ -393,15 +548,16 @@ function inputsChart(el, runs, { compare }) {
     }
     series.push(recordSeries(first, {
       type: "scatter", mode: "lines", yaxis: yax, name: "plant optimum", legendgroup: "optimum", showlegend: legend,
-      line: { color: OI.black, width: 2, dash: "dot" },
+      line: { color: MUTED.ink, width: 2, dash: "dot" },
       hovertemplate: `optimum ${inp.name} = %{y:.4g} ${inp.unit}<extra>cycle %{x}</extra>`,
     }, (r) => (running(r) && r.optimum ? num(r.optimum.u[inp.name]) : null)));
   });
   finishRows(layout, inputs.length);
-  return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)));
+  return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)), onHover);
 }
 
-function economicsChart(el, runs, { compare }) {
+/** @param {HTMLElement} el @param {RunView[]} runs @param {{compare: boolean, onHover?: (c: number | null) => void}} opts */
+function economicsChart(el, runs, { compare, onHover }) {
   const first = runs[0];
   const info = first.info;
   const unit = info.objective_unit;
@@ -412,6 +568,7 @@ function economicsChart(el, runs, { compare }) {
   const doms = rowDomains(rows.length, 0.13);
   const layout = baseLayout(compare ? "Economics of the three algorithms" : "Economics",
     rows.length * 195 + 110, first.run.horizon);
+  /** @type {Series[]} */
   const series = [];
   rows.forEach((row, k) => {
     const yax = axisRef(k);
@@ -429,18 +586,18 @@ function economicsChart(el, runs, { compare }) {
       } else {
         series.push(recordSeries(first, {
           type: "scatter", mode: "lines+markers", yaxis: yax, name: "φ (measured)", legendgroup: "phi",
-          line: { color: OI.blue, width: 2 }, marker: { size: 4, color: OI.blue },
+          line: { color: MUTED.blue, width: 2 }, marker: { size: 4, color: MUTED.blue },
           hovertemplate: `φ measured = %{y:.5g} ${unit}<extra>cycle %{x}</extra>`,
         }, (r) => num(r.phi)));
         series.push(recordSeries(first, {
           type: "scatter", mode: "lines", yaxis: yax, name: "φ of the true plant (simulated)", legendgroup: "phitrue",
-          line: { color: OI.grey, width: 1.5, dash: "dashdot" },
+          line: { color: MUTED.grey, width: 1.5, dash: "dashdot" },
           hovertemplate: `φ true = %{y:.5g} ${unit}<extra>cycle %{x}</extra>`,
         }, (r) => num(r.truth?.phi)));
       }
       series.push(recordSeries(first, {
         type: "scatter", mode: "lines", yaxis: yax, name: "plant optimum φ", legendgroup: "optimum",
-        line: { color: OI.black, width: 2, dash: "dot" },
+        line: { color: MUTED.ink, width: 2, dash: "dot" },
         hovertemplate: `optimum φ = %{y:.5g} ${unit}<extra>cycle %{x}</extra>`,
       }, (r) => num(r.optimum?.phi)));
     } else if (row === "diff") {
@@ -464,7 +621,7 @@ function economicsChart(el, runs, { compare }) {
       } else {
         series.push(recordSeries(first, {
           type: "scatter", mode: "lines+markers", yaxis: yax, name: "φ − baseline's φ", legendgroup: "diff",
-          line: { color: OI.vermillion, width: 2 }, marker: { size: 4, color: OI.vermillion, symbol: "square" },
+          line: { color: MUTED.steel, width: 2 }, marker: { size: 4, color: MUTED.steel, symbol: "square" },
           hovertemplate: `φ − baseline = %{y:.4g} ${unit}<extra>cycle %{x}</extra>`,
         }, (r) => num(r.phi_vs_baseline)));
       }
@@ -473,7 +630,7 @@ function economicsChart(el, runs, { compare }) {
       layout[axisKey(k)] = yAxis(`cumulative production<br>(${pu} × SS periods)`, doms[k],
         { exponentformat: "SI" });
       for (const run of compare ? runs : [first]) {
-        const st = compare ? algoStyle(run.run.algorithm) : { label: "cumulative production", colour: OI.green,
+        const st = compare ? algoStyle(run.run.algorithm) : { label: "cumulative production", colour: MUTED.dark,
           symbol: "circle" };
         series.push(recordSeries(run, {
           type: "scatter", mode: "lines", yaxis: yax, name: compare ? `${st.label} production` : st.label,
@@ -485,17 +642,19 @@ function economicsChart(el, runs, { compare }) {
     }
   });
   finishRows(layout, rows.length);
-  return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)));
+  return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)), onHover);
 }
 
 /** Constraint chart: each constraint's quantity against its limit (P_co against 10 MPa).
  * A one-sided bound: value = lower + margin (or upper − margin); two-sided: the margin itself. */
-function constraintsChart(el, runs, { compare }) {
+/** @param {HTMLElement} el @param {RunView[]} runs @param {{compare: boolean, onHover?: (c: number | null) => void}} opts */
+function constraintsChart(el, runs, { compare, onHover }) {
   const first = runs[0];
   const cons = first.info.constraints;
   const doms = rowDomains(cons.length, 0.16);
   const layout = baseLayout(compare ? "Constraints of the three algorithms" : "Constraints",
     cons.length * 180 + 110, first.run.horizon);
+  /** @type {Series[]} */
   const series = [];
   cons.forEach((c, k) => {
     const yax = axisRef(k);
@@ -518,27 +677,35 @@ function constraintsChart(el, runs, { compare }) {
     }
     const legend = k === 0;
     for (const run of compare ? runs : [first]) {
-      const st = compare ? algoStyle(run.run.algorithm) : { label: "measured", colour: OI.blue, symbol: "circle" };
+      const st = compare ? algoStyle(run.run.algorithm) : { label: "measured", colour: MUTED.blue, symbol: "circle" };
       series.push(recordSeries(run, {
         type: "scatter", mode: "lines+markers", yaxis: yax, name: st.label, legendgroup: compare ? run.run.algorithm : "m",
         showlegend: legend, line: { color: st.colour, width: 2 }, marker: { symbol: st.symbol, size: 4, color: st.colour },
         hovertemplate: `${st.label}: ${name} = %{y:.4g} ${c.unit}<extra>cycle %{x}</extra>`,
       }, value((r) => r.constraint_margins)));
+      // Abnormal, so in the alarm colour and a shape of its own: the cycles past the limit.
+      series.push(recordSeries(run, {
+        type: "scatter", mode: "markers", yaxis: yax, name: compare ? `${st.label} past the limit` : "past the limit",
+        legendgroup: "violated", showlegend: legend && run === (compare ? runs[0] : first),
+        marker: { symbol: "x", size: 9, color: VIOLATION, line: { color: "#000", width: 1 } },
+        hovertemplate: `past the limit: ${name} = %{y:.4g} ${c.unit}<extra>cycle %{x}</extra>`,
+      }, value((r) => r.constraint_margins), { include: (r) => (num(r.constraint_margins?.[c.name]) ?? 0) < 0 }));
     }
     if (!compare) {
       series.push(recordSeries(first, {
         type: "scatter", mode: "lines", yaxis: yax, name: "true plant (simulated)", legendgroup: "true",
-        showlegend: legend, line: { color: OI.grey, width: 1.5, dash: "dashdot" },
+        showlegend: legend, line: { color: MUTED.grey, width: 1.5, dash: "dashdot" },
         hovertemplate: `true ${name} = %{y:.4g} ${c.unit}<extra>cycle %{x}</extra>`,
       }, value((r) => r.truth?.constraint_margins)));
     }
   });
   finishRows(layout, cons.length);
-  return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)));
+  return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)), onHover);
 }
 
 // ---- the dashboard ------------------------------------------------------------------------------
 
+/** @param {HTMLElement} parent @param {string} testid @param {string} caption @param {Record<string, string>} [attrs] */
 function figure(parent, testid, caption, attrs = {}) {
   const fig = document.createElement("figure");
   fig.className = "chart";
@@ -560,34 +727,47 @@ export class Dashboard {
   /**
    * @param {HTMLElement} container
    * @param {"run"|"group"} kind
-   * @param {object[]} runs  run views: {run (RunOut), info, records, cumProduction}
+   * @param {RunView[]} runs
+   * @param {(cycle: number | null) => void} [onHover]  the cycle under the mouse (for the readouts)
    */
-  constructor(container, kind, runs) {
+  constructor(container, kind, runs, onHover) {
     this.container = container;
     this.kind = kind;
     this.runs = runs;
+    this.onHover = onHover;
+    /** @type {Chart[]} */
     this.charts = [];
-    this.belief = new Map(); // run id -> belief chart
+    /** @type {Map<number, Chart>} run id -> belief chart */
+    this.belief = new Map();
+    /** @type {Set<Element>} charts' elements on screen */
+    this.visible = new Set();
+    /** @type {IntersectionObserver | null} */
+    this.observer = null;
   }
 
   build() {
     const compare = this.kind === "group";
     const root = document.createElement("div");
     root.className = `charts ${compare ? "compare" : "single"}`;
+    const stale = document.createElement("p");
+    stale.className = "stale-label";
+    stale.dataset.testid = "stale-label";
+    root.append(stale);
     this.container.replaceChildren(root);
     const first = this.runs[0];
+    const hover = this.onHover;
 
     const beliefRow = document.createElement("div");
     beliefRow.className = "belief-row";
     root.append(beliefRow);
     this.runs.forEach((run, i) => {
       const st = algoStyle(run.run.algorithm);
-      const title = compare ? `${st.label}: belief per model` : `Belief per model (${st.label}, run #${run.run.id})`;
+      const note = run.run.algorithm === "baseline" ? " — not used by the baseline (it identifies by the least total modifier)" : "";
+      const title = compare ? `${st.label}: belief per model` : `Belief per model (${st.label}, run #${run.run.id})${note}`;
       const caption = `Stacked belief of each candidate model over SS cycles for ${st.label}, run ${run.run.id}; `
         + "markers above the stack show the identified model; the band above shows the plant's true state.";
-      const el = figure(beliefRow, "belief-chart", caption, { runId: String(run.run.id),
-        algorithm: run.run.algorithm });
-      const chart = beliefChart(el, run, { title, legend: !compare || i === this.runs.length - 1 });
+      const el = figure(beliefRow, "belief-chart", caption, { runId: String(run.run.id), algorithm: run.run.algorithm });
+      const chart = beliefChart(el, run, { title, legend: !compare || i === this.runs.length - 1, onHover: hover });
       this.belief.set(run.run.id, chart);
       this.charts.push(chart);
     });
@@ -596,19 +776,28 @@ export class Dashboard {
     grid.className = "chart-grid";
     root.append(grid);
     const inputs = figure(grid, "inputs-chart", "Applied and recommended inputs with the plant optimum over SS cycles");
-    this.charts.push(inputsChart(inputs, this.runs, { compare }));
+    this.charts.push(inputsChart(inputs, this.runs, { compare, onHover: hover }));
     const econ = figure(grid, "economics-chart", "Economic cost phi over SS cycles, the difference to the baseline, "
       + "and cumulative production");
-    this.charts.push(economicsChart(econ, this.runs, { compare }));
+    this.charts.push(economicsChart(econ, this.runs, { compare, onHover: hover }));
     if (first.info.constraints && first.info.constraints.length) {
       const cons = figure(grid, "constraints-chart", "Constrained quantities against their limits over SS cycles");
-      this.charts.push(constraintsChart(cons, this.runs, { compare }));
+      this.charts.push(constraintsChart(cons, this.runs, { compare, onHover: hover }));
     } else {
       const note = document.createElement("p");
       note.className = "note";
       note.dataset.testid = "constraints-none";
       note.textContent = `The ${first.info.case} case has no process constraints: no constraint chart.`;
       grid.append(note);
+    }
+    if ("IntersectionObserver" in window) {
+      this.observer = new IntersectionObserver((entries) => {
+        for (const e of entries) {
+          if (e.isIntersecting) this.visible.add(e.target);
+          else this.visible.delete(e.target);
+        }
+      });
+      for (const c of this.charts) this.observer.observe(c.el);
     }
   }
 
@@ -617,21 +806,63 @@ export class Dashboard {
     for (const c of this.charts) c.needsReset = true;
   }
 
-  async update() {
-    for (const c of this.charts) {
-      // eslint-disable-next-line no-await-in-loop
-      await c.extend();
-    }
+  /** A chart is drawn at once when on screen; off screen, at most every ``offscreenMs``.
+   * @param {Chart} c */
+  _onScreen(c) {
+    return !this.observer || this.visible.has(c.el);
   }
 
-  /** Points in each belief chart (the first model's stacked trace), by run id. */
+  /**
+   * Draw what is new, within a time budget (one animation frame's work): the charts on screen
+   * first. Returns true when something is left for the next frame.
+   * @param {number} budgetMs
+   * @param {number} [offscreenMs]
+   */
+  update(budgetMs, offscreenMs = 2000) {
+    const t0 = performance.now();
+    const now = Date.now();
+    const order = [...this.charts].sort((a, b) => Number(this._onScreen(b)) - Number(this._onScreen(a)));
+    let left = false;
+    for (const c of order) {
+      if (!c.dirty()) continue;
+      const due = this._onScreen(c) || now - (/** @type {any} */ (c).lastDraw || 0) >= offscreenMs || !c.created;
+      if (!due) {
+        left = true;
+        continue;
+      }
+      if (performance.now() - t0 > budgetMs) {
+        left = true;
+        break;
+      }
+      c.update();
+      /** @type {any} */ (c).lastDraw = now;
+    }
+    return left || this.charts.some((c) => c.dirty() && this._onScreen(c));
+  }
+
+  /** Records drawn in each belief chart (its first model's series), by run id. */
   beliefPoints() {
+    /** @type {Record<number, number>} */
+    const out = {};
+    for (const [id, chart] of this.belief) out[id] = chart.drawn(0);
+    return out;
+  }
+
+  /** Each chart: drawn yet, and whether it has something new to draw. */
+  status() {
+    return this.charts.map((c) => ({ chart: c.el.closest("figure")?.dataset.testid, created: c.created, dirty: c.dirty() }));
+  }
+
+  /** Points Plotly holds in each belief chart's first trace (decimated for long runs). */
+  beliefPlotted() {
+    /** @type {Record<number, number>} */
     const out = {};
     for (const [id, chart] of this.belief) out[id] = chart.points(0);
     return out;
   }
 
   destroy() {
+    if (this.observer) this.observer.disconnect();
     for (const c of this.charts) c.destroy();
     this.charts = [];
     this.belief.clear();

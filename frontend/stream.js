@@ -1,3 +1,4 @@
+// @ts-check
 // A websocket stream that reconnects by itself.
 //
 // Every message after "hello" carries a seq that grows by exactly one. The stream remembers the
@@ -10,26 +11,48 @@ import { wsUrl } from "./api.js";
 
 const BACKOFF_START_MS = 250;
 const BACKOFF_CAP_MS = 4000;
+/** @type {Record<number, string>} */
 const FINAL_CODES = { 4401: "not authorized: a valid token is required", 4404: "not found" };
 
-/** The marker of each connection state, shown next to its words (never by colour alone). */
-export const CONNECTION_ICON = { idle: "○", connecting: "◌", open: "●", reconnecting: "↻", failed: "✖", closed: "○" };
+/** @typedef {"idle" | "connecting" | "open" | "reconnecting" | "failed" | "closed"} StreamState */
+/**
+ * @typedef {object} StreamHandlers
+ * @property {(msg: any) => void} onSnapshot  a "snapshot" message
+ * @property {(msg: any) => void} onMessage  every numbered message after it (and unnumbered ones)
+ * @property {(state: StreamState, detail: string) => void} [onState]
+ */
+
+/** The icon of each connection state, shown next to its words (never by colour alone).
+ * @type {Record<StreamState, "idle" | "reconnect" | "live" | "cross">} */
+export const CONNECTION_ICON = { idle: "idle", connecting: "reconnect", open: "live", reconnecting: "reconnect",
+  failed: "cross", closed: "idle" };
 
 export class Stream {
   /**
    * @param {string} path  e.g. "/ws/runs/5" or "/ws/alarms"
-   * @param {object} handlers  onSnapshot(msg), onMessage(msg), onState(state, detail)
+   * @param {StreamHandlers} handlers
    */
   constructor(path, handlers) {
     this.path = path;
     this.handlers = handlers;
-    this.lastSeq = null; // last seq handed on (null: nothing yet, a snapshot is needed)
-    this.state = "idle"; // idle | connecting | open | reconnecting | failed | closed
+    /** @type {number | null} last seq handed on (null: nothing yet, a snapshot is needed) */
+    this.lastSeq = null;
+    /** @type {StreamState} */
+    this.state = "idle";
     this.detail = "";
     this.attempt = 0;
     this.failedResumes = 0;
+    /** @type {WebSocket | null} */
     this.ws = null;
-    this.timer = null;
+    /** @type {ReturnType<typeof setTimeout> | undefined} */
+    this.timer = undefined;
+    /** @type {number | null} Date.now() of the last message received */
+    this.lastMessageAt = null;
+    /** @type {number | null} Date.now() when the stream last went down (null while open) */
+    this.downSince = null;
+    this.resuming = false;
+    this.gotMessage = false;
+    this.opened = false;
     this.closed = false;
     this.reconnects = 0;
     this.snapshots = 0;
@@ -57,13 +80,17 @@ export class Stream {
     this._setState("closed");
   }
 
-  /** Drop what we have and reconnect for a fresh snapshot (after a gap). */
+  /** Drop what we have and reconnect for a fresh snapshot (after a gap).
+   * @param {string} [reason] */
   refresh(reason) {
     this.lastSeq = null;
     this._restart(reason || "refreshing");
   }
 
+  /** @param {StreamState} state @param {string} [detail] */
   _setState(state, detail = "") {
+    if (state === "open") this.downSince = null;
+    else if (this.state === "open" && this.downSince === null) this.downSince = Date.now();
     this.state = state;
     this.detail = detail;
     if (this.handlers.onState) this.handlers.onState(state, detail);
@@ -80,7 +107,7 @@ export class Stream {
     try {
       ws = new WebSocket(wsUrl(this.path, resuming ? { resume_from: this.lastSeq } : {}));
     } catch (exc) {
-      this._schedule(`cannot open: ${exc.message || exc}`);
+      this._schedule(`cannot open: ${exc instanceof Error ? exc.message : exc}`);
       return;
     }
     this.ws = ws;
@@ -96,6 +123,7 @@ export class Stream {
         return;
       }
       this.gotMessage = true;
+      this.lastMessageAt = Date.now();
       this._handle(msg);
     };
     ws.onerror = () => {
@@ -120,6 +148,7 @@ export class Stream {
     };
   }
 
+  /** @param {string} why */
   _schedule(why) {
     if (this.closed) return;
     const delay = Math.min(BACKOFF_CAP_MS, BACKOFF_START_MS * 2 ** this.attempt);
@@ -131,6 +160,7 @@ export class Stream {
     this.timer = setTimeout(() => this._connect(), jittered);
   }
 
+  /** @param {string} why */
   _restart(why) {
     if (this.ws) {
       const ws = this.ws;
@@ -147,6 +177,7 @@ export class Stream {
     this._connect();
   }
 
+  /** @param {any} msg */
   _handle(msg) {
     if (msg.type === "hello") {
       this.attempt = 0;

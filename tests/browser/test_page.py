@@ -32,9 +32,19 @@ def tid(name: str) -> str:
     return f'[data-testid="{name}"]'
 
 
-def open_page(ui) -> None:
-    ui.page.goto(ui.server.url + "/")
-    ui.page.wait_for_function("() => window.idoptPage && document.querySelector('#scenario option')")
+def open_page(ui, path: str = "/") -> None:
+    ui.page.goto(ui.server.url + path)
+    ui.page.wait_for_function("() => document.body.dataset.ready === 'true'")
+
+
+def show_alarms(ui) -> None:
+    ui.page.click(tid("tab-alarms"))
+    expect()(ui.page.locator(tid("alarm-panel"))).to_be_visible()
+
+
+def show_process(ui) -> None:
+    ui.page.click(tid("tab-process"))
+    expect()(ui.page.locator(tid("view-process"))).to_be_visible()
 
 
 def choose(ui, *, scenario: str, algorithm: str | None = None, group: bool = False, seed: int | None = None,
@@ -114,7 +124,14 @@ def test_comparison_group_fills_three_belief_charts(ui):
     assert {"baseline", "ECM", "JSDR", "plant optimum"} <= set(names)
     rows = ui.page.locator(tid("status-row"))
     expect()(rows).to_have_count(3)
-    expect()(rows.first.locator('[data-field="cycle"]')).to_have_text("50 / 50")
+    expect()(rows.first.locator('[data-field="cycle"] .v')).to_have_text("50 / 50")
+    # The baseline is labelled by its least total modifier, ECM and JSDR by their belief.
+    expect()(rows.nth(0).locator('[data-field="identified"]')).to_contain_text("least total modifier")
+    expect()(rows.nth(1).locator('[data-field="identified"]')).to_contain_text("belief")
+    assert "belief" not in rows.nth(0).locator('[data-field="identified"]').inner_text()
+    # Finished: no control applies any more.
+    assert ui.state()["controls"] == {"toggle": None, "step": False, "stop": False}
+    expect()(ui.page.locator(tid("toggle-button"))).to_be_disabled()
     ui.screenshot("01_comparison_group_cstr")
 
     # A reload comes back to the group (?group=) with the three charts back-filled.
@@ -130,21 +147,42 @@ def test_subsea_shutdown_alarm_is_acknowledged_from_the_page(ui):
     page = ui.page
     open_page(ui)
     choose(ui, scenario="subsea_quick", algorithm="baseline", seed=1)
-    page.click(tid("start-button"))
+    page.click(tid("create-button"))
     run_id = wait_state(ui, "s => s.view && s.view.kind === 'run'")["view"]["id"]
     assert f"run={run_id}" in page.url
+    # Step by step (the run waits in between: nothing races the test) until the plant shuts down.
+    banner = page.locator(tid("alarm-banner"))
+    streak = 0
+    for n in range(1, 31):
+        page.click(tid("step-button"))
+        state = wait_state(ui, "(s, n) => s.runs[0].records === n && s.runs[0].status === 'paused'", n)
+        streak = streak + 1 if state["runs"][0]["identified"] == "D2" else 0
+        if streak == 5:  # subsea_quick shuts down after 5 D2 identifications in a row
+            break
 
+    # The banner in the fixed header names the most urgent unacknowledged alarm: the shutdown.
+    expect()(banner.locator(tid("banner-top"))).to_have_attribute("data-priority", "critical")
+    expect()(banner.locator(tid("alarm-priority"))).to_contain_text("CRIT")
+    expect()(banner.locator(tid("count-critical"))).to_have_attribute("data-unacked", "1")
+    assert banner.locator(tid("alarm-priority") + " svg").count() == 1  # a shape, not colour alone
+    plant = page.locator(f'{tid("status-row")} [data-field="plant"]')
+    expect()(plant).to_contain_text("D2 5 of 5 in a row")
+    page.click(tid("step-button"))  # the next cycle finds the plant shut down
+    expect()(plant).to_contain_text("SHUT DOWN")
+
+    show_alarms(ui)
     row = page.locator(f'{tid("alarm-row")}[data-run-id="{run_id}"][data-kind="shutdown"]')
-    expect()(row).to_have_count(1, timeout=120_000)
+    expect()(row).to_have_count(1)
     expect()(row).to_have_attribute("data-state", "unacknowledged")
     expect()(row).to_have_attribute("data-priority", "critical")
-    expect()(row.locator(tid("alarm-priority"))).to_contain_text("CRIT")
+    expect()(row.locator(tid("alarm-state"))).to_have_text("Active, not acknowledged")
+    expect()(row.locator(tid("alarm-what"))).to_have_text("Plant shut down")
+    assert re.fullmatch(r"\d\d:\d\d:\d\d", row.locator(tid("alarm-time")).inner_text())
     marker = row.locator(tid("unack-marker"))
     expect()(marker).to_be_visible()
     assert marker.locator(".blink").evaluate("e => getComputedStyle(e).animationName") == "blink"
-    # Unacknowledged first, then by priority: the critical shutdown heads the panel.
+    # Priority first: the critical shutdown heads the table.
     expect()(page.locator(tid("alarm-row")).first).to_have_attribute("data-kind", "shutdown")
-    expect()(page.locator(f'{tid("status-row")} [data-field="plant"]')).to_contain_text("SHUT DOWN")
     alarm_id = row.get_attribute("data-alarm-id")
 
     # Escape cancels the dialog and changes nothing; focus goes back to the button.
@@ -158,65 +196,88 @@ def test_subsea_shutdown_alarm_is_acknowledged_from_the_page(ui):
     expect()(row).to_have_attribute("data-state", "unacknowledged")
     assert page.evaluate("document.activeElement.dataset.focusKey") == f"acknowledge-{alarm_id}"
 
-    # A comment is required: the dialog says so in words and stays open.
+    # The operator's name is required (the comment is optional): the dialog says so in words.
     page.keyboard.press("Enter")  # the focused Acknowledge button opens the dialog again
     expect()(dialog).to_be_visible()
-    page.fill(tid("dialog-operator"), "A. Operator")
-    page.fill(tid("dialog-comment"), "")
+    page.fill(tid("dialog-operator"), "")
     page.click(tid("dialog-confirm"))
-    expect()(page.locator(tid("dialog-error"))).to_contain_text("comment")
+    expect()(page.locator(tid("dialog-error"))).to_contain_text("operator name")
     expect()(dialog).to_be_visible()
-
+    page.fill(tid("dialog-operator"), "A. Operator")
     page.fill(tid("dialog-comment"), "compressor inspection requested")
     page.click(tid("dialog-confirm"))
     expect()(dialog).to_be_hidden()
     expect()(row).to_have_attribute("data-state", "acknowledged")
     expect()(row.locator(tid("unack-marker"))).to_have_count(0)
     expect()(row).to_contain_text("acknowledged by A. Operator")
+    with httpx.Client(base_url=ui.server.url, timeout=10) as client:
+        alarm = client.get(f"/api/alarms/{alarm_id}").json()
+    assert alarm["state"] == "acknowledged" and alarm["acked_by"] == "A. Operator"
+    page.click(tid("alarm-list-history"))
     audit = page.locator(f'{tid("audit-row")}[data-alarm-id="{alarm_id}"][data-action="acknowledge"]')
     expect()(audit).to_have_count(1)
     expect()(audit).to_have_attribute("data-to-state", "acknowledged")
     expect()(audit).to_contain_text("A. Operator")
     expect()(audit).to_contain_text("compressor inspection requested")
-    with httpx.Client(base_url=ui.server.url, timeout=10) as client:
-        alarm = client.get(f"/api/alarms/{alarm_id}").json()
-    assert alarm["state"] == "acknowledged" and alarm["acked_by"] == "A. Operator"
+    page.click(tid("alarm-list-active"))
 
-    # The subsea charts: the true degradation schedule behind the belief, P_co against 10 MPa.
-    wait_state(ui, "s => s.runs[0].status === 'finished'", timeout=120_000)
+    # The run ends: its alarms return to normal; the shutdown acknowledged before is closed.
+    page.click(tid("stop-button"))
+    wait_state(ui, "s => s.runs[0].status === 'stopped'")
+    expect()(row).to_have_count(0)
+    left = page.locator(f'{tid("alarm-row")}[data-run-id="{run_id}"]')
+    expect()(left.first).to_have_attribute("data-state", "rtn_unacknowledged")
+    assert all(s == "rtn_unacknowledged" for s in left.evaluate_all("rs => rs.map(r => r.dataset.state)"))
+    ui.screenshot("02_subsea_alarms")
+
+    # With reduced motion the unacknowledged marker does not blink: a strong static one instead.
+    page.emulate_media(reduced_motion="reduce")
+    other = left.first
+    expect()(other.locator(".static-marker")).to_be_visible()
+    expect()(other.locator(".blink")).to_be_hidden()
+
+    # Shelve one (a reason is required): it moves to the shelved list; unshelved, it has returned
+    # to normal, so it leaves both lists.
+    other_id = other.get_attribute("data-alarm-id")
+    other = page.locator(f'{tid("alarm-row")}[data-alarm-id="{other_id}"]')
+    other.get_by_role("button", name=re.compile("^Shelve")).click()
+    expect()(page.locator(tid("dialog-minutes"))).to_be_visible()
+    expect()(page.locator(tid("dialog-operator"))).to_have_value("A. Operator")  # remembered
+    page.click(tid("dialog-confirm"))
+    expect()(page.locator(tid("dialog-error"))).to_contain_text("reason")
+    page.fill(tid("dialog-comment"), "known: the unit is shut down")
+    page.fill(tid("dialog-minutes"), "30")
+    page.click(tid("dialog-confirm"))
+    expect()(other).to_have_count(0)
+    page.click(tid("alarm-list-shelved"))
+    expect()(other).to_have_attribute("data-state", "shelved")
+    other.get_by_role("button", name=re.compile("^Unshelve")).click()
+    expect()(page.locator(tid("dialog-minutes"))).to_be_hidden()
+    page.click(tid("dialog-confirm"))  # the comment is optional here
+    expect()(other).to_have_count(0)
+    page.click(tid("alarm-list-active"))
+    expect()(other).to_have_count(0)
+
+    # The name is remembered by this browser: a reload (and a new tab) still has it.
+    page.reload()
+    page.wait_for_function("() => document.body.dataset.ready === 'true'")
+    assert page.evaluate("localStorage.getItem('idopt.operator')") == "A. Operator"
+
+    # The subsea charts: the true state behind the belief, P_co against 10 MPa.
+    show_process(ui)
+    wait_state(ui, "s => s.runs.length === 1 && s.runs[0].records > 0 && s.renders > 0")
+    names = page.evaluate("""() => document.querySelector('[data-testid="belief-chart"] .plot').data
+        .filter(t => t.meta && t.meta.band).map(t => t.meta.band)""")
+    assert "H" in names and "D2" in names, names
     shapes = page.evaluate("""() => document.querySelector('[data-testid="belief-chart"] .plot')
         ._fullLayout.shapes.map(s => s.label && s.label.text).filter(Boolean)""")
-    assert "H" in shapes and "D2" in shapes and "plant shut down" in shapes, shapes
+    assert "plant shut down" in shapes, shapes
     constraints = axis_titles(ui, "constraints-chart")
     assert "P_co (MPa)" in constraints, constraints
     limit = page.evaluate("""() => document.querySelector('[data-testid="constraints-chart"] .plot')
         ._fullLayout.shapes.filter(s => s.type === 'line' && s.y0 === 10 && s.y1 === 10).length""")
     assert limit == 1
     assert any("production" in t for t in axis_titles(ui, "economics-chart"))
-    page.locator(tid("alarm-panel")).scroll_into_view_if_needed()
-    ui.screenshot("02_subsea_shutdown_acknowledged")
-
-    # With reduced motion the unacknowledged marker does not blink: a strong static one instead.
-    page.emulate_media(reduced_motion="reduce")
-    other = page.locator(f'{tid("alarm-row")}[data-run-id="{run_id}"][data-state="rtn_unacknowledged"]').first
-    expect()(other.locator(".static-marker")).to_be_visible()
-    expect()(other.locator(".blink")).to_be_hidden()
-
-    # Shelve it (operator, comment, minutes), then unshelve: it returned to normal, so it leaves the panel.
-    other_id = other.get_attribute("data-alarm-id")
-    other = page.locator(f'{tid("alarm-row")}[data-alarm-id="{other_id}"]')
-    other.get_by_role("button", name=re.compile("^Shelve")).click()
-    expect()(page.locator(tid("dialog-minutes"))).to_be_visible()
-    page.fill(tid("dialog-comment"), "known: the unit is shut down")
-    page.fill(tid("dialog-minutes"), "30")
-    page.click(tid("dialog-confirm"))
-    expect()(other).to_have_attribute("data-state", "shelved")
-    expect()(page.locator(f'{tid("audit-row")}[data-alarm-id="{other_id}"][data-action="shelve"]')).to_have_count(1)
-    other.get_by_role("button", name=re.compile("^Unshelve")).click()
-    expect()(page.locator(tid("dialog-minutes"))).to_be_hidden()
-    page.click(tid("dialog-confirm"))  # the operator name is remembered; the comment is optional here
-    expect()(other).to_have_count(0)
-    expect()(page.locator(f'{tid("audit-row")}[data-alarm-id="{other_id}"][data-action="unshelve"]')).to_have_count(1)
 
 
 def test_status_strip_counts_towards_the_shutdown_and_shows_maintenance(ui):
@@ -228,9 +289,13 @@ def test_status_strip_counts_towards_the_shutdown_and_shows_maintenance(ui):
     page.click(tid("create-button"))
     wait_state(ui, "s => s.view && s.runs[0].status === 'created'")
     plant = page.locator(f'{tid("status-row")} [data-field="plant"]')
+    assert ui.state()["controls"] == {"toggle": "start", "step": True, "stop": True}
+    expect()(page.locator(tid("toggle-button"))).to_have_text("Run")
     for n in range(1, 9):
         page.click(tid("step-button"))
-        wait_state(ui, "(s, n) => Object.values(s.beliefPoints)[0] === n", n)
+        wait_state(ui, "(s, n) => Object.values(s.beliefPoints)[0] === n && s.runs[0].status === 'paused'", n)
+    assert ui.state()["controls"] == {"toggle": "resume", "step": True, "stop": True}
+    expect()(page.locator(tid("toggle-button"))).to_have_text("Resume")
     expect()(plant).to_contain_text(re.compile(r"D2 [1-4] of 5 in a row"))
     expect()(plant).to_contain_text("maintenance due at cycle 40")
 
@@ -249,7 +314,8 @@ def test_group_whose_baseline_alone_has_cycles_draws_without_errors(ui):
             ui.page.wait_for_timeout(100)
     ui.page.goto(f"{ui.server.url}/?group={group['id']}")
     state = wait_state(ui, "s => s.view && s.view.kind === 'group' && s.runs.length === 3"
-                           " && s.runs.every(r => r.connection === 'open') && s.renders > 0")
+                           " && s.runs.every(r => r.connection === 'open') && s.charts.length"
+                           " && s.charts.every(c => c.created && !c.dirty)")
     assert sorted(r["records"] for r in state["runs"]) == [0, 0, 3]
     expect()(ui.page.locator(f'{tid("economics-chart")} .plot')).to_have_count(1)
     assert axis_titles(ui, "economics-chart"), "the economics chart was not drawn"
@@ -293,13 +359,14 @@ def test_reload_mid_run_back_fills_the_charts(ui):
     grown = wait_state(ui, "(s, arg) => s.runs[0].records === s.beliefPoints[arg[0]]", [run_id])
     assert grown["connection"] == "open"
     ui.screenshot("03_reload_back_filled")
+    expect()(page.locator(tid("toggle-button"))).to_have_text("Pause")
     page.click(tid("stop-button"))
     wait_state(ui, "s => s.runs[0].status === 'stopped'")
 
 
 def test_api_errors_are_shown_in_words_next_to_the_control(ui):
     page = ui.page
-    ui.guard.allow(HTTP_ERROR_LINE.format("(422|409)"))
+    ui.guard.allow(HTTP_ERROR_LINE.format("422"))
     open_page(ui)
     choose(ui, scenario="cstr_paper", algorithm="baseline", seed=-1, pace=4)
     page.click(tid("start-button"))
@@ -311,23 +378,27 @@ def test_api_errors_are_shown_in_words_next_to_the_control(ui):
     assert ui.state()["view"] is None
     ui.screenshot("04a_bad_seed_refused_in_words")
 
-    # An illegal action: resuming a run that was created paused (409) is explained by the run controls.
+    # A run created paused: only start, step and stop apply; the toggle says Run.
     page.fill(tid("seed-input"), "1")
     page.click(tid("create-button"))
     wait_state(ui, "s => s.view && s.runs[0].status === 'created'")
     expect()(region).to_be_empty()
-    page.click(tid("resume-button"))
-    control = page.locator(tid("control-error"))
-    expect()(control).to_contain_text(re.compile(r"cannot resume run \d+: it is created"))
-    expect()(control).to_contain_text("HTTP 409")
-    # Step works from 'created': one cycle, then paused; the error goes away.
+    assert ui.state()["controls"] == {"toggle": "start", "step": True, "stop": True}
+    run_id = ui.state()["view"]["id"]
+    # Step works from 'created': one cycle, then paused; the toggle then offers Resume.
     page.click(tid("step-button"))
     wait_state(ui, "s => s.runs[0].status === 'paused' && Object.values(s.beliefPoints)[0] === 1")
-    expect()(control).to_be_empty()
+    expect()(page.locator(tid("toggle-button"))).to_have_text("Resume")
+    expect()(page.locator(tid("control-error"))).to_be_empty()
     # A bad pace is refused with the field named.
     page.fill(tid("pace-change-input"), "0")
     page.click(tid("pace-apply-button"))
     expect()(page.locator(tid("pace-error"))).to_contain_text("pace: Input should be greater than 0")
+    # A good one is confirmed and shown.
+    page.fill(tid("pace-change-input"), "3")
+    page.click(tid("pace-apply-button"))
+    expect()(page.locator(tid("pace-error"))).to_contain_text(f"Pace set to 3 cycles/s for run #{run_id}")
+    expect()(page.locator(tid("pace-now"))).to_contain_text("3 cycles/s set")
     page.click(tid("stop-button"))
     wait_state(ui, "s => s.runs[0].status === 'stopped'")
     ui.screenshot("04b_bad_pace_refused_in_words")
@@ -349,8 +420,14 @@ def test_reconnects_after_a_server_restart_and_back_fills(chromium, tmp_path):
         state = wait_state(ui, "s => s.view && Object.values(s.beliefPoints)[0] >= 5")
         run_id = state["view"]["id"]
         srv.kill()
-        wait_state(ui, "s => s.connection === 'reconnecting'", timeout=15_000)
+        wait_state(ui, "s => s.connection === 'reconnecting' && s.stale", timeout=15_000)
         expect()(page.locator(tid("status-connection"))).to_have_attribute("data-state", "reconnecting")
+        expect()(page.locator(tid("status-connection"))).to_contain_text("STREAM LOST")
+        # Stale data is marked: the charts grey out with the time of the last data.
+        expect()(page.locator(tid("stale-label"))).to_contain_text("Stale: no data since")
+        assert page.locator(f'{tid("dashboard")}.stale').count() == 1
+        expect()(page.locator(f'{tid("status-row")} [data-field="last-data"]')).to_be_visible()
+        ui.screenshot("05a_stream_lost_stale")
         down = ui.state()["beliefPoints"][str(run_id)]
 
         srv = Server(tmp_path / "data", port=srv.port).start()
@@ -360,9 +437,15 @@ def test_reconnects_after_a_server_restart_and_back_fills(chromium, tmp_path):
         assert state["runs"][0]["snapshots"] == 1  # resumed from the last seq, not reloaded
         with httpx.Client(base_url=srv.url, timeout=10) as client:
             committed = client.get(f"/api/runs/{run_id}").json()["cycles"]
-        state = wait_state(ui, "(s, arg) => s.beliefPoints[arg[0]] === arg[1]", [run_id, committed])
+        state = wait_state(ui, "(s, arg) => s.beliefPoints[arg[0]] === arg[1] && !s.stale", [run_id, committed])
         assert committed >= down
-        page.click(tid("resume-button"))
+        # After the reconnect the page says what changed.
+        notice = page.locator(tid("notice"))
+        expect()(notice).to_contain_text("Reconnected")
+        expect()(notice).to_contain_text(f"run #{run_id} is now paused")
+        assert page.locator(f'{tid("dashboard")}.stale').count() == 0
+        expect()(page.locator(tid("toggle-button"))).to_have_text("Resume")
+        page.click(tid("toggle-button"))
         wait_state(ui, "(s, arg) => s.beliefPoints[arg[0]] > arg[1]", [run_id, committed])
         wait_state(ui, "(s, arg) => s.runs[0].records === s.beliefPoints[arg[0]]", [run_id])
         ui.screenshot("05_reconnected_after_restart")
@@ -384,12 +467,12 @@ def test_token_from_the_fragment_is_kept_and_sent(chromium, tmp_path):
         sent = []
         page.on("request", lambda req: sent.append((req.url, req.headers.get("authorization"))))
         page.goto(f"{srv.url}/#token=op-s3cret")
-        page.wait_for_function("() => document.querySelector('#scenario option')")
+        page.wait_for_function("() => document.body.dataset.ready === 'true'")
         assert "token" not in page.url and "#" not in page.url
         assert page.evaluate("sessionStorage.getItem('idopt.token')") == "op-s3cret"
         expect()(page.locator(tid("alarm-connection"))).to_have_attribute("data-state", "open")
         page.reload()
-        page.wait_for_function("() => document.querySelector('#scenario option')")
+        page.wait_for_function("() => document.body.dataset.ready === 'true'")
         choose(ui, scenario="cstr_paper", algorithm="baseline", seed=5, pace=None)
         page.click(tid("start-button"))
         wait_state(ui, "s => s.view && s.connection === 'open' && Object.values(s.beliefPoints)[0] >= 3")

@@ -1,0 +1,97 @@
+"""The operator page keeping up with a long run, in headless Chromium (Debian's /usr/bin/chromium).
+
+A real ``idopt serve`` runs ``subsea_repairs`` (660 cycles, ECM) at 8 cycles per second while the
+page watches it at 1366x768. Measured in the page:
+
+* long tasks (the browser's PerformanceObserver 'longtask' entries: main-thread work over 50 ms),
+  from the first cycle to the last: count, total, max;
+* commit-to-screen per cycle message: from the service's commit (``committed_at`` in the message)
+  to the first animation frame after every chart on screen has drawn it (the frame it is painted
+  in); p50, p95, max. Both clocks are this machine's.
+
+    python benchmarks/page.py [--pace 8] [--scenario subsea_repairs] [--algorithm ecm] [--cycles N]
+
+Targets (issue 17): no long task over 50 ms... at all would need no task over 50 ms; the target is
+that none is *over* 50 ms beyond the page's start-up, and commit-to-screen p95 under 100 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.api.server import Server
+from tests.browser.conftest import CHROMIUM_ARGS
+
+LONGTASKS = """() => {
+    window.__longtasks = [];
+    new PerformanceObserver((list) => {
+        for (const e of list.getEntries()) window.__longtasks.push({start: e.startTime, duration: e.duration});
+    }).observe({type: 'longtask', buffered: false});
+}"""
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenario", default="subsea_repairs")
+    ap.add_argument("--algorithm", default="ecm")
+    ap.add_argument("--pace", type=float, default=8.0)
+    ap.add_argument("--cycles", type=int, default=None, help="stop after this many cycles (default: the run's)")
+    ap.add_argument("--width", type=int, default=1366)
+    ap.add_argument("--height", type=int, default=768)
+    args = ap.parse_args()
+    from playwright.sync_api import sync_playwright
+
+    with tempfile.TemporaryDirectory() as tmp:
+        srv = Server(Path(tmp) / "data").start()
+        try:
+            with httpx.Client(base_url=srv.url, timeout=60) as client, sync_playwright() as pw:
+                run = client.post("/api/runs", json={"scenario": args.scenario, "algorithm": args.algorithm,
+                                                     "pace": args.pace}).json()
+                horizon = args.cycles or run["horizon"]
+                browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS, headless=True)
+                page = browser.new_page(viewport={"width": args.width, "height": args.height})
+                errors: list[str] = []
+                page.on("pageerror", lambda exc: errors.append(str(exc)))
+                page.goto(f"{srv.url}/?run={run['id']}")
+                page.wait_for_function("() => document.body.dataset.ready === 'true'", timeout=60_000)
+                page.wait_for_function("() => window.idoptPage.state().connection === 'open'", timeout=60_000)
+                page.evaluate(LONGTASKS)
+                started = time.monotonic()
+                assert client.post(f"/api/runs/{run['id']}/start").status_code == 200
+                page.wait_for_function(
+                    "(n) => { const s = window.idoptPage.state(); return s.runs[0].records >= n"
+                    " && s.beliefPoints[s.runs[0].id] >= n; }", arg=horizon, timeout=(horizon / args.pace * 4 + 120) * 1000)
+                wall = time.monotonic() - started
+                client.post(f"/api/runs/{run['id']}/stop")
+                page.wait_for_timeout(500)
+                tasks = page.evaluate("window.__longtasks")
+                timings = page.evaluate("window.idoptPage.timings()")
+                state = page.evaluate("window.idoptPage.state()")
+                browser.close()
+        finally:
+            srv.stop()
+    durations = sorted(t["duration"] for t in tasks)
+    print(f"{args.scenario} {args.algorithm}: {horizon} cycles at {args.pace} cycles/s requested, "
+          f"{horizon / wall:.2f} cycles/s reached, {wall:.1f} s, page {args.width}x{args.height}")
+    print(f"long tasks (> 50 ms): {len(durations)}, total {sum(durations):.0f} ms, "
+          f"max {max(durations, default=0):.0f} ms, durations {[round(d) for d in durations][-10:]}")
+    c2s = timings["commitToScreen"]
+    print(f"commit-to-screen over {timings['n']} cycles: p50 {c2s['p50']:.1f} ms, p95 {c2s['p95']:.1f} ms, "
+          f"max {c2s['max']:.1f} ms (commit-to-receipt p50 {timings['commitToReceipt']['p50']:.1f} ms)")
+    print(f"belief chart: {state['beliefPoints']} records drawn as {state['beliefPlotted']} points; "
+          f"{state['renders']} frames drawn")
+    print(json.dumps({"long_tasks": len(durations), "long_task_max_ms": max(durations, default=0),
+                      "commit_to_screen_p95_ms": c2s["p95"], "js_errors": errors}))
+    return 1 if errors else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
