@@ -418,18 +418,21 @@ function renderHeader() {
     if (since && page.runs.length === 1) {
       parts.push(cell("for", `${since.cycles} cycle${since.cycles === 1 ? "" : "s"}`, "since"));
     }
-    if (!rv.run.advisory) parts.push(cell("true", last && last.true_state ? last.true_state.replaceAll("->", "→") : "—", "true-state"));
-    const plantCell = cell("plant", plant.text, "plant");
-    plantCell.dataset.state = plant.state;
-    if (plant.state === "shutdown") plantCell.prepend(icon("stop"));
-    parts.push(plantCell);
+    const single = page.runs.length === 1;
+    if (!rv.run.advisory && single) {
+      parts.push(cell("true", last && last.true_state ? last.true_state.replaceAll("->", "→") : "—", "true-state"));
+    }
+    // In a group the header stays short: the plant only when it is abnormal (the readouts have the rest).
+    if (single || plant.state === "shutdown") {
+      const plantCell = cell("plant", plant.text, "plant");
+      plantCell.dataset.state = plant.state;
+      if (plant.state === "shutdown") plantCell.prepend(icon("stop"));
+      parts.push(plantCell);
+    }
     if (page.stale && rv.stream && rv.stream.lastMessageAt) {
       parts.push(cell("last data", clock(new Date(rv.stream.lastMessageAt).toISOString()), "last-data"));
     }
     row.append(...parts);
-    const wrap = document.createElement("span");
-    wrap.className = "cellset";
-    wrap.append(row);
     return row;
   });
   cells.replaceChildren(...rows);

@@ -763,7 +763,8 @@ export class Dashboard {
     this.runs.forEach((run, i) => {
       const st = algoStyle(run.run.algorithm);
       const note = run.run.algorithm === "baseline" ? " — not used by the baseline (it identifies by the least total modifier)" : "";
-      const title = compare ? `${st.label}: belief per model` : `Belief per model (${st.label}, run #${run.run.id})${note}`;
+      const title = compare ? `${st.label}: belief per model${run.run.algorithm === "baseline" ? " (not used)" : ""}`
+        : `Belief per model (${st.label}, run #${run.run.id})${note}`;
       const caption = `Stacked belief of each candidate model over SS cycles for ${st.label}, run ${run.run.id}; `
         + "markers above the stack show the identified model; the band above shows the plant's true state.";
       const el = figure(beliefRow, "belief-chart", caption, { runId: String(run.run.id), algorithm: run.run.algorithm });

@@ -106,3 +106,4 @@ def test_api_docs_load_nothing_from_outside(client):
         assert "googleapis" not in html and "cdn" not in html.lower()
     for url in ("/vendor/swagger-ui-bundle.js", "/vendor/swagger-ui.css", "/vendor/redoc.standalone.js"):
         assert client.get(url).status_code == 200
+    assert b"cdn.redoc.ly" not in client.get("/vendor/redoc.standalone.js").content

@@ -38,8 +38,10 @@ class Asset:
     encoded: dict[str, bytes]  # content coding -> body
 
 
-def _load(path: Path, stamp: tuple[int, int]) -> Asset:
+def _load(path: Path, stamp: tuple[int, int], rewrite: tuple[tuple[bytes, bytes], ...] = ()) -> Asset:
     body = path.read_bytes()
+    for old, new in rewrite:
+        body = body.replace(old, new)
     suffix = path.suffix.lower()
     media = TYPES.get(suffix) or mimetypes.guess_type(path.name)[0] or "application/octet-stream"
     encoded: dict[str, bytes] = {}
@@ -57,7 +59,8 @@ class Assets:
         self._cache: dict[Path, Asset] = {}
         self._lock = threading.Lock()
 
-    def get(self, path: Path) -> Asset:
+    def get(self, path: Path, rewrite: tuple[tuple[bytes, bytes], ...] = ()) -> Asset:
+        """The file's asset; ``rewrite``: (old, new) byte strings replaced in it (once, when loaded)."""
         st = path.stat()
         stamp = (st.st_mtime_ns, st.st_size)
         asset = self._cache.get(path)
@@ -65,11 +68,12 @@ class Assets:
             with self._lock:
                 asset = self._cache.get(path)
                 if asset is None or asset.stamp != stamp:
-                    asset = self._cache[path] = _load(path, stamp)
+                    asset = self._cache[path] = _load(path, stamp, rewrite)
         return asset
 
-    def response(self, request: Request, path: Path, cache_control: str) -> Response:
-        asset = self.get(path)
+    def response(self, request: Request, path: Path, cache_control: str,
+                 rewrite: tuple[tuple[bytes, bytes], ...] = ()) -> Response:
+        asset = self.get(path, rewrite)
         headers = {"ETag": asset.etag, "Cache-Control": cache_control, "Vary": "Accept-Encoding"}
         if _matches(request.headers.get("if-none-match"), asset.etag):
             return Response(status_code=304, headers=headers)

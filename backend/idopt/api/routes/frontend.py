@@ -18,6 +18,8 @@ DOCS_STATIC = Path(str(files("fastapi_offline") / "static"))
 #: the files under /vendor/: a third party's, versioned by the installed package
 VENDOR = {"plotly.min.js": PLOTLY_JS, "swagger-ui-bundle.js": DOCS_STATIC / "swagger-ui-bundle.js",
           "swagger-ui.css": DOCS_STATIC / "swagger-ui.css", "redoc.standalone.js": DOCS_STATIC / "redoc.standalone.js"}
+#: ReDoc's one request to a CDN (its logo in the sidebar) goes to our own icon instead
+REWRITE = {"redoc.standalone.js": ((b"https://cdn.redoc.ly/redoc/logo-mini.svg", b"/static/favicon.svg"),)}
 #: our own files are revalidated at every load (a 304 costs a round trip, no body)
 REVALIDATE = "no-cache"
 VENDOR_CACHE = "public, max-age=86400"
@@ -46,7 +48,7 @@ def static(name: str, request: Request) -> Response:
 def vendor(name: str, request: Request) -> Response:
     if name not in VENDOR:
         raise HTTPException(404, f"no such file: {name}")
-    return ASSETS.response(request, VENDOR[name], VENDOR_CACHE)
+    return ASSETS.response(request, VENDOR[name], VENDOR_CACHE, REWRITE.get(name, ()))
 
 
 @router.get("/docs")
