@@ -224,6 +224,7 @@ async function openView(kind, id, errorRegion) {
     renderReadoutPanel();
   });
   page.dashboard.build();
+  page.dashboard.onShown = scheduleFrame;
   for (const rv of page.runs) rv.stream = new Stream(`/ws/runs/${rv.id}`, handlers(rv)).open();
   updateWatching();
   updateControls();

@@ -743,6 +743,8 @@ export class Dashboard {
     this.visible = new Set();
     /** @type {IntersectionObserver | null} */
     this.observer = null;
+    /** @type {(() => void) | null} called when a chart comes into view (to draw it) */
+    this.onShown = null;
   }
 
   build() {
@@ -792,12 +794,17 @@ export class Dashboard {
       grid.append(note);
     }
     if ("IntersectionObserver" in window) {
+      // A chart counts as on screen when a third of it shows; one scrolled into view is drawn at once.
       this.observer = new IntersectionObserver((entries) => {
+        let shown = false;
         for (const e of entries) {
-          if (e.isIntersecting) this.visible.add(e.target);
-          else this.visible.delete(e.target);
+          if (e.isIntersecting && e.intersectionRatio >= 0.3) {
+            shown = shown || !this.visible.has(e.target);
+            this.visible.add(e.target);
+          } else this.visible.delete(e.target);
         }
-      });
+        if (shown && this.onShown) this.onShown();
+      }, { threshold: [0, 0.3, 0.6, 1] });
       for (const c of this.charts) this.observer.observe(c.el);
     }
   }
@@ -815,30 +822,24 @@ export class Dashboard {
 
   /**
    * Draw what is new, within a time budget (one animation frame's work): the charts on screen
-   * first. Returns true when something is left for the next frame.
+   * first; a chart off screen waits until it comes into view (or ``offscreenMs``). Returns true
+   * when something on screen is left for the next frame.
    * @param {number} budgetMs
    * @param {number} [offscreenMs]
    */
-  update(budgetMs, offscreenMs = 2000) {
+  update(budgetMs, offscreenMs = 30_000) {
     const t0 = performance.now();
     const now = Date.now();
     const order = [...this.charts].sort((a, b) => Number(this._onScreen(b)) - Number(this._onScreen(a)));
-    let left = false;
     for (const c of order) {
       if (!c.dirty()) continue;
       const due = this._onScreen(c) || now - (/** @type {any} */ (c).lastDraw || 0) >= offscreenMs || !c.created;
-      if (!due) {
-        left = true;
-        continue;
-      }
-      if (performance.now() - t0 > budgetMs) {
-        left = true;
-        break;
-      }
+      if (!due) continue;
+      if (performance.now() - t0 > budgetMs) break;
       c.update();
       /** @type {any} */ (c).lastDraw = now;
     }
-    return left || this.charts.some((c) => c.dirty() && this._onScreen(c));
+    return this.charts.some((c) => c.dirty() && (this._onScreen(c) || !c.created));
   }
 
   /** Records drawn in each belief chart (its first model's series), by run id. */
@@ -851,7 +852,8 @@ export class Dashboard {
 
   /** Each chart: drawn yet, and whether it has something new to draw. */
   status() {
-    return this.charts.map((c) => ({ chart: c.el.closest("figure")?.dataset.testid, created: c.created, dirty: c.dirty() }));
+    return this.charts.map((c) => ({ chart: c.el.closest("figure")?.dataset.testid, created: c.created, dirty: c.dirty(),
+      onScreen: this._onScreen(c) }));
   }
 
   /** Points Plotly holds in each belief chart's first trace (decimated for long runs). */

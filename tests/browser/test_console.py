@@ -14,7 +14,7 @@ import httpx
 import pytest
 
 from .conftest import SCREENSHOTS, new_ui
-from .test_page import expect, open_page, show_alarms, show_process, tid, wait_state
+from .test_page import DRAWN, expect, open_page, show_alarms, show_process, tid, wait_state
 
 pytestmark = pytest.mark.slow
 
@@ -49,7 +49,7 @@ def test_true_state_band_follows_the_plant_through_repairs(ui):
     # Past the first shutdown and repair (about cycle 190 + 10): stop there, the rest is more of the same.
     wait_state(ui, "s => s.runs[0].records >= 240", timeout=300_000)
     ui.page.click(tid("stop-button"))
-    wait_state(ui, "s => s.runs[0].status === 'stopped' && s.charts.every(c => c.created && !c.dirty)")
+    wait_state(ui, f"s => s.runs[0].status === 'stopped' && {DRAWN}")
     with _client(ui) as client:
         records = client.get(f"/api/runs/{run['id']}/cycles").json()
     repaired = [r["cycle"] for r in records[1:] if r["plant_cycle"] == 1]
@@ -92,8 +92,7 @@ def test_contrast_shapes_and_no_hidden_tab_stops(ui):
         for r in group["runs"]:
             client.post(f"/api/runs/{r['id']}/step")
     open_page(ui, f"/?group={group['id']}")
-    wait_state(ui, "s => s.runs.length === 3 && s.charts.length && s.charts.every(c => c.created && !c.dirty)"
-                   " && s.alarms.connection === 'open'")
+    wait_state(ui, f"s => s.runs.length === 3 && {DRAWN} && s.alarms.connection === 'open'")
     for view in ("process", "alarms"):
         (show_alarms if view == "alarms" else show_process)(ui)
         got = ui.page.evaluate(CONTRAST)
@@ -163,7 +162,7 @@ def test_main_views_at_three_sizes(chromium, server):
             ui.page.set_viewport_size({"width": width, "height": height})
             for view, path in (("run", f"/?run={run['id']}"), ("group", f"/?group={group['id']}")):
                 open_page(ui, path)
-                wait_state(ui, "s => s.charts.length && s.charts.every(c => c.created && !c.dirty)")
+                wait_state(ui, f"s => {DRAWN}")
                 header = ui.page.locator(tid("header")).bounding_box()
                 banner = ui.page.locator(tid("alarm-banner")).bounding_box()
                 belief = ui.page.locator(tid("belief-chart")).first.bounding_box()

@@ -28,6 +28,10 @@ def expect():
     return _expect
 
 
+#: every chart drawn, and those on screen with every record they have (off screen a chart waits)
+DRAWN = "s.charts.length > 0 && s.charts.every(c => c.created && (!c.dirty || !c.onScreen))"
+
+
 def tid(name: str) -> str:
     return f'[data-testid="{name}"]'
 
@@ -314,8 +318,7 @@ def test_group_whose_baseline_alone_has_cycles_draws_without_errors(ui):
             ui.page.wait_for_timeout(100)
     ui.page.goto(f"{ui.server.url}/?group={group['id']}")
     state = wait_state(ui, "s => s.view && s.view.kind === 'group' && s.runs.length === 3"
-                           " && s.runs.every(r => r.connection === 'open') && s.charts.length"
-                           " && s.charts.every(c => c.created && !c.dirty)")
+                           f" && s.runs.every(r => r.connection === 'open') && {DRAWN}")
     assert sorted(r["records"] for r in state["runs"]) == [0, 0, 3]
     expect()(ui.page.locator(f'{tid("economics-chart")} .plot')).to_have_count(1)
     assert axis_titles(ui, "economics-chart"), "the economics chart was not drawn"
