@@ -68,7 +68,8 @@ def main() -> int:
                 assert client.post(f"/api/runs/{run['id']}/start").status_code == 200
                 page.wait_for_function(
                     "(n) => { const s = window.idoptPage.state(); return s.runs[0].records >= n"
-                    " && s.beliefPoints[s.runs[0].id] >= n; }", arg=horizon, timeout=(horizon / args.pace * 4 + 120) * 1000)
+                    " && s.beliefPoints[s.runs[0].id] >= n; }", arg=horizon,
+                    timeout=(horizon / args.pace * 4 + 120) * 1000)
                 wall = time.monotonic() - started
                 client.post(f"/api/runs/{run['id']}/stop")
                 page.wait_for_timeout(500)

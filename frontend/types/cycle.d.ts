@@ -84,6 +84,8 @@ export type PlantState = "running" | "shutdown";
 export type Policy = (BaselineDetails | EcmDetails | JsdrDetails) | null;
 export type AppliedCandidate = string;
 export type Kind1 = "baseline";
+export type Iterations = number;
+export type Status = string;
 export type AppliedCandidate1 = string | null;
 export type Kind2 = "ecm";
 /**
@@ -95,7 +97,14 @@ export type Alpha1 = number;
  * eligible for the choice (else solved only for the band)
  */
 export type Candidate = boolean;
-export type Status = string;
+/**
+ * IPOPT iterations
+ */
+export type Iterations1 = number;
+/**
+ * IPOPT's return status
+ */
+export type Status1 = string;
 /**
  * optimal input, before the input filter (case order)
  */
@@ -125,7 +134,7 @@ export type Seconds1 = number | null;
 /**
  * 'ok', or the status of the failed solve (the input is then held)
  */
-export type Status1 = string;
+export type Status2 = string;
 /**
  * the plant's true state (simulated) or the given label (replay); null if unknown
  */
@@ -181,6 +190,10 @@ export interface CycleRecord {
    */
   truth?: TruthRecord | null;
   u_applied: UApplied;
+  /**
+   * filtered range of the targets the policy weighed
+   */
+  u_band?: InputBand | null;
   u_next: UNext;
   u_target?: UTarget;
   y_measured?: YMeasured;
@@ -240,6 +253,7 @@ export interface BaselineDetails {
   applied_candidate: AppliedCandidate;
   candidates: Candidates;
   kind?: Kind1;
+  nlp?: Nlp;
   total_modifier: TotalModifier;
 }
 /**
@@ -249,6 +263,22 @@ export interface Candidates {
   [k: string]: {
     [k: string]: number;
   };
+}
+/**
+ * the MA solve of the selected model
+ */
+export interface Nlp {
+  [k: string]: NlpOutcome;
+}
+/**
+ * IPOPT's outcome of one solve.
+ *
+ * This interface was referenced by `CycleRecord`'s JSON-Schema
+ * via the `definition` "NlpOutcome".
+ */
+export interface NlpOutcome {
+  iterations: Iterations;
+  status: Status;
 }
 export interface TotalModifier {
   [k: string]: number;
@@ -264,6 +294,7 @@ export interface EcmDetails {
   candidates: Candidates1;
   expected_cost: ExpectedCost;
   kind?: Kind2;
+  nlp?: Nlp1;
 }
 /**
  * each model's MA optimum, before the input filter
@@ -280,7 +311,13 @@ export interface ExpectedCost {
   [k: string]: number | null;
 }
 /**
- * JSDR: the joint NLP at each alpha, the applied alpha and the band.
+ * each model's MA solve
+ */
+export interface Nlp1 {
+  [k: string]: NlpOutcome;
+}
+/**
+ * JSDR: the joint NLP at each alpha and the applied alpha.
  *
  * This interface was referenced by `CycleRecord`'s JSON-Schema
  * via the `definition` "JsdrDetails".
@@ -289,7 +326,6 @@ export interface JsdrDetails {
   alpha?: Alpha;
   alphas: Alphas;
   kind?: Kind3;
-  u_band?: InputBand | null;
 }
 /**
  * One solve of the joint JSDR NLP at a weight alpha.
@@ -300,25 +336,10 @@ export interface JsdrDetails {
 export interface AlphaSolve {
   alpha: Alpha1;
   candidate: Candidate;
-  status: Status;
+  iterations?: Iterations1;
+  status: Status1;
   u: U1;
   value: Value;
-}
-/**
- * Range of the filtered inputs of every alpha solved (the paper's red band).
- *
- * This interface was referenced by `CycleRecord`'s JSON-Schema
- * via the `definition` "InputBand".
- */
-export interface InputBand {
-  lower: Lower;
-  upper: Upper;
-}
-export interface Lower {
-  [k: string]: number;
-}
-export interface Upper {
-  [k: string]: number;
 }
 /**
  * How the cycle's optimization went.
@@ -329,7 +350,7 @@ export interface Upper {
 export interface SolverOutcome {
   message?: Message1;
   seconds?: Seconds1;
-  status: Status1;
+  status: Status2;
 }
 /**
  * Noise-free facts of a simulated plant at the operating point; never seen by the policy.
@@ -367,6 +388,23 @@ export interface Y {
  * input applied at this cycle
  */
 export interface UApplied {
+  [k: string]: number;
+}
+/**
+ * Range of the filtered inputs of the targets the policy weighed (JSDR: its alphas; the
+ * paper's red band).
+ *
+ * This interface was referenced by `CycleRecord`'s JSON-Schema
+ * via the `definition` "InputBand".
+ */
+export interface InputBand {
+  lower: Lower;
+  upper: Upper;
+}
+export interface Lower {
+  [k: string]: number;
+}
+export interface Upper {
   [k: string]: number;
 }
 /**

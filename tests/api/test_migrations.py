@@ -21,7 +21,7 @@ from idopt.api.db import Base, Database
 from idopt.api.migrate import PRE_MIGRATION_SCHEMA, SchemaMismatch, current_revision, head_revision, upgrade
 from idopt.engine import CycleRecord
 
-from .conftest import make_settings, wait_for
+from .conftest import make_settings, receive_json, wait_for
 
 LEGACY = Path(__file__).with_name("legacy_db")
 LEGACY_DB = LEGACY / "idopt-58fcff7.sqlite3"
@@ -65,8 +65,9 @@ def read_back(client: TestClient) -> dict:
     messages = {}
     for r in runs:
         with client.websocket_connect(f"/ws/runs/{r['id']}?resume_from=0") as ws:
-            assert ws.receive_json()["type"] == "hello"
-            messages[str(r["id"])] = [ws.receive_json() for _ in range(r["last_seq"])]
+            assert receive_json(ws, f"the hello of run {r['id']}")["type"] == "hello"
+            messages[str(r["id"])] = [receive_json(ws, f"message {n} of run {r['id']}'s backlog")
+                                      for n in range(1, r["last_seq"] + 1)]
     return {
         "commit": EXPECTED["commit"],
         "runs": runs,
@@ -92,61 +93,64 @@ def flat(record: dict) -> dict:
     return out
 
 
-def same(new: dict, old: dict) -> bool:
-    """Equal, but for the nulls the typed record has for fields that 58fcff7 did not write."""
+#: what the typed record holds for a field that 58fcff7 did not write (its default)
+DEFAULTS = (None, {}, [], 0)
+
+
+def same(new, old, added_ok: bool = False) -> bool:
+    """Equal, but for fields added since 58fcff7 at their defaults (with ``added_ok``: at any value)."""
 
     def drop(n, o):
         if isinstance(n, dict) and isinstance(o, dict):
-            return {k: drop(v, o.get(k)) for k, v in n.items() if not (v is None and k not in o)}
+            return {k: drop(v, o.get(k)) for k, v in n.items() if k in o or not (added_ok or v in DEFAULTS)}
+        if isinstance(n, list) and isinstance(o, list) and len(n) == len(o):
+            return [drop(x, y) for x, y in zip(n, o, strict=True)]
         return n
 
     return drop(new, old) == old
 
 
-def closed_at_start(alarms: list[dict], audit: list[dict]) -> tuple[list[dict], list[dict]]:
+def closed_at_start(alarms: list[dict], audit: list[dict], expected: dict) -> None:
     """The alarms and audit trail of 58fcff7 as the service has them after its first start: the
     active alarms of ended runs returned to normal (issue 17), by id, each change audited."""
-    ended = {r["id"] for r in EXPECTED["runs"] if r["status"] in ("finished", "stopped", "failed")}
-    closing = [a for a in audit[len(EXPECTED["audit"]):] if a["action"] == "return_to_normal"]
-    assert audit[:len(EXPECTED["audit"])] == EXPECTED["audit"]
-    assert len(closing) == len(audit) - len(EXPECTED["audit"])
-    assert {a["alarm_id"] for a in closing} == {a["id"] for a in EXPECTED["alarms"]
+    ended = {r["id"] for r in expected["runs"] if r["status"] in ("finished", "stopped", "failed")}
+    closing = [a for a in audit[len(expected["audit"]):] if a["action"] == "return_to_normal"]
+    assert audit[:len(expected["audit"])] == expected["audit"]
+    assert len(closing) == len(audit) - len(expected["audit"])
+    assert {a["alarm_id"] for a in closing} == {a["id"] for a in expected["alarms"]
                                                  if a["active"] and a["run_id"] in ended}
     changed = {a["alarm_id"]: a["to_state"] for a in closing}
     unchanged = ("active", "state", "cleared_cycle", "updated_at")
-    for old, new in zip(sorted(EXPECTED["alarms"], key=lambda a: a["id"]), alarms, strict=True):
+    for old, new in zip(sorted(expected["alarms"], key=lambda a: a["id"]), sorted(alarms, key=lambda a: a["id"]),
+                        strict=True):
         assert {k: v for k, v in new.items() if k not in unchanged} == {k: v for k, v in old.items()
                                                                         if k not in unchanged}
         if old["id"] in changed:
             assert not new["active"] and new["state"] == changed[old["id"]]
         else:
             assert new == old
-    return alarms, audit
 
 
-def assert_read_back(got: dict) -> None:
-    """The service's answers equal those of 58fcff7, with every record in the typed layout (but
-    for the alarms that ended runs left active, now returned to normal)."""
-    closed_at_start(sorted(got["alarms"], key=lambda a: a["id"]), got["audit"])
-    skip = ("cycles", "messages", "alarms", "audit", "scenario")
-    assert {k: v for k, v in got.items() if k not in skip} == {k: v for k, v in EXPECTED.items() if k not in skip}
-    # The resolved scenario has today's alarm settings besides those 58fcff7 had.
-    old_alarms, new_alarms = EXPECTED["scenario"]["resolved"]["alarms"], got["scenario"]["resolved"]["alarms"]
-    assert {k: new_alarms[k] for k in old_alarms} == old_alarms
-
-    def without_alarms(sc: dict) -> dict:
-        return {**sc, "resolved": {k: v for k, v in sc["resolved"].items() if k != "alarms"}}
-
-    assert without_alarms(got["scenario"]) == without_alarms(EXPECTED["scenario"])
-    assert got["cycles"].keys() == EXPECTED["cycles"].keys()
+def assert_read_back(got: dict, normalize=lambda value: value) -> None:
+    """The service's answers equal those of 58fcff7, with every record in the typed layout;
+    ``normalize`` is applied to both first (e.g. times as instants)."""
+    got, expected = normalize(got), normalize(EXPECTED)
+    closed_at_start(got["alarms"], got["audit"], expected)  # but for the alarms ended runs had left active
+    skip = ("cycles", "messages", "scenario", "alarms", "audit")
+    assert {k: v for k, v in got.items() if k not in skip} == {k: v for k, v in expected.items() if k not in skip}
+    # the resolved scenario is computed when read: fields added since 58fcff7 appear, the old ones are unchanged
+    assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == \
+        {k: v for k, v in expected["scenario"].items() if k != "resolved"}
+    assert same(got["scenario"]["resolved"], expected["scenario"]["resolved"], added_ok=True)
+    assert got["cycles"].keys() == expected["cycles"].keys()
     for run_id, records in got["cycles"].items():
         for record in records:
             CycleRecord.model_validate(record)  # what the engine and the page read
-        assert len(records) == len(EXPECTED["cycles"][run_id])
-        assert all(same(flat(r), old) for r, old in zip(records, EXPECTED["cycles"][run_id], strict=True))
-    assert got["messages"].keys() == EXPECTED["messages"].keys()
+        assert len(records) == len(expected["cycles"][run_id])
+        assert all(same(flat(r), old) for r, old in zip(records, expected["cycles"][run_id], strict=True))
+    assert got["messages"].keys() == expected["messages"].keys()
     for run_id, messages in got["messages"].items():
-        old = EXPECTED["messages"][run_id]
+        old = expected["messages"][run_id]
         assert [m["seq"] for m in messages] == [m["seq"] for m in old]
         for new, before in zip(messages, old, strict=True):
             if before["type"] == "cycle":
@@ -195,14 +199,21 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path):
     scenario = parse_scenario(yaml.safe_load(EXPECTED["scenario"]["text"]))
     uninterrupted = [c.to_json() for c in Run(scenario, algorithm="baseline", seed=5).run().cycles]
 
-    def strip(record: dict) -> dict:
-        """Without the wall-clock seconds, without the blend weights that 58fcff7 did not store, and
-        without the alarm events (58fcff7's alarm tracker had no delays: its stored state resumes
-        into today's rules, which an uninterrupted run applies from cycle 1)."""
-        return {k: strip(v) if isinstance(v, dict) else v for k, v in record.items()
-                if k not in ("seconds", "health", "alarms")}
+    def strip(record, leave=("seconds",)):
+        """Without the wall-clock seconds (and the other fields ``leave`` names), at every depth."""
+        if isinstance(record, dict):
+            return {k: strip(v, leave) for k, v in record.items() if k not in leave}
+        return [strip(v, leave) for v in record] if isinstance(record, list) else record
 
-    assert [strip(c) for c in cycles] == [strip(c) for c in uninterrupted]
+    assert len(cycles) == len(uninterrupted)
+    # the cycles 58fcff7 stored hold what it wrote (no blend weights, no IPOPT outcomes) ...
+    # (alarm events aside: 58fcff7's alarm tracker had no delays; its stored state resumes into today's
+    # rules, which an uninterrupted run applies from cycle 1)
+    not_then = ("seconds", "health", "nlp", "iterations", "alarms")
+    assert [strip(c, not_then) for c in cycles[:3]] == [strip(u, not_then) for u in uninterrupted[:3]]
+    # ... and the run went on exactly as if uninterrupted
+    assert [strip(c, ("seconds", "alarms")) for c in cycles[3:]] == [strip(c, ("seconds", "alarms"))
+                                                                      for c in uninterrupted[3:]]
 
 
 def test_a_database_that_is_not_idopts_is_refused_untouched(tmp_path):

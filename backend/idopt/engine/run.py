@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from idopt.controller.algorithms import CycleContext, Decision, Policy
+from idopt.controller.policies import CycleContext, Decision, NlpStart, Policy
 from idopt.engine.alarms import AlarmTracker
 from idopt.engine.assembly import RunError, assemble
 from idopt.engine.conditions import AlarmConditions
@@ -44,7 +44,7 @@ class Run:
         external: the plant is outside (advisory input): ``step`` receives each observation.
         rebuild_nlps: rebuild every NLP at every solve (only for the speed benchmark).
         plant, policy: replace the scenario's plant or policy (anything implementing
-            :class:`idopt.plant.Plant` or :class:`idopt.controller.algorithms.Policy`).
+            :class:`idopt.plant.Plant` or :class:`idopt.controller.policies.Policy`).
     """
 
     def __init__(self, scenario, algorithm: str | None = None, seed: int | None = None,
@@ -64,8 +64,8 @@ class Run:
         self.belief, self.modifiers, self.estimator = parts.belief, parts.modifiers, parts.estimator
         self.operation = Operation(sc.shutdown, sc.maintenance, self.horizon, can_repair=self.plant.applies_inputs)
         self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown,
-                                          uses_belief=self.algorithm is not AlgorithmName.baseline)
-        self.recorder = Recorder(self.case, self.names, self.algorithm.value, parts.optimum, sc.filters.k_u)
+                                          uses_belief=self.algorithm != "baseline")
+        self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u)
         self.alarms = AlarmTracker(self.conditions.rules())
         self.cycle = 0
         self.u = self.u0.copy()
@@ -127,7 +127,11 @@ class Run:
         u_k = obs.u
         theta = self.estimator.update(obs, obs.disturbance, reading.truth)
         thetas = np.tile(theta, (len(self.models), 1))
-        predictions = [m.solve(u_k, theta, x) for m, x in zip(self.models, self._model_x, strict=True)]
+        # as coded, every model solve and NLP starts from the noise-free plant state
+        starts = (np.tile(reading.truth.x, (len(self.models), 1))
+                  if self.scenario.nlp_start == NlpStart.plant_state and reading.truth is not None else None)
+        predictions = [m.solve(u_k, theta, x)
+                       for m, x in zip(self.models, self._model_x if starts is None else starts, strict=True)]
         failed_models = [n for n, p in zip(self.names, predictions, strict=True) if not p.success]
         for i, p in enumerate(predictions):
             if p.success:
@@ -145,7 +149,7 @@ class Run:
             self.modifiers.update(obs.y, obs.dydu, np.array([p.y for p in predictions]),
                                   np.array([p.dydu for p in predictions]))
             ctx = CycleContext(k, obs, self._decision_thetas(k, theta, thetas), predictions, self.modifiers,
-                               self.belief)
+                               self.belief, starts)
             decision = self.policy.decide(ctx)
 
         k_u = self._input_filter(k, obs)

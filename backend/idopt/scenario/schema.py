@@ -8,22 +8,20 @@ in the scenario overrides its preset.
 from __future__ import annotations
 
 from enum import StrEnum
-from pathlib import Path
 from typing import Annotated, Literal, Union
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    ValidationInfo,
     create_model,
     field_validator,
     model_validator,
 )
 
 from idopt.cases import CASES, CaseStudy
-from idopt.controller.algorithms import AlphaRule, TotalModifier
-from idopt.controller.jsdr import Divergence
+from idopt.controller.policies import ALGORITHMS, POLICIES, NlpStart
+from idopt.files import DataFile, resolve_data_file
 
 
 class Method(StrEnum):
@@ -31,38 +29,14 @@ class Method(StrEnum):
     as_coded = "as_coded"
 
 
-class AlgorithmName(StrEnum):
-    baseline = "baseline"
-    ecm = "ecm"
-    jsdr = "jsdr"
+#: the policies of the registry (``idopt.controller.policies.POLICIES``)
+AlgorithmName = StrEnum("AlgorithmName", {name: name for name in ALGORITHMS})  # type: ignore[misc]
 
 
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | None:
-    """Resolve ``reference:<rel>`` against the reference folder and other relative paths against
-    the scenario's folder; the file must exist."""
-    if value is None:
-        return None
-    ctx = info.context or {}
-    text = str(value)
-    if text.startswith("reference:"):
-        base = Path(ctx["reference_dir"])
-        path = base / text.removeprefix("reference:")
-        hint = " (the reference folder is set by IDOPT_REFERENCE_DIR)"
-    else:
-        path = Path(text)
-        if not path.is_absolute():
-            path = Path(ctx.get("base_dir", ".")) / path
-        hint = ""
-    if not path.is_file():
-        raise ValueError(f"file not found: {path}{hint}")
-    return str(path.resolve())
-
-
-DataFile = Annotated[str | None, Field(description="a file: absolute, relative to the scenario, or 'reference:<path>'")]
 
 
 class NoiseSettings(Strict):
@@ -148,35 +122,6 @@ class BeliefSettings(Strict):
         return v
 
 
-class BaselineSettings(Strict):
-    total_modifier: TotalModifier
-
-
-class AlphaScenario(Strict):
-    rule: AlphaRule
-    values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
-    strata: int = Field(default=0, ge=0, le=100)
-    band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
-
-    @model_validator(mode="after")
-    def _some_candidate(self) -> AlphaScenario:
-        if not self.values and not self.strata:
-            raise ValueError("give candidate 'values' or 'strata' > 0")
-        return self
-
-
-class JsdrScenario(Strict):
-    divergence: Divergence
-    divergence_weight: float = Field(gt=0)
-    cost_scale: float | Literal["case"] = Field(description="phi scale; 'case' = the case's nominal |phi|")
-    modifier_sign: Literal[1, -1]
-    sensitivity_sign: Literal[1, -1]
-    output_bounds: bool
-    constraint_belief: float = Field(ge=0, le=1, description="a model's constraints hold while its belief is at "
-                                                             "least this (0: every model)")
-    alpha: AlphaScenario
-
-
 #: on- and off-delay (cycles) of each alarm kind by default: a degraded state must be identified
 #: 3 cycles in a row to alarm and be gone 5; a solver failure or a shutdown alarms at once
 DEFAULT_ALARM_DELAYS = {"degraded_state": (3, 5), "constraint_violation": (2, 3), "outside_model_set": (2, 3),
@@ -233,7 +178,9 @@ class MaintenanceSettings(Strict):
                                        description="cycles from a shutdown to its repair (replace_and_continue)")
 
 
-class ScenarioBase(Strict):
+class CommonScenario(Strict):
+    """The fields of every scenario; :data:`ScenarioBase` adds each policy's section."""
+
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
     description: str = ""
     method: Method = Method.paper
@@ -246,8 +193,10 @@ class ScenarioBase(Strict):
     filters: FilterSettings
     covariance: CovarianceSettings
     belief: BeliefSettings = Field(default_factory=BeliefSettings)
-    baseline: BaselineSettings
-    jsdr: JsdrScenario
+    nlp_start: NlpStart = Field(
+        default=NlpStart.model_states,
+        description="start of every model solve and NLP: the models' own steady states at u_k, or the "
+                    "noise-free plant state (as coded; a simulated plant only)")
     feedforward_disturbance: bool = Field(
         default=True, description="optimize u_{k+1} for the known disturbance of cycle k+1 (else that of cycle k)")
     alarms: AlarmSettings = Field(default_factory=AlarmSettings)
@@ -261,6 +210,12 @@ class ScenarioBase(Strict):
         if any(h <= 0 for h in values):
             raise ValueError("probe steps must be positive")
         return v
+
+
+#: the common fields and one section per policy of the registry that has settings (``baseline``, ``jsdr``)
+ScenarioBase: type[CommonScenario] = create_model(
+    "ScenarioBase", __base__=CommonScenario,
+    **{name: (spec.settings, ...) for name, spec in POLICIES.items() if spec.settings is not None})
 
 
 def _has_defaults(model: type[BaseModel]) -> bool:

@@ -30,6 +30,7 @@ from idopt.api.services.scenarios import ScenarioNotFound, ScenarioService, Scen
 from idopt.api.services.stream import Broadcaster
 from idopt.api.services.worker import RunWorker, ThreadWorker, WorkerFactory
 from idopt.api.states import RunStatus
+from idopt.controller.policies import ALGORITHMS as POLICY_NAMES
 from idopt.engine import CycleRecord, Run
 from idopt.engine.output import sanitize
 from idopt.engine.record import NOT_STREAMED
@@ -39,7 +40,7 @@ from idopt.scenario import Scenario, ScenarioError
 log = logging.getLogger(__name__)
 
 #: the runs of a comparison group
-ALGORITHMS: tuple[schemas.Algorithm, ...] = ("baseline", "ecm", "jsdr")
+ALGORITHMS: tuple[str, ...] = POLICY_NAMES
 
 
 def streamed(record: dict[str, Any]) -> dict[str, Any]:
@@ -120,6 +121,9 @@ class RunService:
                 problems.append(((*where, "covariance", "file"), "an advisory run needs a covariance file"))
             if getattr(sc.plant, "impurity", None) == "true_plant":
                 problems.append(((*where, "plant", "impurity"), "'true_plant' needs a simulated plant"))
+            if sc.nlp_start == "plant_state":
+                problems.append(((*where, "nlp_start"), "'plant_state' needs a simulated plant (the noise-free "
+                                                        "plant state); use model_states"))
             if problems:
                 raise InvalidInput(problems=problems)
         pace = spec.requested_pace(self.settings.default_pace)
