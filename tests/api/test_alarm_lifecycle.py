@@ -142,7 +142,7 @@ def test_alarms_of_an_ended_run_return_to_normal(tmp_path):
         b = raise_(s, engine_id=2, kind="shutdown")
         rules.acknowledge(s, b, "op", "operator", "seen")
     sink = Sink()
-    assert rules.close_ended_runs(db, sink) == 2
+    assert rules.close_ended_runs(db, sink, run_id=1) == 2  # the run just ended: on its stream too
     with db.sessions() as s:
         a, b = s.get(rules.AlarmRow, a.id), s.get(rules.AlarmRow, b.id)
         assert (a.state, a.active, b.state, b.active) == ("rtn_unacknowledged", False, "normal", False)

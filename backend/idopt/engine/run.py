@@ -162,7 +162,7 @@ class Run:
         margins = self.case.constraint_margins(obs.u, obs.y)
         alarms = self._alarms(solver_status=decision.status, identified=decision.identified, belief=belief,
                               mahalanobis2=mahalanobis2, u=obs.u, y=obs.y, margins=margins,
-                              total_modifier=(decision.details or {}).get("total_modifier"))
+                              total_modifier=getattr(decision.details, "total_modifier", None))
         return self.recorder.operating(k, self.plant_cycle, reading, belief, self.belief.last_skipped, decision,
                                        u_next, mahalanobis2, alarms)
 
