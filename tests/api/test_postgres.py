@@ -44,7 +44,8 @@ def test_operator_flow_and_restart_on_postgres(tmp_path, postgres_url):
         shutdown = next(a for a in client.get("/api/alarms", params={"run_id": runs[2]["id"]}).json()
                         if a["kind"] == "shutdown")
         acked = client.post(f"/api/alarms/{shutdown['id']}/acknowledge", json={"operator": "op", "comment": "ok"})
-        assert acked.status_code == 200 and acked.json()["state"] == "acknowledged"
+        # the run finished, so its shutdown had returned to normal: acknowledged, it is closed
+        assert acked.status_code == 200 and acked.json()["state"] == "normal"
         with client.websocket_connect(f"/ws/runs/{runs[2]['id']}?resume_from=0") as ws:
             receive_json(ws, "the hello")
             seqs = [receive_json(ws, f"message {n} of the backlog")["seq"] for n in range(1, 6)]
@@ -55,7 +56,7 @@ def test_operator_flow_and_restart_on_postgres(tmp_path, postgres_url):
         assert {r["id"]: client.get(f"/api/runs/{r['id']}/cycles").json() for r in runs} == before
         assert client.get("/api/alarms").json() == alarms
         trail = client.get("/api/alarms/audit", params={"alarm_id": shutdown["id"]}).json()
-        assert [e["action"] for e in trail] == ["activate", "acknowledge"]
+        assert [e["action"] for e in trail] == ["activate", "return_to_normal", "acknowledge"]
 
 
 def pg_schema(url: str) -> dict:
