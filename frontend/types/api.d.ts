@@ -81,9 +81,10 @@ export type Rank = number;
 export type Text1 = string;
 export type Value1 = string;
 export type AlarmStates = AlarmStateOut[];
+export type Description1 = string;
 export type Text2 = string;
 /**
- * decides by the belief (else: by the least total modifier)
+ * identifies by the belief (else: by the least total modifier)
  */
 export type UsesBelief = boolean;
 export type Value2 = string;
@@ -144,7 +145,7 @@ export type Seed1 = number;
 export type Algorithm1 = string | null;
 export type Case1 = string | null;
 export type Cycles1 = number | null;
-export type Description1 = string;
+export type Description2 = string;
 export type Method1 = string | null;
 export type Name1 = string;
 /**
@@ -291,6 +292,7 @@ export interface AlarmStateOut {
  * via the `definition` "AlgorithmOut".
  */
 export interface AlgorithmOut {
+  description?: Description1;
   text: Text2;
   uses_belief: UsesBelief;
   value: Value2;
@@ -356,7 +358,7 @@ export interface ScenarioSummary {
   algorithm?: Algorithm1;
   case?: Case1;
   cycles?: Cycles1;
-  description?: Description1;
+  description?: Description2;
   method?: Method1;
   name: Name1;
   problems?: Problems;

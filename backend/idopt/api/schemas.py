@@ -283,7 +283,8 @@ class RunStatusOut(Named):
 
 
 class AlgorithmOut(Named):
-    uses_belief: bool = Field(description="decides by the belief (else: by the least total modifier)")
+    description: str = ""
+    uses_belief: bool = Field(description="identifies by the belief (else: by the least total modifier)")
 
 
 class ConsoleOut(BaseModel):

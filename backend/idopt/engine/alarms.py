@@ -147,8 +147,9 @@ class AlarmTracker:
             if key in seen:
                 continue
             seen.add(key)
-            record = {"id": self._id(key), "cycle": cycle, "kind": cond.kind.value, "source": cond.source,
-                      "priority": cond.priority.value, "message": cond.message, "values": dict(cond.values)}
+            record: dict[str, Any] = {
+                "id": self._id(key), "cycle": cycle, "kind": cond.kind.value, "source": cond.source,
+                "priority": cond.priority.value, "message": cond.message, "values": dict(cond.values)}
             if key in self.active:
                 self.absent.pop(key, None)
                 old = self.active[key]

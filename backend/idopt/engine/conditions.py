@@ -13,9 +13,18 @@ import casadi as ca
 import numpy as np
 
 from idopt.cases import CaseStudy
+from idopt.controller.policies import POLICIES
 from idopt.engine.alarms import AlarmKind, AlarmRules, Condition, Delays, Priority
 from idopt.estimator import GaussianObservationModel
 from idopt.model import SYMBOLIC_LOCK
+
+
+def identifies_by_belief(algorithm: str) -> bool:
+    """Whether a policy's identified model is its belief's (ECM, JSDR), not the least total modifier
+    (the baseline, whose details carry ``total_modifier``): that decides what its alarms and the
+    page say about the identification."""
+    spec = POLICIES.get(algorithm)
+    return spec is None or "total_modifier" not in spec.details.model_fields
 
 
 class AlarmConditions:

@@ -20,7 +20,7 @@ import numpy as np
 from idopt.controller.policies import CycleContext, Decision, NlpStart, Policy
 from idopt.engine.alarms import AlarmTracker
 from idopt.engine.assembly import RunError, assemble
-from idopt.engine.conditions import AlarmConditions
+from idopt.engine.conditions import AlarmConditions, identifies_by_belief
 from idopt.engine.operation import After, Operation
 from idopt.engine.record import ConstraintInfo, CycleRecord, RunResult
 from idopt.engine.recorder import Recorder
@@ -64,7 +64,7 @@ class Run:
         self.belief, self.modifiers, self.estimator = parts.belief, parts.modifiers, parts.estimator
         self.operation = Operation(sc.shutdown, sc.maintenance, self.horizon, can_repair=self.plant.applies_inputs)
         self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown,
-                                          uses_belief=self.algorithm != "baseline")
+                                          uses_belief=identifies_by_belief(self.algorithm))
         self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u)
         self.alarms = AlarmTracker(self.conditions.rules())
         self.cycle = 0

@@ -10,8 +10,9 @@ from idopt.api.schemas import ConsoleOut
 from idopt.api.services.alarms import SHELVABLE, STATE_TEXT
 from idopt.api.services.lifecycle import TERMINAL, TRANSITIONS, RunAction
 from idopt.api.states import ATTENTION_ORDER, PRIORITY_ORDER, AlarmState, Priority, RunStatus
+from idopt.controller.policies import POLICIES
 from idopt.engine.alarms import KIND_TEXT
-from idopt.scenario.schema import AlgorithmName
+from idopt.engine.conditions import identifies_by_belief
 
 router = APIRouter(prefix="/api", tags=["operations"])
 
@@ -22,8 +23,8 @@ STATUS_TEXT = {RunStatus.created: "Created (not started)", RunStatus.running: "R
                RunStatus.stopped: "Stopped", RunStatus.failed: "Failed"}
 ACTION_TEXT = {RunAction.start: "Start", RunAction.pause: "Pause", RunAction.resume: "Resume",
                RunAction.step: "Step one cycle", RunAction.stop: "Stop"}
-ALGORITHM_TEXT = {AlgorithmName.baseline: "baseline (Alg. 1)", AlgorithmName.ecm: "ECM (expected cost)",
-                  AlgorithmName.jsdr: "JSDR (cost vs. divergence)"}
+#: short names of the algorithms of the paper (a new policy shows its registry name)
+ALGORITHM_TEXT = {"baseline": "baseline (Alg. 1)", "ecm": "ECM (expected cost)", "jsdr": "JSDR (cost vs. divergence)"}
 
 
 def _alarm_actions(state: AlarmState) -> list[str]:
@@ -60,7 +61,7 @@ def console(request: Request, _: Viewer) -> dict[str, Any]:
         "run_statuses": [{"value": s.value, "text": STATUS_TEXT[s], "actions": _run_actions(s),
                           "ended": s in TERMINAL} for s in RunStatus],
         "run_actions": [{"value": a.value, "text": ACTION_TEXT[a]} for a in RunAction],
-        "algorithms": [{"value": a.value, "text": ALGORITHM_TEXT[a], "uses_belief": a is not AlgorithmName.baseline}
-                       for a in AlgorithmName],
+        "algorithms": [{"value": name, "text": ALGORITHM_TEXT.get(name, name), "description": spec.description,
+                        "uses_belief": identifies_by_belief(name)} for name, spec in POLICIES.items()],
         "default_pace": request.app.state.settings.default_pace,
     }
