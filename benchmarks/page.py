@@ -11,8 +11,12 @@ page watches it at 1366x768. Measured in the page:
 
     python benchmarks/page.py [--pace 8] [--scenario subsea_repairs] [--algorithm ecm] [--cycles N]
 
-Targets (issue 17): no long task over 50 ms... at all would need no task over 50 ms; the target is
-that none is *over* 50 ms beyond the page's start-up, and commit-to-screen p95 under 100 ms.
+* CPU seconds the browser's processes (renderer, GPU, browser) and the service used over the
+  run, per cycle: the page's own cost, which a loaded machine does not inflate the way it inflates
+  wall-clock task durations (both figures are printed with the machine's load average).
+
+Targets (issue 17): no long task over 50 ms during the run, commit-to-screen p95 under 100 ms.
+Wall-clock figures need a machine that is not busy with other work: the load average is printed.
 """
 
 from __future__ import annotations
@@ -25,10 +29,31 @@ import time
 from pathlib import Path
 
 import httpx
+import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.api.server import Server
 from tests.browser.conftest import CHROMIUM_ARGS
+
+
+def own_cpu_seconds(proc: psutil.Process) -> float:
+    """user + system CPU seconds of one process (0 once it has ended)."""
+    try:
+        t = proc.cpu_times()
+    except psutil.NoSuchProcess:
+        return 0.0
+    return t.user + t.system
+
+
+def tree_cpu_seconds(root: psutil.Process) -> float:
+    """CPU seconds of a process and its descendants alive now, each counted once."""
+    return sum(own_cpu_seconds(p) for p in [root, *root.children(recursive=True)])
+
+
+def chromium_processes() -> list[psutil.Process]:
+    """This script's Chromium processes (browser, renderer, GPU, ...), not other users' browsers."""
+    return [p for p in psutil.Process().children(recursive=True) if "chrom" in p.name()]
+
 
 LONGTASKS = """() => {
     window.__longtasks = [];
@@ -64,6 +89,10 @@ def main() -> int:
                 page.wait_for_function("() => document.body.dataset.ready === 'true'", timeout=60_000)
                 page.wait_for_function("() => window.idoptPage.state().connection === 'open'", timeout=60_000)
                 page.evaluate(LONGTASKS)
+                browsers = chromium_processes()
+                server = psutil.Process(srv.proc.pid)
+                cpu0 = {p.pid: own_cpu_seconds(p) for p in browsers}, tree_cpu_seconds(server)
+                load0 = psutil.getloadavg()[0]
                 started = time.monotonic()
                 assert client.post(f"/api/runs/{run['id']}/start").status_code == 200
                 page.wait_for_function(
@@ -71,6 +100,10 @@ def main() -> int:
                     " && s.beliefPoints[s.runs[0].id] >= n; }", arg=horizon,
                     timeout=(horizon / args.pace * 4 + 120) * 1000)
                 wall = time.monotonic() - started
+                # a process that ended during the run takes its CPU time with it: counted as 0
+                browser_cpu = sum(max(0.0, own_cpu_seconds(p) - cpu0[0][p.pid]) for p in browsers)
+                server_cpu = tree_cpu_seconds(server) - cpu0[1]
+                load1 = psutil.getloadavg()[0]
                 client.post(f"/api/runs/{run['id']}/stop")
                 page.wait_for_timeout(500)
                 tasks = page.evaluate("window.__longtasks")
@@ -89,6 +122,9 @@ def main() -> int:
           f"max {c2s['max']:.1f} ms (commit-to-receipt p50 {timings['commitToReceipt']['p50']:.1f} ms)")
     print(f"belief chart: {state['beliefPoints']} records drawn as {state['beliefPlotted']} points; "
           f"{state['renders']} frames drawn")
+    print(f"CPU: Chromium {browser_cpu:.1f} s ({1000 * browser_cpu / horizon:.1f} ms a cycle, "
+          f"{100 * browser_cpu / wall:.0f} % of one core), service {server_cpu:.1f} s; "
+          f"load average {load0:.1f} at the start, {load1:.1f} at the end ({psutil.cpu_count()} cores)")
     print(json.dumps({"long_tasks": len(durations), "long_task_max_ms": max(durations, default=0),
                       "commit_to_screen_p95_ms": c2s["p95"], "js_errors": errors}))
     return 1 if errors else 0
