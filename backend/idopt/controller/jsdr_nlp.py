@@ -31,9 +31,9 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol
 
-import casadi as ca
 import numpy as np
 
+from idopt._lazy import casadi as ca
 from idopt.cases import CaseStudy
 from idopt.controller.economic import constraint_rows, modified_outputs
 from idopt.controller.nlp import NlpResult, ParametricNlp
@@ -85,8 +85,10 @@ class JsdrOptions(Protocol):
 
 
 class JsdrProblem:
-    """Parameters p = (rho[M], alpha, u_k[n_u], active[M], per model: eps[n_y], vec(lam)[n_y n_u], theta);
-    ``active`` tells which models' constraints hold."""
+    """Parameters p = (rho[M], alpha, u_k[n_u], active[M], per model: eps[n_y], vec(lam)[n_y n_u], theta,
+    then the nonzeros of L^-1 (lower triangular, by column)); ``active`` tells which models'
+    constraints hold. L^-1 whitens the predicted observations (Sigma = L L^T); as a parameter it
+    lets runs with different covariance estimates (another seed) share one solver."""
 
     def __init__(self, case: CaseStudy, models: list[SteadyStateModel], cholesky: np.ndarray,
                  settings: JsdrOptions, cost_scale: float, rebuild: bool = False):
@@ -103,7 +105,11 @@ class JsdrProblem:
             w_parts.append(u_shared)
             lbw += list(case.u_lb)
             ubw += list(case.u_ub)
-        l_inv = ca.DM(np.linalg.inv(cholesky))
+        n_z = cholesky.shape[0]
+        l_inv = ca.SX.sym("l_inv", ca.Sparsity.lower(n_z))
+        # The inverse of a triangular matrix is triangular; LAPACK's leaves rounding noise above the
+        # diagonal, dropped here. Its lower nonzeros by column (CasADi's order):
+        self._l_inv = np.linalg.inv(cholesky).T[np.triu_indices(n_z)]
         costs, whitened, copies = [], [], []
         for i, model in enumerate(models):
             x = ca.SX.sym(f"x{i}", n_x)
@@ -139,9 +145,11 @@ class JsdrProblem:
         divergence = self._divergence(rho, whitened)
         objective = (alpha * expected_cost / cost_scale
                      - settings.divergence_weight * (1 - alpha) * divergence)
-        w, p = ca.vertcat(*w_parts), ca.vertcat(*p_parts)
+        w, p = ca.vertcat(*w_parts), ca.vertcat(*p_parts, l_inv.nz[:])
+        # With an input copy per model, where IPOPT's path decides between local optima (item 15 of
+        # docs/method.md), IPOPT keeps its default start, as the original code's.
         self.nlp = ParametricNlp("jsdr", w, p, objective, ca.vertcat(*g_rows), lbw, ubw, lbg, ubg,
-                                 rebuild=rebuild)
+                                 rebuild=rebuild, fast_start=not self.per_model)
         self.terms = ca.Function("jsdr_terms", [w, p], [expected_cost, divergence])
 
     def _divergence(self, rho: ca.SX, whitened: list[ca.SX]) -> ca.SX:
@@ -175,6 +183,7 @@ class JsdrProblem:
             # S starts at the true sensitivity (also with the as-coded flipped constraint, as coded).
             w0 += [x0, u_k] if self.per_model else [x0]
             w0.append(start[i].dxdu.ravel(order="F"))
+        p.append(self._l_inv)
         res = self.nlp.solve(np.concatenate(w0), np.concatenate([np.ravel(v) for v in p]))
         u = res.w[self.n_x: self.n_x + self.n_u] if self.per_model else res.w[: self.n_u]  # u_1, as coded
         return JsdrSolution(alpha=alpha, u=u, value=res.value, result=res)

@@ -184,5 +184,7 @@ class RunResult(Record):
     shutdown_model: str | None = None
     summary: RunSummary
     observations: str | None = Field(default=None, description="replay: the observations file")
+    numerics: dict | None = Field(default=None, description="how the NLPs were solved: the numerics profile "
+                                                            "and its IPOPT options (idopt.model.numerics)")
     resolved_scenario: dict[str, Any] | None = Field(
         default=None, description="the scenario exactly as run, every field explicit (idopt run of it repeats the run)")
