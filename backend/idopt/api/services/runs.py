@@ -263,8 +263,7 @@ class RunService:
                 raise Conflict(f"expected the observation of cycle {engine.cycle + 1}, got cycle {obs.cycle}")
             observation = engine_observation(engine.case, obs)
             try:
-                record = engine.step(observation, obs.label)
-                record = self.commit_cycle(run_id, engine, record)
+                record = self.commit_cycle(run_id, engine, engine.step(observation, obs.label))
             except Exception:
                 self.advisory.pop(run_id, None)  # rebuilt from the last committed cycle next time
                 raise
