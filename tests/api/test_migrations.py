@@ -130,12 +130,34 @@ def same(new, old, added_ok: bool = False) -> bool:
     return drop(new, old) == old
 
 
+def closed_at_start(alarms: list[dict], audit: list[dict], expected: dict) -> None:
+    """The alarms and audit trail of 58fcff7 as the service has them after its first start: the
+    active alarms of ended runs returned to normal (issue 17), by id, each change audited."""
+    ended = {r["id"] for r in expected["runs"] if r["status"] in ("finished", "stopped", "failed")}
+    closing = [a for a in audit[len(expected["audit"]):] if a["action"] == "return_to_normal"]
+    assert audit[:len(expected["audit"])] == expected["audit"]
+    assert len(closing) == len(audit) - len(expected["audit"])
+    assert {a["alarm_id"] for a in closing} == {a["id"] for a in expected["alarms"]
+                                                 if a["active"] and a["run_id"] in ended}
+    changed = {a["alarm_id"]: a["to_state"] for a in closing}
+    unchanged = ("active", "state", "cleared_cycle", "updated_at")
+    for old, new in zip(sorted(expected["alarms"], key=lambda a: a["id"]), sorted(alarms, key=lambda a: a["id"]),
+                        strict=True):
+        assert {k: v for k, v in new.items() if k not in unchanged} == {k: v for k, v in old.items()
+                                                                        if k not in unchanged}
+        if old["id"] in changed:
+            assert not new["active"] and new["state"] == changed[old["id"]]
+        else:
+            assert new == old
+
+
 def assert_read_back(got: dict, normalize=lambda value: value) -> None:
     """The service's answers equal those of 58fcff7, with every record in the typed layout;
     ``normalize`` is applied to both first (e.g. times as instants)."""
     got, expected = normalize(got), normalize(EXPECTED)
-    assert {k: v for k, v in got.items() if k not in ("cycles", "messages", "scenario")} == \
-        {k: v for k, v in expected.items() if k not in ("cycles", "messages", "scenario")}
+    closed_at_start(got["alarms"], got["audit"], expected)  # but for the alarms ended runs had left active
+    skip = ("cycles", "messages", "scenario", "alarms", "audit")
+    assert {k: v for k, v in got.items() if k not in skip} == {k: v for k, v in expected.items() if k not in skip}
     # the resolved scenario is computed when read: fields added since 58fcff7 appear, the old ones are unchanged
     assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == \
         {k: v for k, v in expected["scenario"].items() if k != "resolved"}
@@ -214,10 +236,13 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch)
 
     assert len(cycles) == len(uninterrupted)
     # the cycles 58fcff7 stored hold what it wrote (no blend weights, no IPOPT outcomes) ...
-    not_then = ("seconds", "health", "nlp", "iterations")
+    # (alarm events aside: 58fcff7's alarm tracker had no delays; its stored state resumes into today's
+    # rules, which an uninterrupted run applies from cycle 1)
+    not_then = ("seconds", "health", "nlp", "iterations", "alarms")
     assert [strip(c, not_then) for c in cycles[:3]] == [strip(u, not_then) for u in uninterrupted[:3]]
     # ... and the run went on exactly as if uninterrupted
-    assert [strip(c) for c in cycles[3:]] == [strip(c) for c in uninterrupted[3:]]
+    assert [strip(c, ("seconds", "alarms")) for c in cycles[3:]] == [strip(c, ("seconds", "alarms"))
+                                                                      for c in uninterrupted[3:]]
 
 
 def test_a_database_that_is_not_idopts_is_refused_untouched(tmp_path):

@@ -136,7 +136,7 @@ class RunService:
                                                         "plant state); use model_states"))
             if problems:
                 raise InvalidInput(problems=problems)
-        pace = None if spec.as_fast_as_possible else (spec.pace or self.settings.default_pace)
+        pace = spec.requested_pace(self.settings.default_pace)
         row = self.repo.add(RunRow(
             scenario=sc.name, scenario_data=data, base_dir=base_dir, algorithm=spec.algorithm or sc.algorithm.value,
             seed=sc.seed if spec.seed is None else spec.seed, advisory=spec.advisory,
@@ -180,9 +180,9 @@ class RunService:
             raise scenario_problems(exc, ("body", "scenario")) from None
         seed = sc.seed if spec.seed is None else spec.seed
         group = self.repo.add_group(sc.name, seed)
-        runs = [self.create(schemas.RunCreate(scenario=spec.scenario, algorithm=alg, seed=seed, pace=spec.pace,
-                                              as_fast_as_possible=spec.as_fast_as_possible), group_id=group.id)
-                for alg in ALGORITHMS]
+        pace = schemas.requested_pace(spec, self.settings.default_pace)
+        runs = [self.create(schemas.RunCreate(scenario=spec.scenario, algorithm=alg, seed=seed, pace=pace),
+                            group_id=group.id) for alg in ALGORITHMS]
         if spec.start:
             runs = [self.control(r.id, RunAction.start) for r in runs]
         return group, runs
@@ -225,6 +225,8 @@ class RunService:
 
     def _set_status(self, run_id: int, status: RunStatus, error: str | None = None) -> RunRow:
         self.broadcaster.publish(f"run:{run_id}", self.repo.set_status(run_id, status, error))
+        if status in TERMINAL:  # an ended run's alarms return to normal
+            alarm_rules.close_ended_runs(self.repo.db, self.broadcaster, run_id)
         return self.get(run_id)
 
     # --- stepping (the worker's host) ------------------------------------------------------------
@@ -296,8 +298,7 @@ class RunService:
                 raise Conflict(f"expected the observation of cycle {engine.cycle + 1}, got cycle {obs.cycle}")
             observation = engine_observation(engine.case, obs)
             try:
-                record = engine.step(observation, obs.label)
-                record = self.commit_cycle(run_id, engine, record)
+                record = self.commit_cycle(run_id, engine, engine.step(observation, obs.label))
             except Exception:
                 self.advisory.pop(run_id, None)  # rebuilt from the last committed cycle next time
                 raise
@@ -311,6 +312,7 @@ class RunService:
     # --- service life cycle ----------------------------------------------------------------------
     def recover(self) -> list[int]:
         """After a restart, runs that were running come back paused at their last committed cycle."""
+        alarm_rules.close_ended_runs(self.repo.db, self.broadcaster)  # runs that ended before alarms closed
         ids = [r.id for r in self.find(status=RunStatus.running)]
         for run_id in ids:
             self._set_status(run_id, RunStatus.paused)
