@@ -1,3 +1,4 @@
+// @ts-check
 // Setpoint approvals of a supervised run (a plant over OPC UA): the pending recommendation beside
 // the setpoint the plant holds and what the limits allow, with Approve and Reject.
 //
@@ -18,9 +19,11 @@ const POLL_MS = 2000; // how often a supervised run's approvals are read
 const fmt = (v) => (typeof v === "number" && Number.isFinite(v) ? v.toPrecision(6).replace(/\.?0+$/, "") : "–");
 
 async function call(method, path, body) {
+  /** @type {Record<string, string>} */
   const headers = { Accept: "application/json" };
   const token = sessionStorage.getItem(TOKEN_KEY);
   if (token) headers.Authorization = `Bearer ${token}`;
+  /** @type {RequestInit} */
   const init = { method, headers, cache: "no-store" };
   if (body !== undefined) {
     headers["Content-Type"] = "application/json";
@@ -183,4 +186,4 @@ class ApprovalPanel {
   }
 }
 
-window.idoptApprovals = new ApprovalPanel();
+/** @type {any} */ (window).idoptApprovals = new ApprovalPanel();

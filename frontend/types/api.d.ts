@@ -128,6 +128,120 @@ export type Horizon = number;
 export type Id3 = number;
 export type LastSeq = number;
 export type Pace = number | null;
+export type Endpoint = string;
+export type Lower1 = number | null;
+/**
+ * largest change of one write, in the input's unit (rate-of-change limit)
+ */
+export type MaxStep = number | null;
+export type Upper1 = number | null;
+export type Mode = "advisory" | "supervised";
+/**
+ * integer counter of the plant's steady-state cycles
+ */
+export type Cycle = string;
+/**
+ * {output: {input: node}}
+ */
+export type Gradient = {
+  [k: string]: {
+    [k: string]: string;
+  };
+} | null;
+/**
+ * String node: the identified model is published
+ */
+export type Identified = string | null;
+/**
+ * the input at which the cycle ran (a measured value); default: the setpoint's value
+ */
+export type Applied = string | null;
+/**
+ * where the recommended input is published
+ */
+export type Recommendation = string | null;
+/**
+ * the setpoint the plant runs at (written after an approval)
+ */
+export type Setpoint = string;
+/**
+ * {input: probe nodes}
+ */
+export type Probes = {
+  [k: string]: ProbeNodes;
+} | null;
+/**
+ * the probe step h, in the input's unit
+ */
+export type Step = number;
+/**
+ * integer node: the cycle of the published recommendation
+ */
+export type RecommendationCycle = string | null;
+/**
+ * Boolean: the plant is at steady state
+ */
+export type Steady = string | null;
+/**
+ * a simulated plant's noise-free facts (a JSON string node of idopt plant-server): scored economics
+ */
+export type Truth = string | null;
+/**
+ * the client's application URI (the certificate's SAN URI)
+ */
+export type ApplicationUri = string;
+/**
+ * the client's application certificate (DER or PEM file)
+ */
+export type Certificate = string;
+export type Mode1 = "SignAndEncrypt" | "Sign";
+/**
+ * environment variable holding the user's password
+ */
+export type PasswordEnv = string | null;
+export type Policy = "Basic256Sha256";
+/**
+ * its private key (PEM or DER file)
+ */
+export type PrivateKey = string;
+/**
+ * the server's certificate (DER or PEM file): only this server is trusted
+ */
+export type ServerCertificate = string;
+/**
+ * user-name token; None: anonymous
+ */
+export type Username = string | null;
+/**
+ * longest wait for the plant's next steady state before an alarm
+ */
+export type CycleTimeout = number;
+/**
+ * wait for every value of a cycle after its counter moved
+ */
+export type Freshness = number;
+/**
+ * a value older than its cycle's counter by more than this is stale
+ */
+export type MaxAge = number;
+/**
+ * the subscription's interval
+ */
+export type PublishingInterval = number;
+/**
+ * first back-off after a fault
+ */
+export type ReconnectInitial = number;
+/**
+ * longest back-off
+ */
+export type ReconnectMax = number;
+/**
+ * one request (connect, read, write)
+ */
+export type RequestTimeout = number;
+export type Lower2 = number | null;
+export type Upper2 = number | null;
 export type Scenario = string;
 export type Seed = number;
 export type ShutdownCycle = number | null;
@@ -154,6 +268,11 @@ export type Name1 = string;
 export type Problems = string[];
 export type Source1 = "builtin" | "uploaded";
 export type Valid = boolean;
+/**
+ * This interface was referenced by `PageTypes`'s JSON-Schema
+ * via the `definition` "Mode".
+ */
+export type Mode2 = "advisory" | "supervised";
 
 /**
  * The REST and stream payloads the page reads (one root so that one file holds them all).
@@ -344,11 +463,165 @@ export interface RunOut {
   info?: CaseInfo | null;
   last_seq: LastSeq;
   pace: Pace;
+  plant?: PlantConnection | null;
   scenario: Scenario;
   seed: Seed;
   shutdown_cycle: ShutdownCycle;
   status: RunStatus;
   updated_at: UpdatedAt1;
+}
+/**
+ * Where a run's plant is (the ``plant`` field of a run).
+ *
+ * This interface was referenced by `PageTypes`'s JSON-Schema
+ * via the `definition` "PlantConnection".
+ */
+export interface PlantConnection {
+  opcua: OpcUaConnection;
+}
+/**
+ * A run's plant over OPC UA (the ``plant.opcua`` field of a run).
+ *
+ * This interface was referenced by `PageTypes`'s JSON-Schema
+ * via the `definition` "OpcUaConnection".
+ */
+export interface OpcUaConnection {
+  endpoint: Endpoint;
+  limits?: Limits;
+  mode?: Mode;
+  /**
+   * None: the node map of idopt plant-server
+   */
+  nodes?: NodeMap | null;
+  security?: Security | null;
+  timing?: Timing;
+  validity?: Validity;
+}
+/**
+ * per input
+ */
+export interface Limits {
+  [k: string]: SetpointLimit;
+}
+/**
+ * What a write to one setpoint may do (the case's input bounds always apply as well).
+ *
+ * This interface was referenced by `PageTypes`'s JSON-Schema
+ * via the `definition` "SetpointLimit".
+ */
+export interface SetpointLimit {
+  lower?: Lower1;
+  max_step?: MaxStep;
+  upper?: Upper1;
+}
+/**
+ * Where each quantity of a steady-state cycle is on the server.
+ *
+ * Give the plant's gradient estimate (``gradient``) or its probe measurements (``probes``; the
+ * central difference is then taken here), not both.
+ *
+ * This interface was referenced by `PageTypes`'s JSON-Schema
+ * via the `definition` "NodeMap".
+ */
+export interface NodeMap {
+  cycle: Cycle;
+  disturbances?: Disturbances1;
+  gradient?: Gradient;
+  identified?: Identified;
+  inputs: Inputs1;
+  outputs: Outputs1;
+  probes?: Probes;
+  recommendation_cycle?: RecommendationCycle;
+  steady?: Steady;
+  truth?: Truth;
+}
+/**
+ * known disturbances; one left out follows the case's schedule
+ */
+export interface Disturbances1 {
+  [k: string]: string;
+}
+export interface Inputs1 {
+  [k: string]: InputNodes;
+}
+/**
+ * The nodes of one manipulated input.
+ *
+ * This interface was referenced by `PageTypes`'s JSON-Schema
+ * via the `definition` "InputNodes".
+ */
+export interface InputNodes {
+  applied?: Applied;
+  recommendation?: Recommendation;
+  setpoint: Setpoint;
+}
+export interface Outputs1 {
+  [k: string]: string;
+}
+/**
+ * The probe measurements of one input: the outputs at u + h e_j and u - h e_j.
+ *
+ * This interface was referenced by `PageTypes`'s JSON-Schema
+ * via the `definition` "ProbeNodes".
+ */
+export interface ProbeNodes {
+  minus: Minus;
+  plus: Plus;
+  step: Step;
+}
+export interface Minus {
+  [k: string]: string;
+}
+export interface Plus {
+  [k: string]: string;
+}
+/**
+ * Basic256Sha256 with the client's application certificate, the server's certificate pinned,
+ * and a user-name token whose password is read from an environment variable (never stored).
+ *
+ * This interface was referenced by `PageTypes`'s JSON-Schema
+ * via the `definition` "Security".
+ */
+export interface Security {
+  application_uri?: ApplicationUri;
+  certificate: Certificate;
+  mode?: Mode1;
+  password_env?: PasswordEnv;
+  policy?: Policy;
+  private_key: PrivateKey;
+  server_certificate: ServerCertificate;
+  username?: Username;
+}
+/**
+ * Bounds on every wait, in seconds.
+ *
+ * This interface was referenced by `PageTypes`'s JSON-Schema
+ * via the `definition` "Timing".
+ */
+export interface Timing {
+  cycle_timeout?: CycleTimeout;
+  freshness?: Freshness;
+  max_age?: MaxAge;
+  publishing_interval?: PublishingInterval;
+  reconnect_initial?: ReconnectInitial;
+  reconnect_max?: ReconnectMax;
+  request_timeout?: RequestTimeout;
+}
+/**
+ * per output; default: the node's EURange property
+ */
+export interface Validity {
+  [k: string]: Validity1;
+}
+/**
+ * The range in which a measured value is used; outside it the cycle's data are refused.
+ *
+ * This interface was referenced by `PageTypes`'s JSON-Schema
+ * via the `definition` "Validity".
+ */
+export interface Validity1 {
+  lower?: Lower2;
+  upper?: Upper2;
 }
 /**
  * This interface was referenced by `PageTypes`'s JSON-Schema
