@@ -8,6 +8,7 @@ import logging
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -203,7 +204,7 @@ def cmd_score(args) -> int:
     from idopt.engine.output import read_result
     from idopt.study.metrics import run_metrics
 
-    rows = []
+    rows: list[dict[str, Any]] = []
     for path in args.runs:
         try:
             result = read_result(path)

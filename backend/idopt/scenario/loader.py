@@ -96,7 +96,7 @@ def expand_shorthands(data: dict) -> dict:
     alpha = jsdr.get("alpha") if isinstance(jsdr, dict) else None
     if _is_number(alpha) or (isinstance(alpha, list) and alpha and all(_is_number(a) for a in alpha)):
         fixed = {"values": alpha if isinstance(alpha, list) else [alpha], "strata": 0, "draws": None}
-        data = {**data, "jsdr": {**jsdr, "alpha": fixed}}
+        data = {**data, "jsdr": {**(jsdr or {}), "alpha": fixed}}
     return data
 
 
@@ -172,8 +172,9 @@ def parse_assignment(text: str) -> tuple[str, object]:
     return field.strip(), value
 
 
-def apply_overrides(data: dict, overrides: Sequence[tuple[str, object]], source: str) -> dict:
-    """``data`` with each (field path, value) set, in order."""
+def apply_overrides(data: object, overrides: Sequence[tuple[str, object]], source: str) -> object:
+    """``data`` with each (field path, value) set, in order (data that is not a mapping unchanged:
+    :func:`parse_scenario` reports it)."""
     for field, value in overrides:
         if not isinstance(data, dict):
             break  # parse_scenario reports the file

@@ -188,7 +188,7 @@ class CommonScenario(Strict):
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
     description: str = ""
     method: Method = Method.paper
-    algorithm: AlgorithmName = AlgorithmName.ecm
+    algorithm: AlgorithmName = AlgorithmName["ecm"]
     seed: int = Field(default=0, ge=0, lt=2**63)
     cycles: int = Field(ge=1, le=100_000)
     initial_input: dict[str, float]
@@ -221,7 +221,7 @@ class CommonScenario(Strict):
 
 
 #: the common fields and one section per policy of the registry that has settings (``baseline``, ``jsdr``)
-ScenarioBase: type[CommonScenario] = create_model(
+ScenarioBase: type[CommonScenario] = create_model(  # type: ignore[call-overload]  # fields from the registry
     "ScenarioBase", __base__=CommonScenario,
     **{name: (spec.settings, ...) for name, spec in POLICIES.items() if spec.settings is not None})
 
@@ -230,12 +230,12 @@ def _has_defaults(model: type[BaseModel]) -> bool:
     return all(not f.is_required() for f in model.model_fields.values())
 
 
-def case_scenario(case: type[CaseStudy]) -> type[ScenarioBase]:
+def case_scenario(case: type[CaseStudy]) -> type[CommonScenario]:
     """The scenario model of one case study: the common fields, ``case`` and its ``plant`` section."""
     params = case.parameters_model
     plant = (params, Field(default_factory=params)) if _has_defaults(params) else (params, ...)
     return create_model(f"{case.name.capitalize()}Scenario", __base__=ScenarioBase,
-                        case=(Literal[case.name], ...), plant=plant)
+                        case=(Literal[case.name], ...), plant=plant)  # type: ignore[arg-type]
 
 
 #: a scenario of any registered case study, told apart by its ``case`` field

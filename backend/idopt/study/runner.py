@@ -129,13 +129,15 @@ class Study:
         path = resolve_scenario_path(scenario)
         self.base_dir = str(path.parent.resolve())
         source = override_source(str(path), overrides)
-        self.data = apply_overrides(read_scenario_text(path.read_text(), str(path)), overrides, source)
+        data = apply_overrides(read_scenario_text(path.read_text(), str(path)), overrides, source)
+        self.name = parse_scenario(data, source, self.base_dir).name  # fail fast on a bad scenario
+        assert isinstance(data, dict)  # a valid scenario is a mapping
+        self.data: dict = data
         self.algorithms = list(algorithms)
         self.seeds = list(seeds)
         self.sweep = sweep
         self.settle = settle
         self.out_dir = Path(out_dir)
-        self.name = parse_scenario(self.data, source, self.base_dir).name  # fail fast on a bad scenario
 
     def tasks(self) -> list[Task]:
         variants = [(None, self.data)]
