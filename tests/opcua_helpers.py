@@ -7,7 +7,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import socket
-from collections.abc import Iterator
+from collections.abc import Awaitable, Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,15 @@ from idopt.plant.opcua.loop import start_loop, stop_loop
 #: quick bounds for tests on a loaded machine: short back-off, generous request timeouts
 TEST_TIMING = {"publishing_interval": 0.01, "request_timeout": 10.0, "cycle_timeout": 60.0, "freshness": 20.0,
                "reconnect_initial": 0.05, "reconnect_max": 0.5}
+
+
+def run_client(session: Callable[[], Awaitable[Any]], timeout: float = 30) -> Any:
+    """Run an OPC UA client session to its end (at most ``timeout`` s) on a loop of its own thread,
+    so it works whether or not the calling thread already runs a loop (playwright's sync API does)."""
+    async def bounded() -> Any:
+        return await asyncio.wait_for(session(), timeout)
+    with ThreadPoolExecutor(1) as pool:
+        return pool.submit(asyncio.run, bounded()).result(timeout + 10)
 
 
 def free_port() -> int:

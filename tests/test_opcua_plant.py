@@ -24,6 +24,7 @@ from .opcua_helpers import (
     endpoint,
     free_port,
     plant_server,
+    run_client,
     security_files,
     server_security,
 )
@@ -122,7 +123,6 @@ def test_sign_and_encrypt_with_a_user_token(tmp_path, monkeypatch):
 
 def test_the_server_is_a_plant_its_nodes_say_what_they_are():
     """Units and ranges as properties, a steady-state flag, and a cycle after a write settles (or a timer)."""
-    import asyncio
 
     async def browse(ep: str) -> dict:
         async with Client(ep) as client:
@@ -137,7 +137,7 @@ def test_the_server_is_a_plant_its_nodes_say_what_they_are():
             return out
 
     with plant_server(CSTR, seed=1, settle=0.3) as server:
-        facts = asyncio.run(browse(server.server.endpoint))
+        facts = run_client(lambda: browse(server.server.endpoint))
         assert facts["range"] == ua.Range(0.1, 10.0) and facts["unit"].DisplayName.Text == "L/min"
         assert facts["step"] == CSTR.probe_step and facts["cycle"] == 1 and facts["steady"] is True
         server.call(lambda: server.server.wait_cycle(2, 30))

@@ -5,7 +5,6 @@ words, inputs held, back-off, and no cycle lost or read twice)."""
 
 from __future__ import annotations
 
-import asyncio
 from collections.abc import Iterator
 from typing import Any
 
@@ -17,7 +16,7 @@ from fastapi.testclient import TestClient
 from idopt import Run, parse_scenario
 from idopt.api import create_app
 
-from ..opcua_helpers import TEST_TIMING, TcpRelay, assert_same_records, endpoint, free_port, plant_server
+from ..opcua_helpers import TEST_TIMING, TcpRelay, assert_same_records, endpoint, free_port, plant_server, run_client
 from .conftest import CSTR_SHORT, make_settings, wait_for
 
 pytestmark = pytest.mark.slow
@@ -84,7 +83,7 @@ def write_setpoint(ep: str, value: float) -> None:
             ns = await c.get_namespace_index("urn:idopt:plant")
             await c.get_node(ua.NodeId("Plant.Setpoints.F1", ns)).write_value(
                 ua.DataValue(ua.Variant(value, ua.VariantType.Double)))
-    asyncio.run(asyncio.wait_for(write(), 30))
+    run_client(write)
 
 
 def test_advisory_publishes_each_recommendation_and_writes_no_setpoint(client):
