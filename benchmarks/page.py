@@ -9,7 +9,10 @@ page watches it at 1366x768. Measured in the page:
   to the first animation frame after every chart on screen has drawn it (the frame it is painted
   in); p50, p95, max. Both clocks are this machine's.
 
-    python benchmarks/page.py [--pace 8] [--scenario subsea_repairs] [--algorithm ecm] [--cycles N]
+    python benchmarks/page.py [--pace 8] [--scenario subsea_repairs] [--algorithm ecm] [--cycles N] [--profile]
+
+  ``--profile`` also times, in the page, every Plotly call (per chart and call) and every animation
+  frame callback, and prints where the main thread's time went.
 
 * CPU seconds the browser's processes (renderer, GPU, browser) and the service used over the
   run, per cycle: the page's own cost, which a loaded machine does not inflate the way it inflates
@@ -63,6 +66,38 @@ LONGTASKS = """() => {
 }"""
 
 
+PROFILE = """() => {
+    // Wall-clock time of each Plotly call (synchronous part: Plotly draws before it returns) per
+    // chart and call, and of each animation-frame callback (the page's whole frame).
+    const calls = window.__plotlyCalls = {};
+    const frames = window.__frames = [];
+    for (const name of ['newPlot', 'react', 'extendTraces', 'redraw', 'relayout', 'restyle', 'update']) {
+        const orig = window.Plotly[name];
+        window.Plotly[name] = function (gd, ...rest) {
+            const t0 = performance.now();
+            const out = orig.call(this, gd, ...rest);
+            const fig = gd.closest && gd.closest('figure');
+            const key = `${fig ? fig.dataset.testid : '?'} ${name}`;
+            (calls[key] = calls[key] || []).push(performance.now() - t0);
+            return out;
+        };
+    }
+    const raf = window.requestAnimationFrame.bind(window);
+    window.requestAnimationFrame = (cb) => raf((ts) => {
+        const t0 = performance.now();
+        cb(ts);
+        frames.push(performance.now() - t0);
+    });
+}"""
+
+
+def summary(ms: list[float]) -> str:
+    """count, total, p50, p95, max of durations in ms."""
+    d = sorted(ms)
+    q = (lambda f: d[min(len(d) - 1, int(f * len(d)))]) if d else (lambda f: 0.0)
+    return f"{len(d):5d} calls, total {sum(d):8.0f} ms, p50 {q(0.5):6.1f}, p95 {q(0.95):6.1f}, max {q(1.0):6.1f} ms"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="subsea_repairs")
@@ -71,6 +106,7 @@ def main() -> int:
     ap.add_argument("--cycles", type=int, default=None, help="stop after this many cycles (default: the run's)")
     ap.add_argument("--width", type=int, default=1366)
     ap.add_argument("--height", type=int, default=768)
+    ap.add_argument("--profile", action="store_true", help="time each Plotly call and animation frame")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -89,6 +125,8 @@ def main() -> int:
                 page.wait_for_function("() => document.body.dataset.ready === 'true'", timeout=60_000)
                 page.wait_for_function("() => window.idoptPage.state().connection === 'open'", timeout=60_000)
                 page.evaluate(LONGTASKS)
+                if args.profile:
+                    page.evaluate(PROFILE)
                 browsers = chromium_processes()
                 server = psutil.Process(srv.proc.pid)
                 cpu0 = {p.pid: own_cpu_seconds(p) for p in browsers}, tree_cpu_seconds(server)
@@ -109,6 +147,7 @@ def main() -> int:
                 tasks = page.evaluate("window.__longtasks")
                 timings = page.evaluate("window.idoptPage.timings()")
                 state = page.evaluate("window.idoptPage.state()")
+                profile = page.evaluate("[window.__plotlyCalls, window.__frames]") if args.profile else None
                 browser.close()
         finally:
             srv.stop()
@@ -125,6 +164,11 @@ def main() -> int:
     print(f"CPU: Chromium {browser_cpu:.1f} s ({1000 * browser_cpu / horizon:.1f} ms a cycle, "
           f"{100 * browser_cpu / wall:.0f} % of one core), service {server_cpu:.1f} s; "
           f"load average {load0:.1f} at the start, {load1:.1f} at the end ({psutil.cpu_count()} cores)")
+    if profile:
+        calls, frames = profile
+        print(f"animation frames: {summary(frames)}")
+        for key in sorted(calls, key=lambda k: -sum(calls[k])):
+            print(f"  {key:32s} {summary(calls[key])}")
     print(json.dumps({"long_tasks": len(durations), "long_task_max_ms": max(durations, default=0),
                       "commit_to_screen_p95_ms": c2s["p95"], "js_errors": errors}))
     return 1 if errors else 0

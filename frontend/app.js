@@ -256,11 +256,14 @@ function frame() {
   renderHeader();
   renderReadoutPanel();
   updateControls();
-  if (!left && page.pending.length) {
-    // Every cycle received so far is drawn on the charts on screen: it is on screen at the next paint.
+  const completed = dashboard ? dashboard.completed : performance.timeOrigin + performance.now();
+  if (page.pending.length && page.pending[0].received <= completed) {
+    // The cycles received before the dashboard's last finished round are drawn on every chart on
+    // screen: they are on screen at the next paint.
     const drawn = performance.timeOrigin + performance.now();
-    const batch = page.pending;
-    page.pending = [];
+    const cut = page.pending.findIndex((t) => t.received > completed);
+    const batch = cut < 0 ? page.pending : page.pending.slice(0, cut);
+    page.pending = cut < 0 ? [] : page.pending.slice(cut);
     for (const t of batch) t.drawn = drawn;
     requestAnimationFrame(() => {
       const painted = performance.timeOrigin + performance.now();

@@ -1,12 +1,15 @@
 // @ts-check
 // Live Plotly charts of one run, or of a comparison group (three runs on the same axes).
 //
-// Each chart is drawn once with Plotly.newPlot; new cycles are appended with Plotly.extendTraces
-// while a trace is short, and the whole figure is redrawn with Plotly.react (decimated to at most
-// DRAW_LIMIT points a trace) after a snapshot, for long runs, and when its shapes change. One
-// Plotly call per chart and update; the page calls Dashboard.update once per animation frame with
-// a time budget, the charts on screen first. Every layout has a constant uirevision, so the
-// operator's zoom and pan survive. Overlays (true state, shutdowns, repairs) come from the records.
+// Each chart is drawn once with Plotly.newPlot. New cycles are appended to the trace arrays Plotly
+// holds (decimated incrementally: every stride-th cycle and the newest; the stride doubles when a
+// trace would pass DRAW_LIMIT points, the only time the arrays are rebuilt) and drawn with one
+// Plotly.redraw. Every Plotly data update redraws the whole chart (Plotly's extendTraces and react
+// both end in a full replot), so the page keeps that replot cheap (few points, no per-point text)
+// and rare: only charts on screen are drawn, each at most once a frame and no more often than its
+// own drawing cost allows (MIN_SHARE of the main thread). Every layout has a constant uirevision,
+// so the operator's zoom and pan survive. Overlays (true state, shutdowns, repairs) come from the
+// records.
 //
 // A chart is a list of "series": a Plotly trace plus how to get its points from a run's records.
 // A series remembers how many records it has drawn; appending draws the rest.
@@ -52,6 +55,15 @@ const PLOT_CONFIG = {
 /** Above this many points a trace is drawn decimated (every k-th cycle and the last); hover on the
  * chart shows the hovered cycle's full record in the readouts, and the CSV export has every cycle. */
 export const DRAW_LIMIT = 400;
+/** A chart is redrawn at most every (drawing time of the charts on screen / MIN_SHARE) ms: drawing
+ * takes at most this share of the main thread, and a slow machine draws less often, not later. */
+const MIN_SHARE = 0.35;
+/** A line drawn with markers loses them past this many points: at a few pixels apart they add
+ * nothing to the line, and each is an SVG node that Plotly redraws (half the cost of a chart). */
+const MARKER_LIMIT = 80;
+
+/** A trace's mode for ``n`` points. @param {Record<string, any>} trace @param {number} n */
+const modeFor = (trace, n) => (trace.mode === "lines+markers" && n > MARKER_LIMIT ? "lines" : trace.mode);
 
 /** @param {string} algorithm */
 export function algoStyle(algorithm) {
@@ -102,25 +114,24 @@ const constrainedName = (name) => name.replace(/_(min|max|lower|upper)$/, "");
  * @property {number} drawn  points drawn so far (records read)
  * @property {() => number} available
  * @property {(i: number) => [number, number | null] | null} point
- * @property {(i: number) => string} [label]  a text drawn at the point (trace mode "text")
+ * @property {boolean} [sparse]  few points (labels): never decimated
+ * @property {boolean} [tail]  the last point drawn is the newest record's, off the stride
  */
 
 /** A series over a run's records: y(record) (null: a gap), x(record) (default: its cycle),
  * include(record) (false: no point at all).
  * @param {RunView} run @param {Record<string, any>} trace
  * @param {(r: CycleRecord, i: number) => number | null | undefined} y
- * @param {{x?: (r: CycleRecord) => number, include?: (r: CycleRecord) => boolean,
- *   text?: (r: CycleRecord, i: number) => string}} [opts]
+ * @param {{x?: (r: CycleRecord) => number, include?: (r: CycleRecord, i: number) => boolean,
+ *   sparse?: boolean}} [opts]
  * @returns {Series} */
 function recordSeries(run, trace, y, opts = {}) {
-  const text = opts.text;
   return {
-    trace, drawn: 0,
+    trace, drawn: 0, sparse: opts.sparse,
     available: () => run.records.length,
-    label: text ? (i) => text(run.records[i], i) : undefined,
     point(i) {
       const r = run.records[i];
-      if (!r || (opts.include && !opts.include(r))) return null;
+      if (!r || (opts.include && !opts.include(r, i))) return null;
       const v = y(r, i);
       return [opts.x ? opts.x(r) : r.cycle, v === undefined ? null : v];
     },
@@ -148,27 +159,28 @@ function fixedSeries(trace, x, y) {
   return { trace, drawn: x.length, available: () => x.length, point: (i) => [x[i], y[i]] };
 }
 
-/** The points of records ``from``..``to`` (every ``stride``-th, the labelled ones, and always
- * the last), with their labels when ``withText``.
- * @param {Series} series @param {number} from @param {number} to @param {number} [stride] @param {boolean} [withText] */
-function pointsOf(series, from, to, stride = 1, withText = false) {
-  /** @type {number[]} */
-  const x = [];
-  /** @type {(number | null)[]} */
-  const y = [];
-  /** @type {string[]} */
-  const text = [];
-  for (let i = from; i < to; i += 1) {
-    const label = series.label ? series.label(i) : "";
-    if (stride > 1 && i % stride !== 0 && i !== to - 1 && !label) continue;
+/** Append the points of records ``series.drawn``..``to`` to ``x``, ``y`` (the arrays Plotly holds):
+ * every ``stride``-th record and always the newest. The newest, when off the stride, is a "tail"
+ * point, replaced by the next append.
+ * @param {Series} series @param {number[]} x @param {(number | null)[]} y @param {number} to @param {number} stride */
+function appendPoints(series, x, y, to, stride) {
+  const k = series.sparse ? 1 : stride;
+  if (series.tail) {
+    x.pop();
+    y.pop();
+    series.tail = false;
+  }
+  for (let i = series.drawn; i < to; i += 1) {
+    const onStride = i % k === 0;
+    if (!onStride && i !== to - 1) continue;
     const p = series.point(i);
     if (p) {
       x.push(p[0]);
       y.push(p[1]);
-      if (withText) text.push(label);
+      series.tail = !onStride;
     }
   }
-  return { x, y, text };
+  series.drawn = to;
 }
 
 // ---- layout helpers -------------------------------------------------------------------------------
@@ -258,20 +270,21 @@ function trueStateSeries(run, colours, states) {
     const parts = state.split("->");
     const colour = colours[parts[parts.length - 1]] || MUTED.grey;
     const blend = parts.length > 1;
-    return recordSeries(run, {
-      type: "scatter", mode: "lines+text", name: `true state ${pretty(state)}`, showlegend: false,
+    const inState = (/** @type {CycleRecord | undefined} */ r) => Boolean(r && running(r) && r.true_state === state);
+    // The band itself (a line through the cycles in this state) and, as a trace of its own with a
+    // point only where a stretch begins, its label: per-point text on the band would make Plotly
+    // lay out a text node for every cycle at every redraw.
+    return [recordSeries(run, {
+      type: "scatter", mode: "lines", name: `true state ${pretty(state)}`, showlegend: false,
       line: { color: blend ? rgba(colour, 0.45) : colour, width: 13 }, connectgaps: false,
-      textposition: "middle right", textfont: { size: 10, color: blend ? "#000000" : inkOn(colour) },
       hovertemplate: `true state: ${pretty(state)}<extra>cycle %{x}</extra>`,
       meta: { band: state },
-    }, (r) => (running(r) && r.true_state === state ? TRUE_STATE_Y : null), {
-      text: (r, i) => {
-        const prev = run.records[i - 1];
-        return running(r) && r.true_state === state && (!prev || prev.true_state !== state || !running(prev))
-          ? pretty(state) : "";
-      },
-    });
-  });
+    }, (r) => (inState(r) ? TRUE_STATE_Y : null)), recordSeries(run, {
+      type: "scatter", mode: "text", name: `true state ${pretty(state)} label`, showlegend: false,
+      text: pretty(state), textposition: "middle right", hoverinfo: "skip",
+      textfont: { size: 10, color: blend ? "#000000" : inkOn(colour) },
+    }, () => TRUE_STATE_Y, { include: (r, i) => inState(r) && !inState(run.records[i - 1]), sparse: true })];
+  }).flat();
 }
 
 /** Dashed lines where the unit was replaced (the record's ``plant_cycle`` restarted at 1).
@@ -348,29 +361,34 @@ class Chart {
     this.needsReset = true;
     this.created = false;
     this.stride = 1;
-    /** @type {number[]} records available at the last draw, per series */
-    this.seen = [];
   }
 
-  /** Something to draw: new records, a reset, or (cheaply told) a change of shapes. */
+  /** Something to draw: new records or a reset. */
   dirty() {
     return this.needsReset || !this.created || this.series.some((s) => s.available() !== s.drawn);
   }
 
-  /** The stride that keeps every trace at most DRAW_LIMIT points. */
+  /** The stride that keeps every trace at most DRAW_LIMIT points: a power of two, so that a
+   * longer run only ever doubles it (and the decimated points stay a subset). */
   _stride() {
     const n = Math.max(0, ...this.series.map((s) => s.available()));
-    return Math.max(1, Math.ceil(n / DRAW_LIMIT));
+    let k = 1;
+    while (n > k * DRAW_LIMIT) k *= 2;
+    return k;
   }
 
-  _draw() {
+  /** The whole figure from the records (first draw, a snapshot, records replaced, a new stride). */
+  _rebuild() {
     const stride = this._stride();
-    const withText = this.series.some((s) => s.label);
     const traces = this.series.map((s) => {
-      const n = s.available();
-      const { x, y, text } = pointsOf(s, 0, n, stride, withText);
-      s.drawn = n;
-      return withText ? { ...s.trace, x, y, text } : { ...s.trace, x, y };
+      /** @type {number[]} */
+      const x = [];
+      /** @type {(number | null)[]} */
+      const y = [];
+      s.drawn = 0;
+      s.tail = false;
+      appendPoints(s, x, y, s.available(), stride);
+      return { ...s.trace, mode: modeFor(s.trace, x.length), x, y };
     });
     const dyn = this.dynamicShapes();
     this.shapesKey = JSON.stringify(dyn);
@@ -393,45 +411,30 @@ class Chart {
     this.needsReset = false;
   }
 
-  /** Draw what is new, with one Plotly call: appended points (extendTraces) while the traces are
-   * short and the shapes unchanged, else the whole (decimated) figure (react). */
+  /** Draw what is new with one Plotly call: the new points appended to the arrays Plotly holds
+   * (and the overlays' shapes, when they changed), then Plotly.redraw; the whole figure only
+   * after a reset, replaced records or a new stride. */
   update() {
     if (!this.dirty()) return;
-    if (this.needsReset || !this.created || this._stride() > 1) {
-      this._draw();
-      return;
-    }
-    if (this.series.some((s) => s.available() < s.drawn)) {
-      this._draw();
-      return;
-    }
-    const dyn = this.dynamicShapes();
-    if (JSON.stringify(dyn) !== this.shapesKey) {
-      this._draw();
-      return;
-    }
-    /** @type {number[][]} */
-    const xs = [];
-    /** @type {(number | null)[][]} */
-    const ys = [];
-    /** @type {string[][]} */
-    const texts = [];
-    /** @type {number[]} */
-    const idx = [];
-    const withText = this.series.some((s) => s.label);
-    this.series.forEach((s, i) => {
-      const n = s.available();
-      if (n === s.drawn) return;
-      const { x, y, text } = pointsOf(s, s.drawn, n, 1, withText);
-      s.drawn = n;
-      if (x.length) {
-        xs.push(x);
-        ys.push(y);
-        texts.push(text);
-        idx.push(i);
+    if (this.needsReset || !this.created || this._stride() !== this.stride
+      || this.series.some((s) => s.available() < s.drawn) || this.el.data?.length !== this.series.length) {
+      this._rebuild();
+    } else {
+      const data = this.el.data;
+      this.series.forEach((s, i) => {
+        const n = s.available();
+        if (n === s.drawn) return;
+        appendPoints(s, data[i].x, data[i].y, n, this.stride);
+        data[i].mode = modeFor(s.trace, data[i].x.length);
+      });
+      const dyn = this.dynamicShapes();
+      const key = JSON.stringify(dyn);
+      if (key !== this.shapesKey) {
+        this.shapesKey = key;
+        this.el.layout.shapes = [...structuredClone(this.layout.shapes), ...dyn];
       }
-    });
-    if (idx.length) P().extendTraces(this.el, withText ? { x: xs, y: ys, text: texts } : { x: xs, y: ys }, idx);
+      P().redraw(this.el);
+    }
   }
 
   /** Points in trace i (as Plotly holds them). @param {number} [i] */
@@ -745,6 +748,14 @@ export class Dashboard {
     this.observer = null;
     /** @type {(() => void) | null} called when a chart comes into view (to draw it) */
     this.onShown = null;
+    /** @type {Chart[]} the charts the current round has yet to draw */
+    this.round = [];
+    this.roundStart = 0;
+    this.roundCost = 0;
+    /** performance.now() when the next round may start */
+    this.roundDue = 0;
+    /** every record received before this (performance.timeOrigin + now, ms) is on screen */
+    this.completed = 0;
   }
 
   build() {
@@ -812,34 +823,49 @@ export class Dashboard {
   /** Redraw everything from the records at the next update (after a snapshot). */
   markReset() {
     for (const c of this.charts) c.needsReset = true;
+    this.roundDue = 0;
   }
 
-  /** A chart is drawn at once when on screen; off screen, at most every ``offscreenMs``.
+  /** On screen: a third of it shows (everything counts when the browser cannot tell).
    * @param {Chart} c */
   _onScreen(c) {
     return !this.observer || this.visible.has(c.el);
   }
 
   /**
-   * Draw what is new, within a time budget (one animation frame's work): the charts on screen
-   * first; a chart off screen waits until it comes into view (or ``offscreenMs``). Returns true
-   * when something on screen is left for the next frame.
+   * Draw what is new, within a time budget (one animation frame's work), in rounds: a round draws
+   * every chart on screen that has something new (and a chart never drawn yet), one after the
+   * other, as many a frame as the budget allows; the next round starts once the charts have had
+   * at most MIN_SHARE of the time since the last one began. A chart off screen (another tab,
+   * scrolled away) waits until it comes into view. Returns true while a round is under way or due.
+   * ``completed`` is then the time (performance.timeOrigin + now) before which every record
+   * received is drawn on every chart on screen.
    * @param {number} budgetMs
-   * @param {number} [offscreenMs]
    */
-  update(budgetMs, offscreenMs = 30_000) {
+  update(budgetMs) {
     const t0 = performance.now();
-    const now = Date.now();
-    const order = [...this.charts].sort((a, b) => Number(this._onScreen(b)) - Number(this._onScreen(a)));
-    for (const c of order) {
-      if (!c.dirty()) continue;
-      const due = this._onScreen(c) || now - (/** @type {any} */ (c).lastDraw || 0) >= offscreenMs || !c.created;
-      if (!due) continue;
-      if (performance.now() - t0 > budgetMs) break;
-      c.update();
-      /** @type {any} */ (c).lastDraw = now;
+    const wanted = (/** @type {Chart} */ c) => c.dirty() && (!c.created || this._onScreen(c));
+    if (!this.round.length) {
+      if (!this.charts.some(wanted)) {
+        this.completed = performance.timeOrigin + t0;
+        return false;
+      }
+      if (t0 < this.roundDue) return true;
+      this.round = this.charts.filter(wanted);
+      this.roundStart = t0;
+      this.roundCost = 0;
     }
-    return this.charts.some((c) => c.dirty() && (this._onScreen(c) || !c.created));
+    while (this.round.length && performance.now() - t0 <= budgetMs) {
+      const c = /** @type {Chart} */ (this.round.shift());
+      const t1 = performance.now();
+      if (wanted(c)) c.update();
+      this.roundCost += performance.now() - t1;
+    }
+    if (!this.round.length) {
+      this.completed = performance.timeOrigin + this.roundStart;
+      this.roundDue = this.roundStart + this.roundCost / MIN_SHARE;
+    }
+    return this.round.length > 0 || this.charts.some(wanted);
   }
 
   /** Records drawn in each belief chart (its first model's series), by run id. */
