@@ -6,10 +6,10 @@
 // trace would pass DRAW_LIMIT points, the only time the arrays are rebuilt) and drawn with one
 // Plotly.redraw. Every Plotly data update redraws the whole chart (Plotly's extendTraces and react
 // both end in a full replot), so the page keeps that replot cheap (few points, no per-point text)
-// and rare: only charts on screen are drawn, each at most once a frame and no more often than its
-// own drawing cost allows (MIN_SHARE of the main thread). Every layout has a constant uirevision,
-// so the operator's zoom and pan survive. Overlays (true state, shutdowns, repairs) come from the
-// records.
+// and rare: only charts on screen are drawn, in rounds (every chart with something new, within a
+// frame budget) paced so that drawing takes at most MIN_SHARE of the main thread. Every layout
+// has a constant uirevision, so the operator's zoom and pan survive. Overlays (true state,
+// shutdowns, repairs) come from the records.
 //
 // A chart is a list of "series": a Plotly trace plus how to get its points from a run's records.
 // A series remembers how many records it has drawn; appending draws the rest.
