@@ -51,19 +51,42 @@ class Kinetics(BaseModel):
         return self
 
 
+#: Candidate rate constants, by source. ``code``: the original code's ``par.k`` (spec cstr.md
+#: section 3), what the recorded runs used. ``paper_table1``: the paper's Table 1 (spec cstr.md
+#: section 16): M12 k2 = 1.20, family 2 ten times the code's, family 3 rounded.
+MODEL_TABLES: dict[str, dict[str, dict[str, float | int]]] = {
+    "code": {
+        "M11": {"family": 1, "k1": 0.75, "k2": 1.2},
+        "M12": {"family": 1, "k1": 0.72, "k2": 1.5},
+        "M13": {"family": 1, "k1": 0.75, "k2": 1.5},
+        "M21": {"family": 2, "k3": 0.0254, "k4": 0.0166},
+        "M22": {"family": 2, "k3": 0.02, "k4": 0.02},
+        "M23": {"family": 2, "k3": 0.028, "k4": 0.02},
+        "M31": {"family": 3, "k1": 0.1295},
+        "M32": {"family": 3, "k1": 0.135},
+        "M33": {"family": 3, "k1": 0.12},
+    },
+    "paper_table1": {
+        "M11": {"family": 1, "k1": 0.75, "k2": 1.20},
+        "M12": {"family": 1, "k1": 0.72, "k2": 1.20},
+        "M13": {"family": 1, "k1": 0.75, "k2": 1.50},
+        "M21": {"family": 2, "k3": 0.25, "k4": 0.17},
+        "M22": {"family": 2, "k3": 0.20, "k4": 0.20},
+        "M23": {"family": 2, "k3": 0.28, "k4": 0.20},
+        "M31": {"family": 3, "k1": 0.13},
+        "M32": {"family": 3, "k1": 0.14},
+        "M33": {"family": 3, "k1": 0.12},
+    },
+}
+
+
+def model_table(name: str) -> dict[str, Kinetics]:
+    """The candidate models of a named parameter table (see :data:`MODEL_TABLES`)."""
+    return {m: Kinetics(**k) for m, k in MODEL_TABLES[name].items()}
+
+
 def _default_models() -> dict[str, Kinetics]:
-    # The table of the original code (cstr.md section 3); the paper's Table 1 differs (docs/method.md).
-    return {
-        "M11": Kinetics(family=1, k1=0.75, k2=1.2),
-        "M12": Kinetics(family=1, k1=0.72, k2=1.5),
-        "M13": Kinetics(family=1, k1=0.75, k2=1.5),
-        "M21": Kinetics(family=2, k3=0.0254, k4=0.0166),
-        "M22": Kinetics(family=2, k3=0.02, k4=0.02),
-        "M23": Kinetics(family=2, k3=0.028, k4=0.02),
-        "M31": Kinetics(family=3, k1=0.1295),
-        "M32": Kinetics(family=3, k1=0.135),
-        "M33": Kinetics(family=3, k1=0.12),
-    }
+    return model_table("code")
 
 
 class CstrParameters(BaseModel):
@@ -78,7 +101,16 @@ class CstrParameters(BaseModel):
     k2: float = Field(default=1.5, gt=0, description="plant rate constant of 2B -> D [L/(mol min)]")
     true_model: str = Field(default="M13", description="candidate that the plant equals (for scoring)")
     impurity: Impurity = Field(default=Impurity.measured_mean, description="family-3 impurity source")
+    model_table: Literal["code", "paper_table1"] = Field(
+        default="code", description="candidate rate constants: the original code's table or the paper's Table 1 "
+                                    "(docs/method.md); 'models' given explicitly wins")
     models: dict[str, Kinetics] = Field(default_factory=_default_models)
+
+    @model_validator(mode="after")
+    def _models_of_table(self) -> CstrParameters:
+        if "models" not in self.model_fields_set:
+            self.models = model_table(self.model_table)
+        return self
 
 
 class CstrCase(CaseStudy):

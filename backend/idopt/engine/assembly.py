@@ -56,6 +56,38 @@ def estimate_covariance(case: CaseStudy, scenario, u0: np.ndarray, step: np.ndar
     return sample_covariance(np.array(samples))
 
 
+def exact_covariance(case: CaseStudy, scenario, u0: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """The noise model's Sigma of f = (y, dy/du) at u0, shape (n_y (1 + n_u),) squared.
+
+    Every output of every evaluation (centre, u0 +- h e_j) gets its own draw, so Sigma is
+    diagonal: var y_i = s_i(u0)^2 and var dy_i/du_j = (s_i(u0 + h e_j)^2 + s_i(u0 - h e_j)^2) / (2 h_j)^2,
+    with s = sigma, or sigma |y| for relative noise.
+    """
+    model = case.plant_model()
+    d0 = case.disturbance_at(1)
+    theta = case.plant_theta(1, d0)
+    centre = model.solve(u0, theta, case.initial_state_guess(u0))
+    if not centre.success:
+        raise RunError(f"covariance.exact: plant steady state not found at u0 = {u0}")
+    sigma, relative = scenario.noise.sigma, scenario.noise.relative
+
+    def sd(y: np.ndarray) -> np.ndarray:
+        return sigma * np.abs(y) if relative else np.full_like(y, sigma)
+
+    variances = [sd(centre.y) ** 2]
+    for j in range(len(u0)):
+        sides = []
+        for sign in (+1.0, -1.0):
+            u = np.array(u0, dtype=float)
+            u[j] += sign * step[j]
+            probe = model.solve(u, theta, centre.x)
+            if not probe.success:
+                raise RunError(f"covariance.exact: plant steady state not found at probe u = {u}")
+            sides.append(sd(probe.y) ** 2)
+        variances.append((sides[0] + sides[1]) / (2 * step[j]) ** 2)
+    return np.diag(np.concatenate(variances))
+
+
 @dataclass
 class RunParts:
     """Everything a run steps with; see :func:`assemble`."""
@@ -114,7 +146,11 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
         if plant is None:
             plant, noise_source = _plant(case, sc, u0, step, seed, horizon, noise_file, observations, external)
 
-        if sc.covariance.file is not None:
+        if sc.covariance.exact:
+            if plant is None or not getattr(plant, "simulated", False):
+                raise RunError("covariance.exact needs a simulated plant; give covariance.file for a replay")
+            cov = exact_covariance(case, sc, u0, step)
+        elif sc.covariance.file is not None:
             cov = load_covariance(sc.covariance.file, observation_order(outputs, inputs))
         elif not plant.simulated:
             raise RunError("covariance.estimate needs a simulated plant; give covariance.file for a replay")

@@ -59,17 +59,20 @@ class CovarianceEstimate(Strict):
 
 
 class CovarianceSettings(Strict):
-    """Sigma of the observation f = (y, dy/du): a file, or estimated at start-up."""
+    """Sigma of the observation f = (y, dy/du): a file, estimated at start-up, or the simulated
+    noise model's own (``exact``: a benchmark; a real plant has no such thing)."""
 
     file: DataFile = None
     estimate: CovarianceEstimate | None = None
+    exact: bool = Field(default=False, description="the noise model's true Sigma at the initial input (diagonal: "
+                                                   "independent draws per output and evaluation)")
 
     _resolve = field_validator("file", mode="after")(resolve_data_file)
 
     @model_validator(mode="after")
     def _exactly_one(self) -> CovarianceSettings:
-        if (self.file is None) == (self.estimate is None):
-            raise ValueError("give exactly one of 'file' or 'estimate'")
+        if sum((self.file is not None, self.estimate is not None, self.exact)) != 1:
+            raise ValueError("give exactly one of 'file', 'estimate' or 'exact: true'")
         return self
 
 

@@ -77,6 +77,7 @@ def run_metrics(result: RunResult, settle: int = 20) -> dict:
     for state, onset in state_changes(cycles):
         first = next((c.cycle for c in running if c.cycle >= onset and c.identified == state), None)
         m[f"delay_{state}"] = (first - onset) if first is not None else math.nan
+    m.update(followup_metrics(result))
     shutdown = result.shutdown_cycle
     m["shutdown_cycle"] = shutdown if shutdown is not None else math.nan
     if result.shutdown_model is not None:
@@ -105,6 +106,35 @@ def run_metrics(result: RunResult, settle: int = 20) -> dict:
     return m
 
 
+def followup_metrics(result: RunResult) -> dict:
+    """Censoring times and the plant-judged shutdown (definitions issue 12 may refine).
+
+    * ``last_operating_cycle``: the follow-up of a run; ``held_from_cycle`` is censored there.
+    * ``followup_<S>``: cycles from the onset of the change to S to the last operating cycle,
+      the censoring time of ``delay_<S>`` when S is never identified.
+    * ``shutdown_plant_weight``: the plant's blend weight of the shutdown model at the shutdown
+      cycle (``truth.health``; above 1 where a schedule extrapolates beyond the model).
+    * ``premature_shutdown_plant``: 1 if the plant was shut down while that weight was below 0.5,
+      else 0 (also 0 without a shutdown); absent when the records carry no plant health.
+    """
+    cycles = result.cycles
+    running = [c for c in cycles if c.running]
+    m: dict = {}
+    if not running:
+        return m
+    last = running[-1].cycle
+    m["last_operating_cycle"] = last
+    for state, onset in state_changes(cycles):
+        m[f"followup_{state}"] = last - onset
+    model = result.shutdown_model
+    if model is not None and all(c.truth is not None and c.truth.health for c in running):
+        at = next((c for c in cycles if c.cycle == result.shutdown_cycle), None)
+        weight = at.truth.health.get(model, 0.0) if at is not None and at.truth is not None else math.nan
+        m["shutdown_plant_weight"] = weight
+        m["premature_shutdown_plant"] = float(result.shutdown_cycle is not None and weight < 0.5)
+    return m
+
+
 def mean_ci(values: list[float]) -> dict:
     """Mean, 95% t-interval half-width and count of the finite values (NaN = event absent)."""
     v = np.array([x for x in values if x is not None and not math.isnan(x)], dtype=float)
@@ -116,12 +146,26 @@ def mean_ci(values: list[float]) -> dict:
 
 
 def aggregate(rows: list[dict]) -> dict[str, dict[str, dict]]:
-    """Per group (``group`` key of each row) and metric: :func:`mean_ci` over the rows."""
+    """Per group (``group`` key of each row) and metric: :func:`mean_ci` over the rows (descriptive).
+
+    A time to an event (``delay_*``, ``held_from_cycle``, ``shutdown_cycle``) also gets its
+    Kaplan-Meier median with a 95 % interval and the count of runs with the event (``km_*``,
+    ``events``, ``at_risk``): the mean over the runs that reach the event is not an estimate of
+    anything when some runs never do.
+    """
+    from idopt.study.statistics import censoring_metric, survival_of
+
     groups: dict[str, list[dict]] = {}
     for row in rows:
-        groups.setdefault(row["group"], []).append(row["metrics"])
+        groups.setdefault(row["group"], []).append(row)
     out = {}
-    for group, metrics in groups.items():
+    for group, grows in groups.items():
+        metrics = [r["metrics"] for r in grows]
         names = sorted({k for m in metrics for k in m})
         out[group] = {k: mean_ci([m.get(k, math.nan) for m in metrics]) for k in names}
+        for k in names:
+            if censoring_metric(k) is not None:
+                km = survival_of(grows, k)
+                out[group][k].update(km_median=km.median, km_low=km.median_low, km_high=km.median_high,
+                                     events=km.events, at_risk=km.n)
     return out

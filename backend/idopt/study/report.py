@@ -17,6 +17,7 @@ from plotly.subplots import make_subplots
 
 from idopt.engine.output import sanitize
 from idopt.study.metrics import aggregate
+from idopt.study.statistics import censoring_metric, event_metrics, fmt_interval, fmt_p, paired_table, survival_of
 
 COLORS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000", "#999999")
 DESCRIPTIONS = {
@@ -33,7 +34,11 @@ DESCRIPTIONS = {
     "solver_failures": "cycles whose solves failed (input held)",
     "exploration_cycles": "JSDR cycles whose applied alpha is below 0.5 (exploring)",
     "seconds_per_cycle": "wall-clock seconds per cycle (not deterministic)",
+    "shutdown_plant_weight": "the plant's blend weight of the shutdown model at the shutdown (truth.health)",
+    "premature_shutdown_plant": "shut down while the plant's weight of the shutdown model was below 0.5 (0 if none)",
 }
+#: bookkeeping metrics (censoring times), in the CSV but not in the tables
+HIDDEN = ("last_operating_cycle", "followup_")
 
 
 def describe(metric: str) -> str:
@@ -43,6 +48,9 @@ def describe(metric: str) -> str:
 
 
 def fmt(stat: dict, digits: int = 4) -> str:
+    """``mean ± half-width (n/N)``; a time to an event: ``KM median [95 % CI] (events/at risk)``."""
+    if "km_median" in stat:
+        return fmt_km(stat, digits)
     if stat["n"] == 0:
         return "-"
     mean = f"{stat['mean']:.{digits}g}"
@@ -51,8 +59,22 @@ def fmt(stat: dict, digits: int = 4) -> str:
     return mean + ci + missing
 
 
+def fmt_km(stat: dict, digits: int = 4) -> str:
+    if not stat.get("at_risk"):
+        return "-"
+    events = f"({stat['events']}/{stat['at_risk']})"
+
+    def v(x) -> str:
+        return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}g}"
+
+    if v(stat["km_median"]) == "-":
+        return f"not reached {events}"
+    high = "n.r." if v(stat["km_high"]) == "-" else v(stat["km_high"])
+    return f"{v(stat['km_median'])} [{v(stat['km_low'])}, {high}] {events}"
+
+
 def metric_names(summary: dict) -> list[str]:
-    names = sorted({k for g in summary.values() for k in g})
+    names = sorted({k for g in summary.values() for k in g if not k.startswith(HIDDEN)})
     first = [k for k in DESCRIPTIONS if k in names]
     return [k for k in names if k.startswith("delay_")] + [k for k in first if not k.startswith("delay_")] + \
         [k for k in names if k not in DESCRIPTIONS and not k.startswith("delay_")]
@@ -77,6 +99,105 @@ def per_seed_table(rows: list[dict], metrics: list[str] | None = None) -> str:
     lines += [f"| {r['group']} | {r['seed']} | " + " | ".join(cell(r["metrics"].get(m)) for m in metrics) + " |"
               for r in rows]
     return "\n".join(lines) + "\n"
+
+
+def _num(v, digits: int = 4) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}g}"
+
+
+PAIRED_HEADER = ("metric", "a", "b", "pairs", "mean a", "mean b", "mean b − a", "95 % CI (t)",
+                 "95 % CI (BCa bootstrap)", "b<a / = / b>a", "Wilcoxon p")
+
+
+def paired_cells(e: dict) -> list[str]:
+    """One paired comparison as table cells (see PAIRED_HEADER)."""
+    censored = censoring_metric(e["metric"]) is not None
+    return [e["metric"], e["a"], e["b"], f"{e['n']}/{e['of']}" if e["n"] != e["of"] else str(e["n"]),
+            _num(e["mean_a"]), _num(e["mean_b"]), _num(e["mean_diff"]) + (" (both observed)" if censored else ""),
+            fmt_interval(e["t_low"], e["t_high"]), fmt_interval(e["boot_low"], e["boot_high"]),
+            f"{e['b_lower']} / {e['ties']} / {e['b_higher']}", fmt_p(e["p_wilcoxon"])]
+
+
+def paired_markdown(entries: list[dict]) -> str:
+    lines = ["| " + " | ".join(PAIRED_HEADER) + " |", "|---" * len(PAIRED_HEADER) + "|"]
+    lines += ["| " + " | ".join(paired_cells(e)) + " |" for e in entries]
+    return "\n".join(lines) + "\n"
+
+
+def survival_markdown(rows: list[dict]) -> str:
+    events = event_metrics(rows)
+    groups = list(dict.fromkeys(r["group"] for r in rows))
+    lines = ["| group | " + " | ".join(events) + " |", "|---" * (len(events) + 1) + "|"]
+    for g in groups:
+        sub = [r for r in rows if r["group"] == g]
+        cells = []
+        for ev in events:
+            km = survival_of(sub, ev)
+            cells.append(fmt_km({"km_median": km.median, "km_low": km.median_low, "km_high": km.median_high,
+                                 "events": km.events, "at_risk": km.n}))
+        lines.append(f"| {g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+SUMMARY_NOTES = """Descriptive columns: mean ± 95 % t half-width over seeds, (n/N) where a metric exists in n of N
+runs. Times to an event (delay_*, held_from_cycle, shutdown_cycle) are Kaplan-Meier medians
+[95 % interval] (events/runs): a run that never reaches the event is censored at the end of its
+operation (n.r.: the interval's edge is not reached). Comparisons are **paired**: every group sees
+the same noise at a seed, so b − a is taken per seed; censored times rank after every observed one
+in the Wilcoxon signed-rank test, and their mean difference is over the pairs where both are observed.
+"""
+
+
+def summary_markdown(rows: list[dict], summary: dict, paired: list[dict]) -> str:
+    parts = ["## Descriptive (unpaired)\n", markdown_table(summary)]
+    if event_metrics(rows):
+        parts += ["\n## Time to an event (Kaplan-Meier)\n", survival_markdown(rows)]
+    if paired:
+        parts += ["\n## Paired comparisons (b − a per seed)\n", paired_markdown(paired)]
+    parts += ["\n", SUMMARY_NOTES]
+    return "".join(parts)
+
+
+def _steps(t: list[float], y: list[float]) -> tuple[list[float], list[float]]:
+    """A right-continuous step function as a polyline (for a filled band)."""
+    xs, ys = [], []
+    for i, (ti, yi) in enumerate(zip(t, y, strict=True)):
+        if i:
+            xs.append(ti)
+            ys.append(y[i - 1])
+        xs.append(ti)
+        ys.append(yi)
+    return xs, ys
+
+
+def survival_figure(rows: list[dict]) -> go.Figure | None:
+    """Kaplan-Meier curves of every time to an event, one panel each, a curve per group."""
+    events = event_metrics(rows)
+    if not events:
+        return None
+    groups = list(dict.fromkeys(r["group"] for r in rows))
+    fig = make_subplots(rows=len(events), cols=1, subplot_titles=[describe(e) for e in events],
+                        vertical_spacing=0.12 if len(events) < 4 else 0.06)
+    for ei, ev in enumerate(events, start=1):
+        for gi, g in enumerate(groups):
+            km = survival_of([r for r in rows if r["group"] == g], ev)
+            if km.n == 0:
+                continue
+            color = COLORS[gi % len(COLORS)]
+            t = [0.0, *km.times]
+            xh, yh = _steps(t, [1.0, *km.high])
+            xl, yl = _steps(t, [1.0, *km.low])
+            fig.add_trace(go.Scatter(x=xh + xl[::-1], y=yh + yl[::-1], fill="toself", fillcolor=color,
+                                     opacity=0.15, line={"width": 0}, hoverinfo="skip", showlegend=False,
+                                     legendgroup=g), row=ei, col=1)
+            fig.add_trace(go.Scatter(x=t, y=[1.0, *km.survival], mode="lines", line={"shape": "hv", "color": color},
+                                     name=f"{g} ({km.events}/{km.n})", legendgroup=g, showlegend=True),
+                          row=ei, col=1)
+        fig.update_yaxes(title_text="not yet [-]", range=[0, 1.02], row=ei, col=1)
+        fig.update_xaxes(title_text="cycles" if not ev.endswith("cycle") else "SS cycle", row=ei, col=1)
+    fig.update_layout(title="Time to an event: Kaplan-Meier survival (censored at the end of operation), "
+                            "95 % log-log band", height=320 * len(events) + 120)
+    return fig
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
@@ -135,10 +256,20 @@ def _box_figure(rows: list[dict], metrics: list[str], title: str, unit: str) -> 
     return fig
 
 
-def write_report(path: Path, title: str, command: str, rows: list[dict], summary: dict) -> None:
+def _html_table(header: list[str] | tuple[str, ...], body: list[list[str]]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    rows = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in body)
+    return f"<table><tr>{head}</tr>{rows}</table>"
+
+
+def write_report(path: Path, title: str, command: str, rows: list[dict], summary: dict,
+                 paired: list[dict] | None = None) -> None:
     metrics = metric_names(summary)
     delays = [m for m in metrics if m.startswith("delay_")]
     figs = [_belief_figure(rows)]
+    km = survival_figure(rows)
+    if km is not None:
+        figs.append(km)
     if delays:
         figs.append(_box_figure(rows, delays, "Identification delays per seed", "cycles"))
     figs.append(_box_figure(rows, ["mean_economic_gap"], "Economic gap to the plant optimum per seed",
@@ -151,22 +282,32 @@ def write_report(path: Path, title: str, command: str, rows: list[dict], summary
         + "".join(f"<td>{html.escape(fmt(summary[g][m]) if m in summary[g] else '-')}</td>" for g in summary)
         + "</tr>" for m in metrics)
     parts = [pio.to_html(f, include_plotlyjs=(i == 0), full_html=False) for i, f in enumerate(figs)]
+    paired_html = ""
+    if paired:
+        paired_html = ("<h2>Paired comparisons (b − a per seed, same noise)</h2><p>95 % intervals of the mean "
+                       "difference (Student t and BCa bootstrap) and the Wilcoxon signed-rank p-value; censored "
+                       "times rank after every observed one.</p>"
+                       + _html_table(PAIRED_HEADER, [paired_cells(e) for e in paired]))
     legend = "".join(f"<li><b>{html.escape(m)}</b>: {html.escape(describe(m))}</li>" for m in metrics)
     path.write_text(f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
 <title>{html.escape(title)}</title><style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}
 td,th{{border:1px solid #999;padding:4px 8px;text-align:right}}td:first-child{{text-align:left}}</style></head>
 <body><h1>{html.escape(title)}</h1><p><code>{html.escape(command)}</code></p>
-<p>Mean ± 95 % confidence half-width over seeds; (n/N) when a metric is defined in n of N runs.</p>
-<table><tr><th>metric</th>{head}</tr>{body}</table><ul>{legend}</ul>{"".join(parts)}</body></html>
+<h2>Descriptive (unpaired)</h2>
+<p>Mean ± 95 % confidence half-width over seeds; (n/N) when a metric is defined in n of N runs; times to an
+event: Kaplan-Meier median [95 % interval] (events/runs).</p>
+<table><tr><th>metric</th>{head}</tr>{body}</table><ul>{legend}</ul>{paired_html}{"".join(parts)}</body></html>
 """)
 
 
 def write_outputs(out_dir: Path, title: str, command: str, rows: list[dict]) -> dict:
-    """Write metrics.csv, summary.json, summary.md and report.html; return the aggregate."""
+    """Write metrics.csv, summary.json (``groups``: the aggregate, ``paired``: the paired comparisons),
+    summary.md and report.html; return the aggregate."""
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = aggregate(rows)
+    paired = paired_table(rows)
     write_csv(out_dir / "metrics.csv", rows)
-    (out_dir / "summary.json").write_text(json.dumps(sanitize(summary), indent=1))
-    (out_dir / "summary.md").write_text(markdown_table(summary))
-    write_report(out_dir / "report.html", title, command, rows, summary)
+    (out_dir / "summary.json").write_text(json.dumps(sanitize({"groups": summary, "paired": paired}), indent=1))
+    (out_dir / "summary.md").write_text(summary_markdown(rows, summary, paired))
+    write_report(out_dir / "report.html", title, command, rows, summary, paired)
     return summary
