@@ -193,6 +193,43 @@ def cmd_study(args) -> int:
     return 0
 
 
+def cmd_ablate(args) -> int:
+    """as_coded -> paper one decision point at a time (study/ablation.py)."""
+    import shlex
+    import time
+
+    from idopt.study.ablation import Ablation
+    from idopt.study.ablation_report import write_ablation
+
+    algorithms = [a.strip() for a in args.algorithms.split(",")]
+    bad = [a for a in algorithms if a not in ALGORITHMS]
+    if bad:
+        raise RunError(f"--algorithms: unknown {bad}; expected some of {list(ALGORITHMS)}")
+    try:
+        seeds = _seeds(args.seeds)
+        ablation = Ablation(args.case, algorithms, seeds, args.out, recorded=not args.no_recorded,
+                            overrides=tuple(_overrides(args)))
+    except ValueError as exc:
+        raise RunError(str(exc)) from None
+    tasks = ablation.tasks()
+    started = time.perf_counter()
+    with _progress(len(tasks)) as bar:
+        job = bar.add_task(f"ablation {args.case}", total=len(tasks), state="")
+
+        def tick(row: dict, reused: bool) -> None:
+            bar.update(job, advance=1, state=f"{row['group']} seed {row['seed']}{' (stored)' if reused else ''}")
+
+        rows = ablation.run(workers=args.workers, scheduler=args.scheduler, progress=tick)
+    elapsed = time.perf_counter() - started
+    command = "idopt ablate " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["ablate"] \
+        else f"idopt ablate {args.case}"
+    md = write_ablation(ablation.out_dir, rows, ablation.describe(), command, elapsed)
+    Console().print(md, markup=False, highlight=False, soft_wrap=True)
+    Console().print(f"{len(rows)} runs in {elapsed:.1f} s wall-clock with {args.workers} workers; "
+                    f"tables: {ablation.out_dir / 'ablation.md'}")
+    return 0
+
+
 def cmd_score(args) -> int:
     """The metrics of stored run files, as a study computes them."""
     import json
@@ -287,6 +324,17 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--metrics", help="comma-separated metrics for the printed table (default: all)")
     st.add_argument("--per-seed", action="store_true", help="also print every run's metrics")
     st.set_defaults(func=cmd_study)
+
+    ab = sub.add_parser("ablate", help="walk from as_coded to paper one decision point at a time")
+    ab.add_argument("case", choices=("cstr", "subsea"))
+    ab.add_argument("--algorithms", default="baseline,ecm,jsdr", help="comma-separated")
+    ab.add_argument("--seeds", default="20", help="N (seeds 1..N), A-B, or a comma list")
+    ab.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1), help="local processes")
+    ab.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786): run on the cluster")
+    ab.add_argument("--out", default="out/ablation", help="results folder (resumes what is stored there)")
+    ab.add_argument("--no-recorded", action="store_true", help="seeds only (no run on the recorded streams)")
+    settable(ab)
+    ab.set_defaults(func=cmd_ablate)
 
     s = sub.add_parser("serve", help="start the operator service")
     s.add_argument("--host", default=None)
