@@ -230,6 +230,48 @@ def cmd_ablate(args) -> int:
     return 0
 
 
+def cmd_evidence(args) -> int:
+    """Every study behind docs/results.md (study/evidence.py), resumable."""
+    from idopt.study.evidence import JOBS, run_pipeline
+
+    only = [j.strip() for j in args.only.split(",")] if args.only else None
+    unknown = [j for j in only or [] if j not in {job.name for job in JOBS}]
+    if unknown:
+        raise RunError(f"--only: unknown jobs {unknown}; expected some of {[j.name for j in JOBS]}")
+    scheduler = None
+    cluster = None
+    if args.dask:
+        from distributed import Client, LocalCluster
+
+        cluster = LocalCluster(n_workers=args.dask, threads_per_worker=1, processes=True, dashboard_address=None)
+        scheduler = Client(cluster)
+    try:
+        def tick(job: str, row: dict, reused: bool) -> None:
+            if not reused and err.is_terminal:
+                err.print(f"{job}: {row['group']} seed {row['seed']}", highlight=False)
+
+        timings = run_pipeline(args.out, seeds=args.seeds, headline_seeds=args.headline_seeds,
+                               sensitivity_seeds=args.sensitivity_seeds, workers=args.workers, scheduler=scheduler,
+                               cycles=args.cycles, only=only, progress=tick)
+    finally:
+        if scheduler is not None:
+            scheduler.close()
+            cluster.close()
+    for t in timings:
+        Console().print(f"{t['job']}: {t['runs']} runs ({t['run_now']} run now), {t['seconds']} s, "
+                        f"workers {t['workers']}", highlight=False)
+    return 0
+
+
+def cmd_results(args) -> int:
+    """docs/results.md from the stored outputs of ``idopt evidence``."""
+    from idopt.study.results import write_results
+
+    path = write_results(Path(args.evidence), Path(args.docs), png=not args.no_png)
+    Console().print(f"wrote {path}")
+    return 0
+
+
 def cmd_score(args) -> int:
     """The metrics of stored run files, as a study computes them."""
     import json
@@ -335,6 +377,23 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--no-recorded", action="store_true", help="seeds only (no run on the recorded streams)")
     settable(ab)
     ab.set_defaults(func=cmd_ablate)
+
+    ev = sub.add_parser("evidence", help="run (or resume) every study behind docs/results.md")
+    ev.add_argument("--out", default="out/evidence", help="folder of the stored outputs")
+    ev.add_argument("--seeds", type=int, default=20, help="seeds of the ablations and CSTR studies")
+    ev.add_argument("--headline-seeds", type=int, default=50, help="seeds of the subsea headline study")
+    ev.add_argument("--sensitivity-seeds", type=int, default=10, help="seeds of each sensitivity sweep")
+    ev.add_argument("--workers", type=int, default=2, help="local processes")
+    ev.add_argument("--dask", type=int, metavar="N", help="run on a Dask LocalCluster of N processes instead")
+    ev.add_argument("--cycles", type=int, help="shorten every run to this horizon (a quick check of the pipeline)")
+    ev.add_argument("--only", help="comma-separated job names")
+    ev.set_defaults(func=cmd_evidence)
+
+    rs = sub.add_parser("results", help="write docs/results.md from the stored outputs of idopt evidence")
+    rs.add_argument("evidence", nargs="?", default="out/evidence", help="folder written by idopt evidence")
+    rs.add_argument("--docs", default="docs", help="where results.md and results/ go")
+    rs.add_argument("--no-png", action="store_true", help="interactive HTML only (no Chromium needed)")
+    rs.set_defaults(func=cmd_results)
 
     s = sub.add_parser("serve", help="start the operator service")
     s.add_argument("--host", default=None)
