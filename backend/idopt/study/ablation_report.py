@@ -17,6 +17,8 @@ TABLE_METRICS = {
     "cstr": (("held_from_cycle", "M13 held from"), ("fraction_correct_after_settle", "correct after 20"),
              ("mean_economic_gap", "gap")),
 }
+STREAM_NOTE = {"subsea": "baseline and ECM: the baseline's stream, as the paper's ECM run; JSDR: its own",
+               "cstr": "the stream the recorded baseline and ECM runs share"}
 #: the metrics whose step-to-step change is tested
 EFFECT_METRICS = {"subsea": ("shutdown_cycle", "mean_economic_gap"), "cstr": ("held_from_cycle", "mean_economic_gap")}
 
@@ -70,7 +72,8 @@ def effect_cell(prev: list[dict], cur: list[dict], metric: str) -> str:
     if c.ties == c.n:
         return "0 at every seed"
     diff = _num(c.mean_diff, 3)
-    return f"{diff} {fmt_interval(c.boot_low, c.boot_high)}, p {fmt_p(c.p_wilcoxon)}"
+    interval = fmt_interval(c.boot_low, c.boot_high)
+    return f"{diff} {interval if interval != '-' else '(no interval)'}, p {fmt_p(c.p_wilcoxon)}"
 
 
 def ablation_rows(rows: list[dict], walk: dict) -> list[dict]:
@@ -143,8 +146,7 @@ def write_ablation(out_dir: Path, rows: list[dict], walk: dict, command: str, se
     if confound:
         text += ["\n## The settings of the paper's runs (as_coded)\n", confound]
     text += ["\n## One decision point at a time\n", ablation_markdown(rows, walk),
-             "\nRecorded stream: one run on the original runs' noise (baseline and ECM: the baseline's stream; "
-             "JSDR: its own). Seeds: KM median (events/runs) of times to an event, premature = shut down while "
+             "\nRecorded stream: one run on the original runs' noise (" + STREAM_NOTE[walk["case"]] + "). Seeds: KM median (events/runs) of times to an event, premature = shut down while "
              "the plant's D2 weight < 0.5 (count/runs), gap = mean over seeds of the mean economic gap per "
              "operating cycle. Δ: paired difference to the previous step of the same algorithm, mean [BCa "
              "bootstrap 95 %], Wilcoxon signed-rank p (censored shutdowns rank last).\n"]

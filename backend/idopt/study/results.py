@@ -110,7 +110,8 @@ class Figures:
         folder.mkdir(parents=True, exist_ok=True)
 
     def save(self, fig: go.Figure, name: str, width: int = 1000) -> str:
-        fig.write_html(self.folder / f"{name}.html", include_plotlyjs="cdn", full_html=True)
+        # one plotly.min.js beside the figures (offline, and not a copy per figure)
+        fig.write_html(self.folder / f"{name}.html", include_plotlyjs="directory", full_html=True)
         link = f"results/{name}.html"
         if self.png:
             height = int(fig.layout.height or 500)
@@ -466,6 +467,9 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
                 out += [fig.get("sensitivity_markov_p", ""), "\n\n"]
     out.append("## When does exploring pay?\n\n")
     section = evidence / EXPLORING_SECTION
+    if section.is_file() and section.resolve() != (docs / "results" / EXPLORING_SECTION).resolve():
+        (docs / "results" / EXPLORING_SECTION).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(section, docs / "results" / EXPLORING_SECTION)
     out.append(section.read_text() if section.is_file() else
                "_Issue 12's findings (exploration rule, realised information gain, trade-off sweeps over a fixed α "
                f"and the Pareto chart) go here: its pipeline writes `{EXPLORING_SECTION}` in the evidence folder._\n")
