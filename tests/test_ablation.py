@@ -17,7 +17,7 @@ from idopt.study.metrics import run_metrics
 def test_the_walk_ends_at_the_paper_scenario(case, reference):
     assert unwalked_fields(case) == []  # every field of the paper scenario, no more, no less
     steps = walk(case)
-    start, end = endpoints(case)
+    start, _ = endpoints(case)
     assert steps[0][1] == start and len(steps) == len(STEPS[case]) + 1
     for i, (step, data) in enumerate(steps[1:], start=1):
         parse_scenario(data, f"step {step.key}", ".")  # every intermediate scenario is valid

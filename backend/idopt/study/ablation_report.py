@@ -146,8 +146,9 @@ def write_ablation(out_dir: Path, rows: list[dict], walk: dict, command: str, se
     if confound:
         text += ["\n## The settings of the paper's runs (as_coded)\n", confound]
     text += ["\n## One decision point at a time\n", ablation_markdown(rows, walk),
-             "\nRecorded stream: one run on the original runs' noise (" + STREAM_NOTE[walk["case"]] + "). Seeds: KM median (events/runs) of times to an event, premature = shut down while "
-             "the plant's D2 weight < 0.5 (count/runs), gap = mean over seeds of the mean economic gap per "
+             f"\nRecorded stream: one run on the original runs' noise ({STREAM_NOTE[walk['case']]}). "
+             "Seeds: KM median (events/runs) of times to an event, premature = shut down while the plant's "
+             "D2 weight < 0.5 (count/runs), gap = mean over seeds of the mean economic gap per "
              "operating cycle. Δ: paired difference to the previous step of the same algorithm, mean [BCa "
              "bootstrap 95 %], Wilcoxon signed-rank p (censored shutdowns rank last).\n"]
     md = "".join(text)
