@@ -8,6 +8,7 @@ import json
 import math
 from pathlib import Path
 
+from idopt.study.report import csv_cell
 from idopt.study.statistics import compare, fmt_interval, fmt_p, survival_of
 
 #: metrics of the table per case: (metric, heading); times to an event get a KM median
@@ -161,5 +162,5 @@ def write_ablation(out_dir: Path, rows: list[dict], walk: dict, command: str, se
         for r in rows:
             sv = r["sweep_value"]
             w.writerow([r["group"], r["algorithm"], sv["key"], sv["setting"], sv["stream"], r["seed"],
-                        *[r["metrics"].get(m) for m in metrics]])
+                        *[csv_cell(r["metrics"], m) for m in metrics]])
     return md

@@ -200,6 +200,15 @@ def survival_figure(rows: list[dict]) -> go.Figure | None:
     return fig
 
 
+def csv_cell(metrics: dict, key: str):
+    """A metric in a CSV: empty when the run has no such metric, ``nan`` when it is defined but
+    missing (an event that never happened: a censored time)."""
+    if key not in metrics:
+        return ""
+    v = metrics[key]
+    return "nan" if v is None or (isinstance(v, float) and math.isnan(v)) else v
+
+
 def write_csv(path: Path, rows: list[dict]) -> None:
     metrics = sorted({k for r in rows for k in r["metrics"]})
     with path.open("w", newline="") as fh:
@@ -207,7 +216,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         w.writerow(["group", "algorithm", "seed", "sweep_value", *metrics])
         for r in rows:
             w.writerow([r["group"], r["algorithm"], r["seed"], json.dumps(r["sweep_value"]),
-                        *[r["metrics"].get(m) for m in metrics]])
+                        *[csv_cell(r["metrics"], m) for m in metrics]])
 
 
 def _belief_figure(rows: list[dict]) -> go.Figure:

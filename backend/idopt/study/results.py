@@ -46,7 +46,7 @@ EXPLORING_SECTION = "exploring/section.md"
 # -- reading stored outputs -------------------------------------------------------------------
 
 def _value(text: str):
-    if text in ("", "None", "nan"):
+    if text in ("None", "nan"):
         return math.nan
     try:
         return float(text)
@@ -61,7 +61,7 @@ def read_metrics_csv(path: Path) -> list[dict]:
         fixed = {"group", "algorithm", "seed", "sweep_value"}
         rows = []
         for rec in reader:
-            metrics = {k: _value(v) for k, v in rec.items() if k not in fixed and v not in ("",)}
+            metrics = {k: _value(v) for k, v in rec.items() if k not in fixed and v != ""}
             rows.append({"group": rec["group"], "algorithm": rec["algorithm"], "seed": int(rec["seed"]),
                          "sweep_value": json.loads(rec["sweep_value"]), "metrics": metrics})
     return rows
