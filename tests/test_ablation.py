@@ -34,7 +34,11 @@ def test_the_ablation_runs_each_step_for_the_algorithms_it_can_change(reference,
     # the confound: each algorithm under the settings of the paper's ECM run and on both streams
     for alg in ("baseline", "ecm", "jsdr"):
         assert f"{alg} | ecm_run_settings | recorded subsea_recorded" in groups
-        assert f"{alg} | jsdr_run_settings | recorded subsea_jsdr_recorded" in groups
+        assert f"{alg} | ecm_run_settings | recorded subsea_jsdr_recorded" in groups
+    # under the JSDR runs' settings (= the as-coded start) only the streams the walk does not run
+    assert {"baseline | jsdr_run_settings | recorded subsea_jsdr_recorded",
+            "ecm | jsdr_run_settings | recorded subsea_jsdr_recorded",
+            "jsdr | jsdr_run_settings | recorded subsea_recorded"} == {g for g in groups if "jsdr_run_settings" in g}
     ecm_run = next(t for t in tasks if t.group == "ecm | ecm_run_settings | recorded subsea_recorded")
     assert ecm_run.scenario["noise"]["sigma"] == 0.005 and ecm_run.scenario["filters"]["k_eps"] == 1.0
     # seeded tasks carry no recorded stream; the as-coded JSDR is the recorded alpha = 0.95 run

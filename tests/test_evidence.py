@@ -31,7 +31,7 @@ def test_pipeline_on_two_seeds_writes_the_results_document(reference, tmp_path):
     assert all(t["runs"] > 0 and t["seconds"] >= 0 for t in timings)
     abl = read_ablation_csv(out / "ablation_subsea" / "ablation.csv")
     groups = {r["group"] for r in abl}
-    assert "ecm | jsdr_run_settings | recorded subsea_jsdr_recorded" in groups
+    assert "ecm | jsdr_run_settings | recorded subsea_jsdr_recorded" in groups  # the confound row
     assert {r["seed"] for r in abl if r["sweep_value"]["stream"] == "seeds"} == {1, 2}
     rows = read_metrics_csv(out / "cstr_table1" / "metrics.csv")
     assert len(rows) == 6 and {r["algorithm"] for r in rows} == {"baseline", "ecm", "jsdr"}

@@ -207,6 +207,8 @@ class Ablation(Study):
                 if setting != "walk" and self.case == "subsea":  # the confound: every stream
                     streams = [("recorded " + Path(p).stem, p) for p in dict.fromkeys(self.streams.values())]
                 for label, stream in streams:
+                    if setting == "jsdr_run_settings" and stream == self.streams[alg]:
+                        continue  # the walk's as-coded run on the recorded stream is this run
                     rec = set_path(alg_data, "noise.recorded", stream)
                     out.append(Task(rec, self.base_dir, alg, 1, f"{group} | {label}",
                                     {**meta, "stream": label}, self.settle))

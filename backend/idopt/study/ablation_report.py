@@ -127,6 +127,9 @@ def confound_markdown(rows: list[dict], walk: dict) -> str:
             cells = [setting["label"], stream.replace("recorded ", "recorded stream ")]
             for a in algs:
                 r = next((r for r in rows if r["group"] == f"{a} | {setting['key']} | {stream}"), None)
+                if r is None and setting["key"] == "jsdr_run_settings" \
+                        and stream == "recorded " + Path(walk["streams"][a]).stem:
+                    r = next((r for r in rows if r["group"] == f"{a} | as_coded | recorded"), None)
                 cells.append(recorded_cell(r, "subsea") if r else "-")
             lines.append("| " + " | ".join(cells) + " |")
         seeded_key = "as_coded" if setting["key"] == "jsdr_run_settings" else setting["key"]

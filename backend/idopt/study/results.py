@@ -277,17 +277,21 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
                          fig.get("km_subsea_headline", "")))
     abl = jobs.get("ablation_subsea")
     if abl is not None:
+        jsdr_stream = {"baseline": "jsdr_run_settings | recorded subsea_jsdr_recorded",
+                       "ecm": "jsdr_run_settings | recorded subsea_jsdr_recorded", "jsdr": "as_coded | recorded"}
         rec = {a: next((r["metrics"].get("shutdown_cycle") for r in abl.rows
-                        if r["group"] == f"{a} | jsdr_run_settings | recorded subsea_jsdr_recorded"), math.nan)
-               for a in ("baseline", "ecm", "jsdr")}
+                        if r["group"] == f"{a} | {g}"), math.nan) for a, g in jsdr_stream.items()}
         ecm_own = next((r["metrics"].get("shutdown_cycle") for r in abl.rows
                         if r["group"] == "ecm | ecm_run_settings | recorded subsea_recorded"), math.nan)
+        jsdr_own = next((r["metrics"].get("shutdown_cycle") for r in abl.rows
+                         if r["group"] == "jsdr | ecm_run_settings | recorded subsea_recorded"), math.nan)
         verdict = ("does not hold: it is the settings" if _ok(rec["ecm"]) and _ok(rec["jsdr"])
                    and rec["ecm"] == rec["jsdr"] else "see the table")
         out.append(Claim("6.2.2, Fig. 9", "JSDR avoids the premature shutdown that ECM makes (as the paper ran them)",
                          verdict, f"as_coded, the JSDR runs' settings and stream: ECM shuts down at "
                          f"{_num(rec['ecm'])}, JSDR α = 0.95 at {_num(rec['jsdr'])}, baseline at "
-                         f"{_num(rec['baseline'])}; ECM with its own run's settings: {_num(ecm_own)}",
+                         f"{_num(rec['baseline'])}; with the ECM run's settings and stream: ECM {_num(ecm_own)}, "
+                         f"JSDR {_num(jsdr_own)}",
                          fig.get("ablation_subsea", "")))
     mp = jobs.get("sensitivity_markov_p")
     if mp is not None:
