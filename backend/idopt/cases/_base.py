@@ -7,10 +7,10 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
 
-import casadi as ca
 import numpy as np
 from pydantic import BaseModel
 
+from idopt._lazy import casadi as ca
 from idopt.model import SYMBOLIC_LOCK, SteadyStateModel
 from idopt.plant.observation import Observation, PlantTruth
 
