@@ -59,6 +59,8 @@ STEPS: dict[str, tuple[Step, ...]] = {
         Step("feedforward", "11", "known disturbance: optimize for cycle k -> for cycle k + 1",
              ("feedforward_disturbance",)),
         Step("nlp_start", "14", "solver start: noise-free plant state -> each model's own state", ("nlp_start",)),
+        Step("solver_failure", "16", "a failed NLP: stop the run -> hold the input with an alarm",
+             ("on_solver_failure",)),
         Step("total_modifier", "2", "baseline total modifier: squared -> Frobenius norms (Eq. 7)",
              ("baseline.total_modifier",), ("baseline",)),
         Step("covariance", "3", "covariance: recorded matrix -> estimated from 100 observations",
@@ -74,6 +76,8 @@ STEPS: dict[str, tuple[Step, ...]] = {
         Step("impurity", "10", "impurity C_D,in: true plant -> running mean of the measured C_D",
              ("plant.impurity",)),
         Step("nlp_start", "14", "solver start: noise-free plant state -> each model's own state", ("nlp_start",)),
+        Step("solver_failure", "16", "a failed NLP: apply IPOPT's returned point (JSDR: stop) -> hold the input "
+             "with an alarm", ("on_solver_failure",)),
         Step("total_modifier", "2", "baseline total modifier: squared -> Frobenius norms (Eq. 7)",
              ("baseline.total_modifier",), ("baseline",)),
         Step("covariance", "3", "covariance: recorded matrix -> estimated from 100 observations",
