@@ -47,6 +47,14 @@ def test_cstr_study_report_has_every_metric_and_repeats(tmp_path):
         assert metric in html
     csv_lines = (tmp_path / "a" / "metrics.csv").read_text().splitlines()
     assert len(csv_lines) == 10 and csv_lines[0].startswith("group,algorithm,seed,sweep_value")
+    # Paired comparisons of every pair of algorithms, and held_from_cycle as a Kaplan-Meier median.
+    md = (tmp_path / "a" / "summary.md").read_text()
+    assert "## Paired comparisons (b − a per seed)" in md and "## Time to an event (Kaplan-Meier)" in md
+    assert "| held_from_cycle | baseline | ecm |" in md and "| fraction_correct | ecm | jsdr |" in md
+    assert "Paired comparisons" in html and "Kaplan-Meier" in html
+    stored = json.loads((tmp_path / "a" / "summary.json").read_text())
+    held = stored["groups"]["ecm"]["held_from_cycle"]
+    assert {"km_median", "events", "at_risk"} <= set(held) and held["at_risk"] == 3
 
 
 def test_interrupted_study_resumes_without_redoing(short_scenario, tmp_path):
