@@ -66,9 +66,25 @@ JOBS: tuple[Job, ...] = (
 )
 
 
+#: the seed counts issue 13 asks for (the full run): ablations and CSTR studies, the subsea headline, sweeps
+FULL_SEEDS = {"main": 20, "headline": 50, "sensitivity": 10}
+#: the command of the full run (docs/results.md quotes it with its extrapolated time)
+FULL_COMMAND = (f"idopt evidence --seeds {FULL_SEEDS['main']} --headline-seeds {FULL_SEEDS['headline']} "
+                f"--sensitivity-seeds {FULL_SEEDS['sensitivity']} --workers 1 --out out/evidence && "
+                "idopt results out/evidence")
+
+
 def seed_list(n: int) -> list[int]:
     """Seeds 1..n (0: none; an ablation then runs the recorded streams only)."""
     return list(range(1, n + 1))
+
+
+def job_tasks(job: Job, n: int) -> int:
+    """How many runs ``job`` has with ``n`` seeds (an ablation also has its recorded-stream runs)."""
+    if job.kind == "ablate":
+        return len(Ablation(job.target, list(job.algorithms), seed_list(n), Path("unused")).tasks())
+    values = len(Sweep.parse(job.sweep).values) if job.sweep else 1
+    return len(job.algorithms) * values * n
 
 
 def run_job(job: Job, out: Path, seeds: dict[str, int], workers: int, scheduler=None,
@@ -123,7 +139,8 @@ def _command(job: Job, n: int, workers: int, cycles: int | None) -> str:
     return " ".join(parts + sets)
 
 
-def run_pipeline(out: str | Path, seeds: int = 20, headline_seeds: int = 50, sensitivity_seeds: int = 10,
+def run_pipeline(out: str | Path, seeds: int = FULL_SEEDS["main"], headline_seeds: int = FULL_SEEDS["headline"],
+                 sensitivity_seeds: int = FULL_SEEDS["sensitivity"],
                  workers: int = 2, scheduler=None, cycles: int | None = None, only: list[str] | None = None,
                  progress: Callable[[str, dict, bool], None] | None = None) -> list[dict]:
     """Every job of :data:`JOBS` (or those named in ``only``), in order; returns their timings."""

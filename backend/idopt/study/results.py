@@ -191,6 +191,10 @@ def _paired_text(c: PairedComparison, digits: int = 3) -> str:
             f"Wilcoxon p {fmt_p(c.p_wilcoxon)}, {c.n} seeds")
 
 
+#: the fewest non-zero paired differences whose exact two-sided Wilcoxon p can fall below 0.05 (n = 6: 2/64)
+MIN_PAIRS_FOR_SIGNIFICANCE = 6
+
+
 def better(c: PairedComparison, lower_is_better: bool) -> str:
     """'holds' when b beats a significantly (p < 0.05) in the claimed direction."""
     if c.n == 0:
@@ -200,7 +204,9 @@ def better(c: PairedComparison, lower_is_better: bool) -> str:
         return "holds"
     if c.p_wilcoxon < 0.05:
         return "does not hold (the opposite is significant)"
-    return "does not hold (no significant paired difference)"
+    if c.n - c.ties < MIN_PAIRS_FOR_SIGNIFICANCE:
+        return f"undecided ({c.n - c.ties} non-zero paired differences cannot reach p < 0.05)"
+    return f"does not hold (no significant paired difference over {c.n} seeds)"
 
 
 def same(c: PairedComparison, scale: float, tolerance: float = 0.1) -> str:
@@ -376,6 +382,38 @@ def _timing_table(jobs: dict[str, Job | None]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _run_section(jobs: dict[str, Job | None]) -> str:
+    """The seeds each job ran, the command of the full run and its time extrapolated from this run's."""
+    from idopt.study.evidence import FULL_COMMAND, FULL_SEEDS, JOBS, job_tasks
+
+    lines = ["| job | seeds | runs | full run: seeds | full run: runs | measured s per run "
+             "| full run: s (extrapolated) |",
+             "|---|---|---|---|---|---|---|"]
+    total = 0.0
+    missing = []
+    for spec in JOBS:
+        job = jobs.get(spec.name)
+        full_n = FULL_SEEDS[spec.seeds]
+        full_runs = job_tasks(spec, full_n)
+        t = job.timing if job is not None else {}
+        if not t or not t.get("run_now"):
+            missing.append(spec.name)
+            lines.append(f"| {spec.name} | not run | - | {full_n} | {full_runs} | - | - |")
+            continue
+        per_run = t["seconds"] / t["run_now"]
+        total += per_run * full_runs
+        lines.append(f"| {spec.name} | {t.get('seeds')} | {t.get('runs')} | {full_n} | {full_runs} | {per_run:.1f} | "
+                     f"{per_run * full_runs:.0f} |")
+    note = (f"Jobs not in this run (no time to extrapolate from): {', '.join(missing)}. " if missing else "")
+    return ("The full run issue 13 asks for (ablations and CSTR studies on 20 seeds, the subsea headline on 50, "
+            "each sensitivity sweep on 10) is one command:\n\n"
+            f"```bash\n{FULL_COMMAND}\n```\n\n"
+            f"Extrapolated from this run's measured seconds per run (one process, `nice -n 10`, on a 2-core machine "
+            f"shared with other work): about **{total / 3600:.1f} h** for the jobs measured. {note}"
+            "The numbers below come from the seed counts in the *seeds* column, not the full run's; where "
+            "few seeds cannot reach p < 0.05 a verdict says so.\n\n" + "\n".join(lines) + "\n")
+
+
 def _copy_outputs(job: Job, dest: Path) -> None:
     dest.mkdir(parents=True, exist_ok=True)
     for name in ("metrics.csv", "summary.md", "summary.json", "ablation.csv", "ablation.md", "walk.json",
@@ -430,7 +468,7 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
         "Unpaired means ± 95 % t half-widths are descriptive only. Times to an event are Kaplan-Meier "
         "medians [95 % interval] with the runs that never reach the event censored at the end of their "
         "operation. A premature shutdown is one while the plant's true D2 weight (`truth.health`) is below 0.5.\n\n",
-        "## How these numbers were made\n\n", _timing_table(jobs), "\n",
+        "## How these numbers were made\n\n", _run_section(jobs), "\n", _timing_table(jobs), "\n",
         "## The paper's claims\n\n",
         "| section | claim | verdict | number | figure |\n|---|---|---|---|---|\n",
     ]
