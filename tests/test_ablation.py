@@ -10,6 +10,7 @@ from idopt.cases.cstr import MODEL_TABLES, CstrParameters
 from idopt.engine import Run
 from idopt.scenario import load_scenario, parse_scenario
 from idopt.study.ablation import STEPS, Ablation, endpoints, unwalked_fields, walk
+from idopt.study.ablation_report import ablation_markdown, confound_markdown
 from idopt.study.metrics import run_metrics
 
 
@@ -85,3 +86,31 @@ def test_premature_shutdown_is_judged_by_the_plant(reference):
     assert m["premature_shutdown_plant"] == 0.0 and m["false_shutdown"] == 1.0  # the label-based one says false
     assert m["last_operating_cycle"] == 160 and m["followup_D2"] == 160 - 151
     assert not math.isnan(m["delay_D2"])
+
+
+def _recorded(alg: str, group: str, setting: str, stream: str, shutdown: float) -> dict:
+    return {"group": group, "algorithm": alg, "seed": 1,
+            "sweep_value": {"key": group.split(" | ")[1], "setting": setting, "stream": stream},
+            "metrics": {"shutdown_cycle": shutdown, "delay_D1": 20.0, "delay_D2": 50.0}}
+
+
+def test_an_ablation_on_the_recorded_streams_only_has_no_seeded_columns():
+    walk = {"case": "subsea", "seeds": [],
+            "steps": [{"index": 0, "key": "as_coded", "decision": "-", "label": "as_coded"},
+                      {"index": 1, "key": "noise", "decision": "13", "label": "noise"}],
+            "settings": [{"key": "jsdr_run_settings", "label": "JSDR runs' settings"},
+                         {"key": "ecm_run_settings", "label": "ECM run's settings"}],
+            "streams": {"ecm": "/x/subsea_recorded.json"}}
+    rows = [_recorded("ecm", "ecm | as_coded | recorded", "walk", "recorded", 160.0),
+            _recorded("ecm", "ecm | noise | recorded", "walk", "recorded", 188.0),
+            _recorded("ecm", "ecm | jsdr_run_settings | recorded subsea_jsdr_recorded", "jsdr_run_settings",
+                      "recorded subsea_jsdr_recorded", 211.0),
+            _recorded("ecm", "ecm | ecm_run_settings | recorded subsea_recorded", "ecm_run_settings",
+                      "recorded subsea_recorded", 160.0)]
+    table = ablation_markdown(rows, walk)
+    assert table.splitlines()[0] == "| algorithm | step (method.md #) | recorded stream |"
+    assert "| ecm | noise (13): noise | shutdown 188, D1 +20, D2 +50 |" in table
+    confound = confound_markdown(rows, walk)
+    assert "seeds 1-" not in confound
+    assert "| JSDR runs' settings | recorded stream subsea_jsdr_recorded | shutdown 211, D1 +20, D2 +50 |" in confound
+    assert "| JSDR runs' settings | recorded stream subsea_recorded | shutdown 160," in confound  # the walk's start

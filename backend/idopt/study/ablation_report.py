@@ -99,6 +99,8 @@ def ablation_markdown(rows: list[dict], walk: dict) -> str:
     metrics = TABLE_METRICS[case]
     effects = EFFECT_METRICS[case]
     n = len(walk["seeds"])
+    if n == 0:  # the recorded streams only: no seeded columns
+        metrics, effects = (), ()
     header = (["algorithm", "step (method.md #)", "recorded stream"] + [f"{h} ({n} seeds)" for _, h in metrics]
               + [f"Δ {e} vs previous step [95 % CI], Wilcoxon p" for e in effects])
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
@@ -132,6 +134,8 @@ def confound_markdown(rows: list[dict], walk: dict) -> str:
                     r = next((r for r in rows if r["group"] == f"{a} | as_coded | recorded"), None)
                 cells.append(recorded_cell(r, "subsea") if r else "-")
             lines.append("| " + " | ".join(cells) + " |")
+        if not walk["seeds"]:
+            continue
         seeded_key = "as_coded" if setting["key"] == "jsdr_run_settings" else setting["key"]
         cells = [setting["label"], f"seeds 1-{len(walk['seeds'])}: median shutdown (shut down/runs)"]
         for a in algs:
