@@ -14,6 +14,8 @@ def test_a_claim_on_too_few_seeds_is_undecided_not_refuted():
     six = paired_difference([1, 2, 3, 4, 5, 6], [0, 1, 2, 3, 4, 5])  # p = 2/64
     assert better(six, lower_is_better=True) == "holds"
     assert better(six, lower_is_better=False) == "does not hold (the opposite is significant)"
+    same = paired_difference([1, 2, 3, 4, 5, 6], [1, 2, 3, 4, 5, 6])  # e.g. JSDR that never explores = ECM
+    assert better(same, lower_is_better=True) == "does not hold (identical at every seed)"
     mixed = paired_difference(list(range(8)), [x + (-1) ** x * 0.5 for x in range(8)])
     assert better(mixed, lower_is_better=True) == "does not hold (no significant paired difference over 8 seeds)"
 

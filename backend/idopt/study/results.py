@@ -184,10 +184,13 @@ def _rows(job: Job | None, group: str) -> list[dict]:
     return [] if job is None else [r for r in job.rows if r["group"] == group]
 
 
-def _paired_text(c: PairedComparison, digits: int = 3) -> str:
+def _paired_text(c: PairedComparison, digits: int = 3, relative: bool = False) -> str:
+    """``relative``: also the mean difference as a percentage of a's mean (for economic claims)."""
     if c.n == 0:
         return "no pairs"
-    return (f"b − a = {c.mean_diff:.{digits}g} {fmt_interval(c.boot_low, c.boot_high, digits)}, "
+    share = (f" ({100 * c.mean_diff / abs(c.mean_a):+.2g} % of a's mean)"
+             if relative and _ok(c.mean_a) and c.mean_a != 0 else "")
+    return (f"b − a = {c.mean_diff:.{digits}g}{share} {fmt_interval(c.boot_low, c.boot_high, digits)}, "
             f"Wilcoxon p {fmt_p(c.p_wilcoxon)}, {c.n} seeds")
 
 
@@ -199,6 +202,8 @@ def better(c: PairedComparison, lower_is_better: bool) -> str:
     """'holds' when b beats a significantly (p < 0.05) in the claimed direction."""
     if c.n == 0:
         return "not measured"
+    if c.ties == c.n:
+        return "does not hold (identical at every seed)"
     direction = c.b_lower > c.b_higher if lower_is_better else c.b_higher > c.b_lower
     if c.p_wilcoxon < 0.05 and direction:
         return "holds"
@@ -237,7 +242,8 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
         g = compare(base, ecm, "mean_economic_gap")
         out.append(Claim("6.1.2", f"ECM's F1 does not deviate significantly from the baseline's ({label})",
                          same(g, statistics_mean(base, "mean_economic_gap")),
-                         f"mean economic gap, ECM − baseline: {_paired_text(g)}", fig.get(f"km_{table}", "")))
+                         f"mean economic gap, ECM − baseline: {_paired_text(g, relative=True)}",
+                         fig.get(f"km_{table}", "")))
         j = compare(ecm, jsdr, "fraction_correct_after_settle")
         out.append(Claim("6.1.2", f"JSDR's exploration improves identification beyond ECM ({label})",
                          better(j, lower_is_better=False), f"fraction correct after 20, JSDR − ECM: {_paired_text(j)}",
@@ -248,9 +254,15 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
     code, t1 = jobs.get("cstr_code"), jobs.get("cstr_table1")
     if code is not None and t1 is not None:
         c = compare(_rows(code, "ecm"), _rows(t1, "ecm"), "fraction_correct_after_settle")
-        out.append(Claim("6.1, Table 1", "the CSTR result does not depend on which model table is used",
-                         "holds" if c.p_wilcoxon >= 0.05 else "depends on the model table",
-                         f"ECM fraction correct after 20, Table 1 − code: {_paired_text(c)}",
+        verdict = same(c, statistics_mean(_rows(code, "ecm"), "fraction_correct_after_settle"))
+        if verdict.startswith("does not hold"):
+            verdict = "does not hold: it depends on the model table"
+        km_c, km_t = survival_of(_rows(code, "ecm"), "held_from_cycle"), survival_of(_rows(t1, "ecm"),
+                                                                                      "held_from_cycle")
+        out.append(Claim("6.1, Table 1", "the CSTR result does not depend on which model table is used "
+                         "(the paper's Table 1 or the code's)", verdict,
+                         f"ECM fraction correct after 20, Table 1 − code: {_paired_text(c)}; ECM holds M13 from "
+                         f"(KM median) {_km(km_t)} with Table 1, {_km(km_c)} with the code's table",
                          fig.get("km_cstr_table1", "")))
     head = jobs.get("subsea_headline")
     if head is not None:
@@ -266,20 +278,27 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
                 ("baseline", "ecm", "jsdr")}
         counts = {a: (int(sum(v for v in vs if _ok(v))), sum(1 for v in vs if _ok(v))) for a, vs in prem.items()}
         jsdr_only = counts["jsdr"][0] == 0 and counts["baseline"][0] > 0 and counts["ecm"][0] > 0
+        weights = {a: statistics_mean(_rows(head, a), "shutdown_plant_weight") for a in prem}
+        shut = {a: survival_of(_rows(head, a), "shutdown_cycle") for a in prem}
         out.append(Claim("6.2.2", "the baseline and ECM shut down prematurely, JSDR does not (paper method)",
                          "holds" if jsdr_only else "does not hold",
                          "premature shutdowns (plant D2 weight < 0.5): " + ", ".join(
-                             f"{a} {k}/{n}" for a, (k, n) in counts.items()), fig.get("km_subsea_headline", "")))
+                             f"{a} {k}/{n}" for a, (k, n) in counts.items()) + "; KM median shutdown cycle and "
+                         "mean plant D2 weight then: " + ", ".join(
+                             f"{a} {_num(shut[a].median)} at {weights[a]:.2f}" for a in prem),
+                         fig.get("km_subsea_headline", "")))
         d2 = compare(ecm, jsdr, "delay_D2")
         out.append(Claim("6.2.2", "JSDR identifies D2 less conservatively than ECM", better(d2, lower_is_better=True),
                          f"delay to D2, JSDR − ECM: {_paired_text(d2)}", fig.get("km_subsea_headline", "")))
         g = compare(base, ecm, "mean_economic_gap")
         out.append(Claim("6.2.2", "the economic performance of ECM is nearly identical to the baseline's",
                          same(g, statistics_mean(base, "mean_economic_gap")),
-                         f"mean economic gap, ECM − baseline: {_paired_text(g)}", fig.get("km_subsea_headline", "")))
+                         f"mean economic gap, ECM − baseline: {_paired_text(g, relative=True)}",
+                         fig.get("km_subsea_headline", "")))
         gj = compare(ecm, jsdr, "mean_economic_gap")
         out.append(Claim("6.2.2", "JSDR's identification comes with a penalty to the economic performance",
-                         better(gj, lower_is_better=False), f"mean economic gap, JSDR − ECM: {_paired_text(gj)}",
+                         better(gj, lower_is_better=False),
+                         f"mean economic gap, JSDR − ECM: {_paired_text(gj, relative=True)}",
                          fig.get("km_subsea_headline", "")))
     abl = jobs.get("ablation_subsea")
     if abl is not None:
@@ -289,6 +308,8 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
                         if r["group"] == f"{a} | {g}"), math.nan) for a, g in jsdr_stream.items()}
         ecm_own = next((r["metrics"].get("shutdown_cycle") for r in abl.rows
                         if r["group"] == "ecm | ecm_run_settings | recorded subsea_recorded"), math.nan)
+        ecm_weight = next((r["metrics"].get("shutdown_plant_weight") for r in abl.rows
+                           if r["group"] == "ecm | ecm_run_settings | recorded subsea_recorded"), math.nan)
         jsdr_own = next((r["metrics"].get("shutdown_cycle") for r in abl.rows
                          if r["group"] == "jsdr | ecm_run_settings | recorded subsea_recorded"), math.nan)
         verdict = ("does not hold: it is the settings" if _ok(rec["ecm"]) and _ok(rec["jsdr"])
@@ -297,7 +318,8 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
                          verdict, f"as_coded, the JSDR runs' settings and stream: ECM shuts down at "
                          f"{_num(rec['ecm'])}, JSDR α = 0.95 at {_num(rec['jsdr'])}, baseline at "
                          f"{_num(rec['baseline'])}; with the ECM run's settings and stream: ECM {_num(ecm_own)}, "
-                         f"JSDR {_num(jsdr_own)}",
+                         f"JSDR {_num(jsdr_own)}; the plant's D2 weight at ECM's shutdown there: "
+                         f"{_num(ecm_weight)} (premature only if < 0.5)",
                          fig.get("ablation_subsea", "")))
     mp = jobs.get("sensitivity_markov_p")
     if mp is not None:
@@ -484,8 +506,12 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
     for name in ("ablation_subsea", "ablation_cstr"):
         job = jobs.get(name)
         if job is not None:
-            out += [f"## Ablation: {titles[name]}\n\n", f"`{job.timing.get('command', '')}`\n\n",
-                    ablation_markdown(job.rows, job.walk or {}), "\n", fig.get(name, ""), "\n\n"]
+            out += [f"## Ablation: {titles[name]}\n\n", f"`{job.timing.get('command', '')}`\n\n"]
+            if not (job.walk or {}).get("seeds"):
+                out.append("_This run has the recorded streams only (no seeded runs): each cell is one run on "
+                           "the original noise, so a step's effect is one difference, not a paired statistic over "
+                           "seeds. The full run adds the seeded columns._\n\n")
+            out += [ablation_markdown(job.rows, job.walk or {}), "\n", fig.get(name, ""), "\n\n"]
     for name in ("cstr_code", "cstr_table1", "subsea_headline"):
         job = jobs.get(name)
         if job is None:
