@@ -18,7 +18,14 @@ from sqlalchemy import create_engine, inspect
 from idopt import Run, parse_scenario
 from idopt.api import create_app
 from idopt.api.db import Base, Database
-from idopt.api.migrate import PRE_MIGRATION_SCHEMA, SchemaMismatch, current_revision, head_revision, upgrade
+from idopt.api.migrate import (
+    BASELINE,
+    PRE_MIGRATION_SCHEMA,
+    SchemaMismatch,
+    current_revision,
+    head_revision,
+    upgrade,
+)
 from idopt.engine import CycleRecord
 
 from .conftest import make_settings, receive_json, wait_for
@@ -43,12 +50,17 @@ def revision_of(url: str) -> str | None:
         engine.dispose()
 
 
-def migrate(url: str) -> None:
+def migrate(url: str, revision: str = "head") -> None:
     engine = create_engine(url)
     try:
-        upgrade(engine)
+        upgrade(engine, revision)
     finally:
         engine.dispose()
+
+
+#: the tables and columns the revisions after 0001 add (0003_opcua: a run's plant connection, approvals)
+ADDED_TABLES = {"approvals", "setpoint_audit"}
+CHANGED_TABLES = {"runs"}
 
 
 def legacy_copy(tmp_path: Path) -> Path:
@@ -59,9 +71,17 @@ def legacy_copy(tmp_path: Path) -> Path:
     return data / "idopt.sqlite3"
 
 
+#: run fields added since 58fcff7, left out of a run that has them at their default
+ADDED_RUN_FIELDS = {"plant": None}
+
+
+def as_then(run: dict) -> dict:
+    return {k: v for k, v in run.items() if k not in ADDED_RUN_FIELDS or v != ADDED_RUN_FIELDS[k]}
+
+
 def read_back(client: TestClient) -> dict:
     """What the service says about the database, in the shape of EXPECTED."""
-    runs = client.get("/api/runs").json()
+    runs = [as_then(r) for r in client.get("/api/runs").json()]
     messages = {}
     for r in runs:
         with client.websocket_connect(f"/ws/runs/{r['id']}?resume_from=0") as ws:
@@ -71,12 +91,12 @@ def read_back(client: TestClient) -> dict:
     return {
         "commit": EXPECTED["commit"],
         "runs": runs,
-        "run": {str(r["id"]): client.get(f"/api/runs/{r['id']}").json() for r in runs},
+        "run": {str(r["id"]): as_then(client.get(f"/api/runs/{r['id']}").json()) for r in runs},
         "cycles": {str(r["id"]): client.get(f"/api/runs/{r['id']}/cycles").json() for r in runs},
         "messages": messages,
         "alarms": client.get("/api/alarms").json(),
         "audit": client.get("/api/alarms/audit").json(),
-        "groups": client.get("/api/groups").json(),
+        "groups": [{**g, "runs": [as_then(r) for r in g["runs"]]} for g in client.get("/api/groups").json()],
         "scenario": client.get("/api/scenarios/cstr_fixture").json(),
     }
 
@@ -110,12 +130,34 @@ def same(new, old, added_ok: bool = False) -> bool:
     return drop(new, old) == old
 
 
+def closed_at_start(alarms: list[dict], audit: list[dict], expected: dict) -> None:
+    """The alarms and audit trail of 58fcff7 as the service has them after its first start: the
+    active alarms of ended runs returned to normal (issue 17), by id, each change audited."""
+    ended = {r["id"] for r in expected["runs"] if r["status"] in ("finished", "stopped", "failed")}
+    closing = [a for a in audit[len(expected["audit"]):] if a["action"] == "return_to_normal"]
+    assert audit[:len(expected["audit"])] == expected["audit"]
+    assert len(closing) == len(audit) - len(expected["audit"])
+    assert {a["alarm_id"] for a in closing} == {a["id"] for a in expected["alarms"]
+                                                 if a["active"] and a["run_id"] in ended}
+    changed = {a["alarm_id"]: a["to_state"] for a in closing}
+    unchanged = ("active", "state", "cleared_cycle", "updated_at")
+    for old, new in zip(sorted(expected["alarms"], key=lambda a: a["id"]), sorted(alarms, key=lambda a: a["id"]),
+                        strict=True):
+        assert {k: v for k, v in new.items() if k not in unchanged} == {k: v for k, v in old.items()
+                                                                        if k not in unchanged}
+        if old["id"] in changed:
+            assert not new["active"] and new["state"] == changed[old["id"]]
+        else:
+            assert new == old
+
+
 def assert_read_back(got: dict, normalize=lambda value: value) -> None:
     """The service's answers equal those of 58fcff7, with every record in the typed layout;
     ``normalize`` is applied to both first (e.g. times as instants)."""
     got, expected = normalize(got), normalize(EXPECTED)
-    assert {k: v for k, v in got.items() if k not in ("cycles", "messages", "scenario")} == \
-        {k: v for k, v in expected.items() if k not in ("cycles", "messages", "scenario")}
+    closed_at_start(got["alarms"], got["audit"], expected)  # but for the alarms ended runs had left active
+    skip = ("cycles", "messages", "scenario", "alarms", "audit")
+    assert {k: v for k, v in got.items() if k not in skip} == {k: v for k, v in expected.items() if k not in skip}
     # the resolved scenario is computed when read: fields added since 58fcff7 appear, the old ones are unchanged
     assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == \
         {k: v for k, v in expected["scenario"].items() if k != "resolved"}
@@ -141,14 +183,18 @@ def test_the_first_revision_makes_the_schema_of_main(tmp_path):
     legacy = sqlite_schema(legacy_copy(tmp_path))  # the file is never opened in place (WAL files)
     assert "alembic_version" not in {r[1] for r in legacy}  # made by create_all
     fresh = tmp_path / "fresh.sqlite3"
-    migrate(f"sqlite:///{fresh}")
+    migrate(f"sqlite:///{fresh}", BASELINE)
     assert sqlite_schema(fresh) == legacy  # the same DDL, constraint by constraint
     engine = create_engine(f"sqlite:///{fresh}")
     with engine.connect() as conn:
-        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []  # models = migrations
         columns = {t: frozenset(c["name"] for c in inspect(conn).get_columns(t)) for t in PRE_MIGRATION_SCHEMA}
     engine.dispose()
     assert columns == PRE_MIGRATION_SCHEMA
+    migrate(f"sqlite:///{fresh}")
+    engine = create_engine(f"sqlite:///{fresh}")
+    with engine.connect() as conn:
+        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []  # models = migrations
+    engine.dispose()
     assert revision_of(f"sqlite:///{fresh}") == head_revision()
 
 
@@ -158,7 +204,9 @@ def test_a_database_of_main_58fcff7_is_upgraded_and_read_back(tmp_path):
     with TestClient(create_app(make_settings(tmp_path))) as client:
         assert_read_back(read_back(client))
     assert revision_of(f"sqlite:///{path}") == head_revision()
-    assert sqlite_schema(path) == before  # stamped and upgraded, not rebuilt
+    after = sqlite_schema(path)  # stamped and upgraded, not rebuilt: only the later revisions' changes
+    assert {r[1] for r in before - after} <= CHANGED_TABLES
+    assert {r[1] for r in after - before} <= CHANGED_TABLES | ADDED_TABLES
     with TestClient(create_app(make_settings(tmp_path))) as client:  # and a second start changes nothing
         assert_read_back(read_back(client))
 
@@ -188,10 +236,13 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch)
 
     assert len(cycles) == len(uninterrupted)
     # the cycles 58fcff7 stored hold what it wrote (no blend weights, no IPOPT outcomes) ...
-    not_then = ("seconds", "health", "nlp", "iterations")
+    # (alarm events aside: 58fcff7's alarm tracker had no delays; its stored state resumes into today's
+    # rules, which an uninterrupted run applies from cycle 1)
+    not_then = ("seconds", "health", "nlp", "iterations", "alarms")
     assert [strip(c, not_then) for c in cycles[:3]] == [strip(u, not_then) for u in uninterrupted[:3]]
     # ... and the run went on exactly as if uninterrupted
-    assert [strip(c) for c in cycles[3:]] == [strip(c) for c in uninterrupted[3:]]
+    assert [strip(c, ("seconds", "alarms")) for c in cycles[3:]] == [strip(c, ("seconds", "alarms"))
+                                                                      for c in uninterrupted[3:]]
 
 
 def test_a_database_that_is_not_idopts_is_refused_untouched(tmp_path):
