@@ -259,6 +259,7 @@ def cmd_evidence(args) -> int:
     finally:
         if scheduler is not None:
             scheduler.close()
+        if cluster is not None:
             cluster.close()
     for t in timings:
         Console().print(f"{t['job']}: {t['runs']} runs ({t['run_now']} run now), {t['seconds']} s, "

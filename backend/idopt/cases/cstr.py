@@ -82,7 +82,7 @@ MODEL_TABLES: dict[str, dict[str, dict[str, float | int]]] = {
 
 def model_table(name: str) -> dict[str, Kinetics]:
     """The candidate models of a named parameter table (see :data:`MODEL_TABLES`)."""
-    return {m: Kinetics(**k) for m, k in MODEL_TABLES[name].items()}
+    return {m: Kinetics.model_validate(k) for m, k in MODEL_TABLES[name].items()}
 
 
 def _default_models() -> dict[str, Kinetics]:

@@ -96,11 +96,10 @@ def ablation_rows(rows: list[dict], walk: dict) -> list[dict]:
 
 def ablation_markdown(rows: list[dict], walk: dict) -> str:
     case = walk["case"]
-    metrics = TABLE_METRICS[case]
-    effects = EFFECT_METRICS[case]
     n = len(walk["seeds"])
-    if n == 0:  # the recorded streams only: no seeded columns
-        metrics, effects = (), ()
+    # the recorded streams only: no seeded columns
+    metrics: tuple[tuple[str, str], ...] = TABLE_METRICS[case] if n else ()
+    effects: tuple[str, ...] = EFFECT_METRICS[case] if n else ()
     header = (["algorithm", "step (method.md #)", "recorded stream"] + [f"{h} ({n} seeds)" for _, h in metrics]
               + [f"Δ {e} vs previous step [95 % CI], Wilcoxon p" for e in effects])
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]

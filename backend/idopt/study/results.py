@@ -529,14 +529,14 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
                 "\nPaired:\n\n", paired_markdown(_key_pairs(job.rows)), "\n", fig.get(f"km_{name}", ""), "\n\n"]
         if name == "subsea_headline":
             out += [fig.get("paired_subsea_gap", ""), "\n\n"]
-    if jobs.get("cstr_code") is not None and jobs.get("cstr_table1") is not None:
+    code, table1 = jobs.get("cstr_code"), jobs.get("cstr_table1")
+    if code is not None and table1 is not None:
         out += ["## CSTR: the paper's Table 1 against the code's table (same seeds)\n\n",
-                _table_pairs(jobs["cstr_code"], jobs["cstr_table1"]), "\n"]
-    sens = [j for j in JOBS if j.name.startswith("sensitivity_") and jobs.get(j.name) is not None]
+                _table_pairs(code, table1), "\n"]
+    sens = [(j, job) for j in JOBS if j.name.startswith("sensitivity_") and (job := jobs.get(j.name)) is not None]
     if sens:
         out.append("## Sensitivity (ECM, paper method)\n\n")
-        for j in sens:
-            job = jobs[j.name]
+        for j, job in sens:
             out += [f"### {j.title}\n\n", f"`{job.timing.get('command', '')}`\n\n", sensitivity_markdown(job), "\n"]
             if j.name == "sensitivity_markov_p":
                 out += [fig.get("sensitivity_markov_p", ""), "\n\n"]

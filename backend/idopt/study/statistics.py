@@ -18,6 +18,7 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from typing import TypeGuard
 
 import numpy as np
 from scipy import stats
@@ -29,7 +30,7 @@ BOOTSTRAP_RESAMPLES = 4999
 BOOTSTRAP_SEED = 20240613
 
 
-def _finite(v) -> bool:
+def _finite(v: float | None) -> TypeGuard[float]:
     return v is not None and not (isinstance(v, float) and math.isnan(v))
 
 
@@ -111,7 +112,7 @@ def paired_ranks(a: Sequence[float | None], b: Sequence[float | None],
     difference and its intervals are over the pairs where both times are observed; ``n`` and the
     counts and p-value use every pair.
     """
-    vals = [v for v, c in zip([*a, *b], [*censored_a, *censored_b], strict=True) if not c and _finite(v)]
+    vals = [float(v) for v, c in zip([*a, *b], [*censored_a, *censored_b], strict=True) if not c and _finite(v)]
     top = (max(vals) if vals else 0.0) + 1.0
     fa = [top if c else v for v, c in zip(a, censored_a, strict=True)]
     fb = [top if c else v for v, c in zip(b, censored_b, strict=True)]
