@@ -92,6 +92,9 @@ class CaseStudy(ABC):
     objective_scale: float
     #: unit of :meth:`production`, or None for a case without a production figure
     production_unit: str | None = None
+    #: physically possible values of measured outputs and disturbances, {name: (lower, upper)}
+    #: (advisory input outside them is refused; absent names are unbounded)
+    measured_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
 
     @property
     def input_names(self) -> list[str]:

@@ -7,7 +7,7 @@ The economic objective is phi = -C_C [mol/L] (maximize the product concentration
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Literal
+from typing import ClassVar, Literal
 
 import casadi as ca
 import numpy as np
@@ -35,12 +35,12 @@ class Impurity(StrEnum):
 class Kinetics(BaseModel):
     """Rate constants of one model. Families 1 and 3: L/(mol min); family 2: L^2/(mol^2 min)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     family: Literal[1, 2, 3]
-    k1: float | None = Field(default=None, gt=0)
-    k2: float | None = Field(default=None, gt=0)
-    k3: float | None = Field(default=None, gt=0)
-    k4: float | None = Field(default=None, gt=0)
+    k1: float | None = Field(default=None, gt=0, le=1e4)
+    k2: float | None = Field(default=None, gt=0, le=1e4)
+    k3: float | None = Field(default=None, gt=0, le=1e4)
+    k4: float | None = Field(default=None, gt=0, le=1e4)
 
     @model_validator(mode="after")
     def _rates_of_family(self) -> Kinetics:
@@ -69,16 +69,16 @@ def _default_models() -> dict[str, Kinetics]:
 class CstrParameters(BaseModel):
     """Plant and model data of the CSTR case (scenario section ``plant``)."""
 
-    model_config = ConfigDict(extra="forbid")
-    volume: float = Field(default=500.0, gt=0, description="reactor volume V [L]")
-    f2: float = Field(default=5.0, gt=0, description="B feed flow F2 [L/min]")
-    ca_in: float = Field(default=2.0, gt=0, description="C_A,in [mol/L]")
-    cb_in: float = Field(default=1.5, gt=0, description="C_B,in [mol/L]")
-    k1: float = Field(default=0.75, gt=0, description="plant rate constant of A + B -> C [L/(mol min)]")
-    k2: float = Field(default=1.5, gt=0, description="plant rate constant of 2B -> D [L/(mol min)]")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    volume: float = Field(default=500.0, gt=0, le=1e6, description="reactor volume V [L]")
+    f2: float = Field(default=5.0, gt=0, le=1e4, description="B feed flow F2 [L/min]")
+    ca_in: float = Field(default=2.0, gt=0, le=10, description="C_A,in [mol/L]")
+    cb_in: float = Field(default=1.5, gt=0, le=10, description="C_B,in [mol/L]")
+    k1: float = Field(default=0.75, gt=0, le=1e4, description="plant rate constant of A + B -> C [L/(mol min)]")
+    k2: float = Field(default=1.5, gt=0, le=1e4, description="plant rate constant of 2B -> D [L/(mol min)]")
     true_model: str = Field(default="M13", description="candidate that the plant equals (for scoring)")
     impurity: Impurity = Field(default=Impurity.measured_mean, description="family-3 impurity source")
-    models: dict[str, Kinetics] = Field(default_factory=_default_models)
+    models: dict[str, Kinetics] = Field(default_factory=_default_models, min_length=1, max_length=50)
 
 
 class CstrCase(CaseStudy):
@@ -90,6 +90,8 @@ class CstrCase(CaseStudy):
         Variable("Cc", "mol/L", description="outlet concentration of C"),
         Variable("Cd", "mol/L", description="outlet concentration of D"),
     )
+    #: outlet concentrations: never negative, never above the model's state bound
+    measured_ranges: ClassVar[dict[str, tuple[float, float]]] = {n: (0.0, 10.0) for n in ("Cb", "Cc", "Cd")}
     states = (
         Variable("Ca", "mol/L", 1e-8, 10.0),
         Variable("Cb", "mol/L", 1e-8, 10.0),

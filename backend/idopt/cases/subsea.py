@@ -12,6 +12,7 @@ The economic objective maximizes compressor flow per power: phi = -q_ci / (1e3 W
 from __future__ import annotations
 
 import math
+from typing import Annotated, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -92,16 +93,21 @@ def residuals(x, u, p_res_scaled, efficiency) -> ca.SX:
     )
 
 
+#: a cycle of a schedule, and a blend weight
+Cycle = Annotated[int, Field(ge=1, le=100_000)]
+Weight = Annotated[float, Field(ge=0, le=10)]  # the original code extrapolates past 1
+
+
 class HealthSegment(BaseModel):
     """Plant health over plant-age cycles [first, last] (last null = onward): one model, or a
     linear blend whose weight of the second model runs from weight[0] at ``first`` to weight[1]
     at ``last``. nu_plant = (1 - w) nu_a + w nu_b (Eq. 18)."""
 
-    model_config = ConfigDict(extra="forbid")
-    cycles: tuple[int, int | None]
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    cycles: tuple[Cycle, Cycle | None]
     model: str | None = None
     blend: tuple[str, str] | None = None
-    weight: tuple[float, float] | None = None
+    weight: tuple[Weight, Weight] | None = None
 
     @model_validator(mode="after")
     def _one_kind(self) -> HealthSegment:
@@ -127,17 +133,17 @@ class HealthSegment(BaseModel):
 
 
 class PressureSegment(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    cycles: tuple[int, int]
-    value: float = Field(gt=0, description="reservoir pressure [MPa]")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    cycles: tuple[Cycle, Cycle]
+    value: float = Field(gt=0, le=1000, description="reservoir pressure [MPa]")
 
 
 class PressureSchedule(BaseModel):
     """Reservoir pressure by cycle, known to the optimizer; repeats with period ``repeat_every``."""
 
-    model_config = ConfigDict(extra="forbid")
-    segments: list[PressureSegment] = Field(min_length=1)
-    repeat_every: int | None = Field(default=None, ge=1)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    segments: list[PressureSegment] = Field(min_length=1, max_length=1000)
+    repeat_every: int | None = Field(default=None, ge=1, le=100_000)
 
     def at(self, cycle: int) -> float:
         k = cycle
@@ -152,8 +158,8 @@ class PressureSchedule(BaseModel):
 class SubseaParameters(BaseModel):
     """Schedules of the subsea case (scenario section ``plant``)."""
 
-    model_config = ConfigDict(extra="forbid")
-    degradation: list[HealthSegment] = Field(min_length=1)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    degradation: list[HealthSegment] = Field(min_length=1, max_length=1000)
     reservoir_pressure: PressureSchedule
 
     @model_validator(mode="after")
@@ -189,6 +195,10 @@ class SubseaCase(CaseStudy):
         ("H", "10 m", 1e-6, 1e4), ("W_c", "10 kW", 1e-12, 1e3), ("q_p", "0.1 m3/s", 1e-6, 1e4),
         ("W_p", "kW", 1e-12, 1e3)))
     disturbances = (Variable("P_res", "MPa", description="reservoir pressure"),)
+    #: pressures, flows, temperature and powers are positive; the upper ends are far beyond the station
+    measured_ranges: ClassVar[dict[str, tuple[float, float]]] = {
+        "P_ch": (0.0, 100.0), "q_res": (0.0, 1e4), "q_ci": (0.0, 1e4), "T_co": (0.0, 100.0), "P_co": (0.0, 100.0),
+        "W_c": (0.0, 1e3), "q_p": (0.0, 1e4), "W_p": (0.0, 1e3), "P_res": (0.0, 1000.0)}
     model_names = MODEL_NAMES
     objective_unit = "(m3/s)/(10 W)"  # phi = -q_ci / (1e3 W_c) in the scaled units: W_c in 10 W
     #: |phi| at the healthy plant optimum at 11 MPa

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,6 +68,13 @@ def _case_checks(sc) -> list[ScenarioProblem]:
             out.append(ScenarioProblem(f"initial_input.{name}", f"must lie in [{v.lower}, {v.upper}] {v.unit}"))
     if isinstance(sc.probe_step, dict) and set(sc.probe_step) != set(inputs):
         out.append(ScenarioProblem("probe_step", f"expected a step for each input {sorted(inputs)}"))
+    for name, v in inputs.items():
+        h = sc.probe_step.get(name) if isinstance(sc.probe_step, dict) else sc.probe_step
+        span = v.upper - v.lower
+        if h is not None and math.isfinite(span) and not 1e-9 * span <= h <= span / 2:
+            loc = f"probe_step.{name}" if isinstance(sc.probe_step, dict) else "probe_step"
+            out.append(ScenarioProblem(loc, f"the step for {name} must lie in [{1e-9 * span:.3g}, {span / 2:.3g}] "
+                                            f"{v.unit} (half the input's range [{v.lower}, {v.upper}] at most)"))
     models = list(case.model_names)
     if isinstance(sc.belief.prior, dict) and set(sc.belief.prior) != set(models):
         out.append(ScenarioProblem("belief.prior", f"expected a probability for each model {models}"))
@@ -79,6 +87,13 @@ def _case_checks(sc) -> list[ScenarioProblem]:
     m = sc.maintenance
     if m.after_shutdown is not None and not m.replace_and_continue:
         out.append(ScenarioProblem("maintenance.after_shutdown", "needs replace_and_continue: true"))
+    measured = {*inputs, *case.output_names, *(d.name for d in case.disturbances)}
+    for name, (lo, hi) in sc.measurement_ranges.items():
+        if name not in measured:
+            out.append(ScenarioProblem(f"measurement_ranges.{name}", f"not a measured variable; expected one of "
+                                                                     f"{sorted(measured)}"))
+        elif not lo < hi:
+            out.append(ScenarioProblem(f"measurement_ranges.{name}", "must be [lower, upper] with lower < upper"))
     out += [ScenarioProblem(f"plant.{loc}", msg) for loc, msg in case.check_parameters()]
     return out
 
@@ -91,7 +106,8 @@ def parse_scenario(data: object, source: str = "<scenario>", base_dir: str | Pat
         raise ScenarioError(source, [ScenarioProblem("", "a scenario must be a mapping of fields")])
     case, method = data.get("case"), data.get("method", Method.paper.value)
     merged = deep_merge(preset(str(case), str(method)), data) if isinstance(case, str) else data
-    context = {"base_dir": Path(base_dir), "reference_dir": reference_dir(settings)}
+    context = {"base_dir": Path(base_dir), "reference_dir": reference_dir(settings),
+               "roots": [scenarios_dir(settings)]}
     try:
         sc = _ADAPTER.validate_python(merged, context=context)
     except ValidationError as exc:
@@ -117,14 +133,84 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
                                                                 f"in {scenarios_dir()}")])
 
 
+#: YAML's C parser where PyYAML has it (it does on every platform with wheels)
+_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+#: most nodes (scalars, sequences, mappings) and deepest nesting of a scenario text
+MAX_NODES = 50_000
+MAX_DEPTH = 32
+
+
+def _at(mark: yaml.Mark | None) -> str:
+    return f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+
+
+def check_yaml_events(text: str, source: str) -> None:
+    """Refuse what a scenario never needs and what makes YAML expensive or ambiguous, from the
+    parser's events (one linear pass, no node is built): aliases (``*name``: an alias bomb
+    expands n rows n times), more than ``MAX_NODES`` nodes, nesting deeper than ``MAX_DEPTH``,
+    and a key given twice in one mapping (named with its path)."""
+    # a stack of [is_mapping, expecting_key, keys seen, current key or index]
+    stack: list[list] = []
+    nodes = 0
+
+    def fail(loc: str, message: str) -> None:
+        raise ScenarioError(source, [ScenarioProblem(loc, message)])
+
+    def path(extra: object | None = None) -> str:
+        parts = [str(frame[3]) for frame in stack if frame[3] is not None]
+        return ".".join([*parts, str(extra)] if extra is not None else parts)
+
+    def begin_value() -> None:
+        if stack and not stack[-1][0]:  # an item of a sequence
+            stack[-1][3] = 0 if stack[-1][3] is None else stack[-1][3] + 1
+
+    def end_value() -> None:
+        if stack and stack[-1][0]:
+            stack[-1][1] = True  # the mapping expects its next key
+
+    for event in yaml.parse(text, Loader=_Loader):
+        if isinstance(event, yaml.AliasEvent):
+            fail(path(), f"{_at(event.start_mark)}YAML aliases (*{event.anchor}) are not accepted in a scenario; "
+                         f"write the value out")
+        if not isinstance(event, yaml.ScalarEvent | yaml.MappingStartEvent | yaml.SequenceStartEvent
+                          | yaml.MappingEndEvent | yaml.SequenceEndEvent):
+            continue
+        if isinstance(event, yaml.MappingEndEvent | yaml.SequenceEndEvent):
+            stack.pop()
+            end_value()
+            continue
+        nodes += 1
+        if nodes > MAX_NODES:
+            fail("", f"more than {MAX_NODES} YAML nodes; a scenario is far smaller")
+        if stack and stack[-1][0] and stack[-1][1]:  # a key of the mapping on top
+            frame = stack[-1]
+            if not isinstance(event, yaml.ScalarEvent):
+                fail(path(), f"{_at(event.start_mark)}mapping keys must be plain names")
+            if event.value in frame[2]:
+                frame[3] = None
+                fail(path(event.value), f"{_at(event.start_mark)}duplicate key {event.value!r}: give each "
+                                        f"field once")
+            frame[2].add(event.value)
+            frame[1], frame[3] = False, event.value
+            continue
+        begin_value()
+        if isinstance(event, yaml.ScalarEvent):
+            end_value()
+            continue
+        if len(stack) >= MAX_DEPTH:
+            fail(path(), f"{_at(event.start_mark)}nested deeper than {MAX_DEPTH} levels")
+        stack.append([isinstance(event, yaml.MappingStartEvent), True, set(), None])
+
+
 def read_scenario_text(text: str, source: str) -> object:
-    """Parse YAML (a superset of JSON) text; a syntax error becomes a ScenarioError."""
+    """Parse YAML (a superset of JSON) text; a syntax error, an alias, a duplicate key or a text
+    too big or too deep (:func:`check_yaml_events`) becomes a ScenarioError."""
     try:
-        return yaml.safe_load(text)
+        check_yaml_events(text, source)
+        return yaml.load(text, Loader=_Loader)  # a safe loader; aliases were refused above
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        raise ScenarioError(source, [ScenarioProblem("", f"{where}not valid YAML: "
+        raise ScenarioError(source, [ScenarioProblem("", f"{_at(mark)}not valid YAML: "
                                                          f"{getattr(exc, 'problem', exc)}")]) from None
 
 

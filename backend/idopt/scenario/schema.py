@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 from pydantic import (
     BaseModel,
@@ -25,6 +25,11 @@ from idopt.cases import CASES, CaseStudy
 from idopt.controller.algorithms import AlphaRule, TotalModifier
 from idopt.controller.jsdr import Divergence
 
+#: the longest horizon of a run, in SS cycles
+MAX_CYCLES = 100_000
+#: the most plant observations a covariance estimate may take at start-up (each is a plant solve)
+MAX_COVARIANCE_OBSERVATIONS = 1000
+
 
 class Method(StrEnum):
     paper = "paper"
@@ -38,36 +43,54 @@ class AlgorithmName(StrEnum):
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # Every number finite: an infinite pace, sigma or weight is never meant.
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+#: the largest data file (recorded noise, covariance) a scenario may name
+MAX_DATA_FILE_BYTES = 16 * 1024 * 1024
+
+
+def _inside(path: Path, root: Path) -> bool:
+    return path == root or root in path.parents
 
 
 def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | None:
     """Resolve ``reference:<rel>`` against the reference folder and other relative paths against
-    the scenario's folder; the file must exist."""
+    the scenario's folder. The file must lie inside the scenario's folder, the scenarios folder
+    or the reference folder (after symbolic links are followed; nothing is said about files
+    elsewhere, not even whether they exist), exist, and be at most ``MAX_DATA_FILE_BYTES``."""
     if value is None:
         return None
     ctx = info.context or {}
     text = str(value)
+    reference = Path(ctx["reference_dir"]).resolve()
     if text.startswith("reference:"):
-        base = Path(ctx["reference_dir"])
-        path = base / text.removeprefix("reference:")
+        path = reference / text.removeprefix("reference:")
         hint = " (the reference folder is set by IDOPT_REFERENCE_DIR)"
     else:
         path = Path(text)
         if not path.is_absolute():
             path = Path(ctx.get("base_dir", ".")) / path
         hint = ""
-    if not path.is_file():
+    roots = [reference, *(Path(p).resolve() for p in (ctx.get("base_dir", "."), *ctx.get("roots", ())))]
+    resolved = path.resolve()
+    if not any(_inside(resolved, root) for root in roots):
+        raise ValueError("a data file must lie in the scenario's folder, the scenarios folder or the reference "
+                         "folder ('reference:<path>'); this one is outside them")
+    if not resolved.is_file():
         raise ValueError(f"file not found: {path}{hint}")
-    return str(path.resolve())
+    if resolved.stat().st_size > MAX_DATA_FILE_BYTES:
+        raise ValueError(f"{path} is larger than {MAX_DATA_FILE_BYTES // (1024 * 1024)} MB")
+    return str(resolved)
 
 
 DataFile = Annotated[str | None, Field(description="a file: absolute, relative to the scenario, or 'reference:<path>'")]
 
 
 class NoiseSettings(Strict):
-    sigma: float = Field(gt=0, description="measurement noise standard deviation (output units), "
-                                           "or a fraction of |y| when relative")
+    sigma: float = Field(gt=0, le=1e6, description="measurement noise standard deviation (output units), "
+                                                    "or a fraction of |y| when relative")
     relative: bool = Field(default=False, description="sigma is a fraction of the current |y|")
     recorded: DataFile = Field(default=None, description="recorded standard normals; replaces the seeded noise")
 
@@ -81,7 +104,9 @@ class FilterSettings(Strict):
 
 
 class CovarianceEstimate(Strict):
-    observations: int = Field(ge=2, description="independent plant observations at the initial input")
+    observations: int = Field(ge=2, le=MAX_COVARIANCE_OBSERVATIONS,
+                              description="independent plant observations at the initial input (each one is "
+                                          "a plant solve at start-up)")
 
 
 class CovarianceSettings(Strict):
@@ -111,7 +136,7 @@ class TransitionKind(StrEnum):
 class TransitionSettings(Strict):
     kind: TransitionKind
     probability: float | None = Field(default=None, ge=0, le=1)
-    matrix: list[list[float]] | None = None
+    matrix: list[Annotated[list[float], Field(max_length=100)]] | None = Field(default=None, max_length=100)
 
     @model_validator(mode="after")
     def _complete(self) -> TransitionSettings:
@@ -127,12 +152,12 @@ class TransitionSettings(Strict):
 
 
 class SkipSettings(Strict):
-    threshold: float = Field(gt=0)
-    scale: float = Field(gt=0)
+    threshold: float = Field(gt=0, le=1e6)
+    scale: float = Field(gt=0, le=1e6)
 
 
 class BeliefSettings(Strict):
-    prior: Literal["uniform"] | dict[str, float] = "uniform"
+    prior: Literal["uniform"] | Annotated[dict[str, float], Field(max_length=100)] = "uniform"
     floor: float | None = Field(default=None, ge=0, lt=1, description="lower limit on every probability")
     transition: TransitionSettings | None = None
     skip: SkipSettings | None = Field(default=None, description="as-coded subsea skip rule")
@@ -154,9 +179,9 @@ class BaselineSettings(Strict):
 
 class AlphaScenario(Strict):
     rule: AlphaRule
-    values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
+    values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list, max_length=100)
     strata: int = Field(default=0, ge=0, le=100)
-    band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
+    band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list, max_length=100)
 
     @model_validator(mode="after")
     def _some_candidate(self) -> AlphaScenario:
@@ -167,8 +192,9 @@ class AlphaScenario(Strict):
 
 class JsdrScenario(Strict):
     divergence: Divergence
-    divergence_weight: float = Field(gt=0)
-    cost_scale: float | Literal["case"] = Field(description="phi scale; 'case' = the case's nominal |phi|")
+    divergence_weight: float = Field(gt=0, le=1e6)
+    cost_scale: Annotated[float, Field(gt=0, le=1e12)] | Literal["case"] = Field(
+        description="phi scale; 'case' = the case's nominal |phi|")
     modifier_sign: Literal[1, -1]
     sensitivity_sign: Literal[1, -1]
     output_bounds: bool
@@ -180,34 +206,36 @@ class JsdrScenario(Strict):
 class AlarmSettings(Strict):
     outside_model_set_p_value: float = Field(default=1e-3, gt=0, lt=1,
                                              description="chi-square level below which no model explains f")
-    constraint_deadband_sigmas: float = Field(default=3.0, ge=0,
+    constraint_deadband_sigmas: float = Field(default=3.0, ge=0, le=100,
                                               description="violation only beyond this many noise sigmas")
 
 
 class ShutdownSettings(Strict):
     model: str = Field(description="the identified model that counts towards a shutdown")
-    consecutive: int = Field(ge=1, description="consecutive identifications that shut the plant down")
+    consecutive: int = Field(ge=1, le=MAX_CYCLES,
+                             description="consecutive identifications that shut the plant down")
 
 
 class MaintenanceSettings(Strict):
-    cycle: int | None = Field(default=None, ge=1, description="scheduled maintenance: ends the run "
+    cycle: int | None = Field(default=None, ge=1, le=MAX_CYCLES, description="scheduled maintenance: ends the run "
                                                               "unless replace_and_continue")
     replace_and_continue: bool = Field(default=False, description="maintenance replaces the degraded "
                                                                   "unit and the run goes on")
-    after_shutdown: int | None = Field(default=None, ge=1,
+    after_shutdown: int | None = Field(default=None, ge=1, le=MAX_CYCLES,
                                        description="cycles from a shutdown to its repair (replace_and_continue)")
 
 
 class ScenarioBase(Strict):
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
-    description: str = ""
+    description: str = Field(default="", max_length=2000)
     method: Method = Method.paper
     algorithm: AlgorithmName = AlgorithmName.ecm
     seed: int = Field(default=0, ge=0, lt=2**63)
-    cycles: int = Field(ge=1, le=100_000)
-    initial_input: dict[str, float]
+    cycles: int = Field(ge=1, le=MAX_CYCLES)
+    initial_input: dict[str, float] = Field(max_length=20)
     noise: NoiseSettings
-    probe_step: float | dict[str, float] = Field(description="finite-difference step h per input")
+    probe_step: float | Annotated[dict[str, float], Field(max_length=20)] = Field(
+        description="finite-difference step h per input (in (0, half the input's range])")
     filters: FilterSettings
     covariance: CovarianceSettings
     belief: BeliefSettings = Field(default_factory=BeliefSettings)
@@ -218,6 +246,10 @@ class ScenarioBase(Strict):
     alarms: AlarmSettings = Field(default_factory=AlarmSettings)
     shutdown: ShutdownSettings | None = None
     maintenance: MaintenanceSettings = Field(default_factory=MaintenanceSettings)
+    measurement_ranges: dict[str, tuple[float, float]] = Field(
+        default_factory=dict, max_length=100,
+        description="advisory input: {variable: [lower, upper]} of plausible measured inputs, outputs and "
+                    "disturbances; an observation outside is refused (the case's physical ranges always apply)")
 
     @field_validator("probe_step")
     @classmethod
@@ -242,4 +274,11 @@ def case_scenario(case: type[CaseStudy]) -> type[ScenarioBase]:
 
 #: a scenario of any registered case study, told apart by its ``case`` field
 SCENARIO_MODELS = {name: case_scenario(cls) for name, cls in CASES.items()}
-Scenario = Annotated[Union[tuple(SCENARIO_MODELS.values())], Field(discriminator="case")]  # noqa: UP007
+if TYPE_CHECKING:
+    class Scenario(ScenarioBase):
+        """What every case's scenario model has (for the type checker)."""
+
+        case: str
+        plant: Any
+else:
+    Scenario = Annotated[Union[tuple(SCENARIO_MODELS.values())], Field(discriminator="case")]  # noqa: UP007
