@@ -56,10 +56,9 @@ export async function api(method, path, body) {
   const t = token();
   if (t) headers.Authorization = `Bearer ${t}`;
   const init = { method, headers, cache: "no-store" };
-  if (body !== undefined) {
-    headers["Content-Type"] = "application/json";
-    init.body = JSON.stringify(body);
-  }
+  // The service takes state-changing requests only as JSON, with or without a body.
+  if (method !== "GET" && method !== "HEAD") headers["Content-Type"] = "application/json";
+  if (body !== undefined) init.body = JSON.stringify(body);
   let response;
   try {
     response = await fetch(path, init);
@@ -78,21 +77,25 @@ export async function api(method, path, body) {
   if (!response.ok) {
     let lines = detailLines(data && data.detail);
     if (!lines.length) lines = [text ? text.slice(0, 300) : response.statusText || "request failed"];
-    if (response.status === 401) lines.push("Open the page with the URL the service printed (…/#token=…).");
+    if (response.status === 401) lines.push("Open the page with a URL that carries your token (…/#token=…).");
     throw new ApiError(response.status, data && data.detail, lines);
   }
   return data;
 }
 
-/** The websocket URL of a stream path, with the token when there is one. */
+/** The websocket URL of a stream path (never with the token: URLs end up in logs). */
 export function wsUrl(path, params = {}) {
   const q = new URLSearchParams();
   for (const [k, v] of Object.entries(params)) if (v !== null && v !== undefined) q.set(k, String(v));
-  const t = token();
-  if (t) q.set("token", t);
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
   const qs = q.toString();
   return `${proto}//${location.host}${path}${qs ? `?${qs}` : ""}`;
+}
+
+/** The first message of a websocket: the token, when there is one (else null: nothing to send). */
+export function authMessage() {
+  const t = token();
+  return t ? JSON.stringify({ type: "auth", token: t }) : null;
 }
 
 /** Show an error (or clear it) in a control group's aria-live region. */

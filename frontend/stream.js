@@ -6,7 +6,7 @@
 // was missed. A gap in seq, a server that is behind us (its data was reset), or a resume that
 // keeps failing makes it reconnect without resume_from and get a fresh snapshot instead.
 
-import { wsUrl } from "./api.js";
+import { authMessage, wsUrl } from "./api.js";
 
 const BACKOFF_START_MS = 250;
 const BACKOFF_CAP_MS = 4000;
@@ -86,6 +86,8 @@ export class Stream {
     this.ws = ws;
     ws.onopen = () => {
       this.opened = true;
+      const auth = authMessage(); // the token goes in the first message, never in the URL
+      if (auth) ws.send(auth);
     };
     ws.onmessage = (ev) => {
       if (ws !== this.ws) return;

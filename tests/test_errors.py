@@ -28,7 +28,7 @@ def test_every_exception_of_the_package_is_an_idopt_error_of_a_kind():
     assert len(classes) >= 15  # the kinds, the root, and the classes of the subpackages
     assert {name for name, cls in classes.items() if not issubclass(cls, IdoptError)} == set()
     assert {name for name, cls in classes.items() if cls is not IdoptError and not issubclass(cls, KINDS)} == {
-        "idopt.api.migrate.SchemaMismatch"}  # a start-up refusal, never an HTTP answer
+        "idopt.api.migrate.SchemaMismatch", "idopt.api.storage.StorageError"}  # start-up refusals, never HTTP
 
 
 def test_the_old_names_and_bases_still_hold():

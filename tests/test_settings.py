@@ -47,11 +47,13 @@ def test_a_changed_variable_is_seen_at_once(clean_environment, monkeypatch):
 
 
 def test_the_service_settings_are_the_same_object_extended(clean_environment, monkeypatch):
-    (clean_environment / ".env").write_text('IDOPT_TOKENS={"t": "viewer"}\nIDOPT_SCENARIOS_DIR=/srv/scenarios\n')
+    token = "t-0123456789abcdefghij"
+    (clean_environment / ".env").write_text(f'IDOPT_TOKENS={{"{token}": "viewer"}}\n'
+                                            'IDOPT_SCENARIOS_DIR=/srv/scenarios\n')
     monkeypatch.setenv("IDOPT_PORT", "9001")
     service = get_settings(ServiceSettings)
     assert isinstance(service, Settings)
-    assert (service.port, service.tokens["t"].name, str(service.scenarios_dir)) == (9001, "viewer", "/srv/scenarios")
+    assert (service.port, service.tokens[token].name, str(service.scenarios_dir)) == (9001, "viewer", "/srv/scenarios")
     assert get_settings().scenarios_dir == service.scenarios_dir
 
 

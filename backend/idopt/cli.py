@@ -208,6 +208,44 @@ def cmd_serve(args) -> int:
     return serve(host=args.host, port=args.port)
 
 
+def cmd_token(args) -> int:
+    """Named tokens of the service's database (the IDOPT_* settings say which)."""
+    from idopt.api.config import Role, ServiceSettings
+    from idopt.api.db import Database
+    from idopt.api.services.tokens import TokenService
+    from idopt.errors import Conflict, InvalidInput, NotFound
+    from idopt.settings import get_settings
+
+    settings = get_settings(ServiceSettings)
+    if settings.database_url is None:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+    db = Database(settings.url)
+    try:
+        tokens = TokenService(db, settings)
+        try:
+            if args.token_command == "create":
+                token = tokens.create(args.name, Role[args.role])
+                err.print(f"token {args.name!r} ({args.role}) made; it is shown once, here (only its hash is kept):")
+                print(token)
+            elif args.token_command == "revoke":
+                row = tokens.revoke(args.name)
+                err.print(f"token {row.name!r} revoked; requests with it are refused from now on")
+            else:
+                table = Table(title="tokens")
+                for col in ("name", "role", "created", "revoked"):
+                    table.add_column(col)
+                for row in tokens.list():
+                    table.add_row(row.name, row.role, f"{row.created_at:%Y-%m-%d %H:%M}",
+                                  "-" if row.revoked_at is None else f"{row.revoked_at:%Y-%m-%d %H:%M}")
+                Console().print(table)
+        except (Conflict, InvalidInput, NotFound) as exc:
+            err.print(Text("error: ", style="red") + Text(str(exc)))
+            return 2
+    finally:
+        db.dispose()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="idopt", description=__doc__)
     p.add_argument("-v", "--verbose", action="store_true", help="log solver details")
@@ -263,6 +301,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--host", default=None)
     s.add_argument("--port", type=int, default=None)
     s.set_defaults(func=cmd_serve)
+
+    t = sub.add_parser("token", help="named bearer tokens of the service (create, revoke, list)")
+    tsub = t.add_subparsers(dest="token_command", required=True)
+    tc = tsub.add_parser("create", help="make a token for a person or program; printed once")
+    tc.add_argument("name", help="who it is for (the audit's actor)")
+    tc.add_argument("--role", choices=("viewer", "operator", "engineer"), required=True)
+    tr = tsub.add_parser("revoke", help="refuse a token from now on")
+    tr.add_argument("name")
+    tsub.add_parser("list", help="every token's name, role and dates (never the token)")
+    t.set_defaults(func=cmd_token)
     return p
 
 

@@ -31,6 +31,20 @@ def make_settings(tmp_path, **changes) -> ServiceSettings:
     return ServiceSettings(data_dir=tmp_path / "data", log_json=False, default_pace=None, **changes)
 
 
+class LocalClient(TestClient):
+    """A test client that, like a browser on the operator's machine, addresses the service as
+    http://127.0.0.1 (TestClient's default host, ``testserver``, is refused without tokens: it is
+    not a loopback name)."""
+
+    def __init__(self, app, **kwargs) -> None:
+        super().__init__(app, base_url="http://127.0.0.1", **kwargs)
+
+    def websocket_connect(self, url: str, *args, **kwargs):
+        if url.startswith("/"):
+            url = f"ws://127.0.0.1{url}"
+        return super().websocket_connect(url, *args, **kwargs)
+
+
 @pytest.fixture
 def settings(tmp_path) -> ServiceSettings:
     return make_settings(tmp_path)
@@ -38,7 +52,7 @@ def settings(tmp_path) -> ServiceSettings:
 
 @pytest.fixture
 def client(settings):
-    with TestClient(create_app(settings)) as c:
+    with LocalClient(create_app(settings)) as c:
         yield c
 
 

@@ -1,20 +1,21 @@
 """Access control: bearer tokens with roles; no wildcard CORS; health endpoints are open."""
 
 import pytest
-from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 
 from idopt.api import create_app
 from idopt.api.config import ServiceSettings
 
-from .conftest import CSTR_SHORT, make_settings
+from .conftest import CSTR_SHORT, LocalClient, make_settings
 
-TOKENS = {"v-token": "viewer", "o-token": "operator", "e-token": "engineer"}
+TOKENS = {"v-token-0123456789abcdef": "viewer", "o-token-0123456789abcdef": "operator",
+          "e-token-0123456789abcdef": "engineer"}
+VIEWER, OPERATOR, ENGINEER = TOKENS
 
 
 @pytest.fixture
 def secured(tmp_path):
-    with TestClient(create_app(make_settings(tmp_path, tokens=TOKENS))) as c:
+    with LocalClient(create_app(make_settings(tmp_path, tokens=TOKENS))) as c:
         yield c
 
 
@@ -31,30 +32,46 @@ def test_no_token_is_401_and_health_is_open(secured):
 
 
 def test_roles(secured):
-    assert secured.get("/api/scenarios", headers=auth("v-token")).status_code == 200
+    assert secured.get("/api/scenarios", headers=auth(VIEWER)).status_code == 200
     create = {"scenario": "cstr_paper", "algorithm": "baseline"}
-    assert secured.post("/api/runs", json=create, headers=auth("v-token")).status_code == 403
-    run = secured.post("/api/runs", json=create, headers=auth("o-token"))
+    assert secured.post("/api/runs", json=create, headers=auth(VIEWER)).status_code == 403
+    run = secured.post("/api/runs", json=create, headers=auth(OPERATOR))
     assert run.status_code == 201
-    assert secured.post(f"/api/runs/{run.json()['id']}/stop", headers=auth("v-token")).status_code == 403
-    assert secured.post(f"/api/runs/{run.json()['id']}/stop", headers=auth("o-token")).status_code == 200
+    assert secured.post(f"/api/runs/{run.json()['id']}/stop", headers=auth(VIEWER)).status_code == 403
+    assert secured.post(f"/api/runs/{run.json()['id']}/stop", headers=auth(OPERATOR)).status_code == 200
     upload = {"content": CSTR_SHORT, "headers": {"content-type": "application/yaml"}}
-    assert secured.post("/api/scenarios", **{**upload, "headers": {**upload["headers"], **auth("o-token")}}
+    assert secured.post("/api/scenarios", **{**upload, "headers": {**upload["headers"], **auth(OPERATOR)}}
                         ).status_code == 403
-    assert secured.post("/api/scenarios", **{**upload, "headers": {**upload["headers"], **auth("e-token")}}
+    assert secured.post("/api/scenarios", **{**upload, "headers": {**upload["headers"], **auth(ENGINEER)}}
                         ).status_code == 201
     inline = {"scenario_text": CSTR_SHORT.replace("cstr_short", "inline")}
-    assert secured.post("/api/runs", json=inline, headers=auth("o-token")).status_code == 403
-    assert secured.post("/api/runs", json=inline, headers=auth("e-token")).status_code == 201
+    assert secured.post("/api/runs", json=inline, headers=auth(OPERATOR)).status_code == 403
+    assert secured.post("/api/runs", json=inline, headers=auth(ENGINEER)).status_code == 201
 
 
-def test_websocket_needs_a_token(secured):
+def test_websocket_needs_a_token_in_its_first_message(secured):
     for path in ("/ws/alarms", "/ws/runs/1"):
         with pytest.raises(WebSocketDisconnect) as exc, secured.websocket_connect(path) as ws:
+            ws.send_json({"type": "auth", "token": "wrong-token-0123456789"})
             ws.receive_json()  # accepted, then closed with the reason's code
         assert exc.value.code == 4401
-    with secured.websocket_connect("/ws/alarms?token=v-token") as ws:
+    with secured.websocket_connect("/ws/alarms") as ws:
+        ws.send_json({"type": "auth", "token": VIEWER})
         assert ws.receive_json()["type"] == "hello"
+    with secured.websocket_connect("/ws/alarms", headers=auth(VIEWER)) as ws:  # a program may send the header
+        assert ws.receive_json()["type"] == "hello"
+
+
+def test_a_token_in_the_url_is_refused(secured):
+    """A URL is kept by access logs, proxies and browser history: a token there is refused."""
+    with pytest.raises(WebSocketDisconnect) as exc, secured.websocket_connect(f"/ws/alarms?token={VIEWER}") as ws:
+        ws.receive_json()
+    assert exc.value.code == 4401 and "first message" in exc.value.reason
+
+
+def test_short_tokens_are_refused():
+    with pytest.raises(ValueError, match="at least 20 characters"):
+        ServiceSettings(tokens={"x": "engineer"})
 
 
 def test_wildcard_cors_is_refused():
@@ -64,7 +81,7 @@ def test_wildcard_cors_is_refused():
 
 def test_cors_only_for_listed_origins(tmp_path):
     settings = make_settings(tmp_path, cors_origins=["http://ops.example"])
-    with TestClient(create_app(settings)) as c:
+    with LocalClient(create_app(settings)) as c:
         ok = c.get("/api/runs", headers={"origin": "http://ops.example"})
         assert ok.headers.get("access-control-allow-origin") == "http://ops.example"
         other = c.get("/api/runs", headers={"origin": "http://evil.example"})

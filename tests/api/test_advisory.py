@@ -2,6 +2,7 @@
 a bad observation gets a 4xx and changes nothing."""
 
 import json
+import shutil
 
 import pytest
 
@@ -9,19 +10,28 @@ from idopt import Run, parse_scenario
 from idopt.estimator.likelihood import observation_order
 from idopt.plant import RecordedCycle
 
-from .conftest import upload
+from ..conftest import SCENARIOS
+from .conftest import make_settings, upload
 
 
 @pytest.fixture
-def recorded(tmp_path):
+def settings(tmp_path):
+    """The service's scenarios folder holds the built-in scenarios and the covariance file (a
+    scenario may name data files only there or in the reference folder)."""
+    shutil.copytree(SCENARIOS, tmp_path / "scenarios")
+    return make_settings(tmp_path, scenarios_dir=tmp_path / "scenarios")
+
+
+@pytest.fixture
+def recorded(tmp_path, settings):
     """Observations of a simulated CSTR run, the covariance file and an advisory scenario."""
     base = {"name": "cstr_advice", "case": "cstr", "method": "paper", "cycles": 6, "algorithm": "ecm"}
     probe = Run(parse_scenario({**base, "covariance": {"estimate": {"observations": 30}}}), seed=4)
-    cov = tmp_path / "cov.json"
-    cov.write_text(json.dumps({"order": observation_order(probe.outputs, probe.inputs),
-                               "matrix": probe.observation_model.covariance.tolist()}))
-    scenario = {**base, "covariance": {"file": str(cov)}}
-    live = Run(parse_scenario(scenario), seed=4)
+    folder = settings.scenarios_dir
+    (folder / "cov.json").write_text(json.dumps({"order": observation_order(probe.outputs, probe.inputs),
+                                                 "matrix": probe.observation_model.covariance.tolist()}))
+    scenario = {**base, "covariance": {"file": "cov.json"}}
+    live = Run(parse_scenario(scenario, base_dir=folder), seed=4)
     records = live.run().cycles
     return scenario, live, records
 
@@ -33,12 +43,13 @@ def body(obs, label=None):
             "d": {}, "label": label}
 
 
-def test_advice_per_cycle_equals_the_replay(client, recorded):
+def test_advice_per_cycle_equals_the_replay(client, recorded, settings):
     scenario, live, _ = recorded
     upload(client, json.dumps(scenario), replace=False)
     run = client.post("/api/runs", json={"scenario": "cstr_advice", "advisory": True}).json()
     assert run["status"] == "advisory"
-    replay = Run(parse_scenario(scenario), observations=[RecordedCycle(o, lab) for o, lab in live.observations_log])
+    replay = Run(parse_scenario(scenario, base_dir=settings.scenarios_dir),
+                 observations=[RecordedCycle(o, lab) for o, lab in live.observations_log])
     expected = replay.run().cycles
     for (obs, label), exp in zip(live.observations_log, expected, strict=True):
         r = client.post(f"/api/runs/{run['id']}/observations", json=body(obs, label))

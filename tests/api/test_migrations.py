@@ -12,20 +12,21 @@ import pytest
 import yaml
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, inspect
 
 from idopt import Run, parse_scenario
 from idopt.api import create_app
 from idopt.api.db import Base, Database
-from idopt.api.migrate import PRE_MIGRATION_SCHEMA, SchemaMismatch, current_revision, head_revision, upgrade
+from idopt.api.migrate import BASELINE, PRE_MIGRATION_SCHEMA, SchemaMismatch, current_revision, head_revision, upgrade
 from idopt.engine import CycleRecord
 
-from .conftest import make_settings, wait_for
+from .conftest import LocalClient, make_settings, wait_for
 
 LEGACY = Path(__file__).with_name("legacy_db")
 LEGACY_DB = LEGACY / "idopt-58fcff7.sqlite3"
 EXPECTED = json.loads((LEGACY / "expected-58fcff7.json").read_text())
+#: the tables revisions after 0002 add
+NEW_TABLES = {"tokens", "observations", "run_audit", "probe"}
 
 
 def sqlite_schema(path: Path) -> set[tuple]:
@@ -43,10 +44,10 @@ def revision_of(url: str) -> str | None:
         engine.dispose()
 
 
-def migrate(url: str) -> None:
+def migrate(url: str, revision: str = "head") -> None:
     engine = create_engine(url)
     try:
-        upgrade(engine)
+        upgrade(engine, revision)
     finally:
         engine.dispose()
 
@@ -59,7 +60,7 @@ def legacy_copy(tmp_path: Path) -> Path:
     return data / "idopt.sqlite3"
 
 
-def read_back(client: TestClient) -> dict:
+def read_back(client: LocalClient) -> dict:
     """What the service says about the database, in the shape of EXPECTED."""
     runs = client.get("/api/runs").json()
     messages = {}
@@ -103,19 +104,23 @@ def same(new: dict, old: dict) -> bool:
     return drop(new, old) == old
 
 
-def assert_read_back(got: dict) -> None:
-    """The service's answers equal those of 58fcff7, with every record in the typed layout."""
+def assert_read_back(got: dict, expected: dict = EXPECTED) -> None:
+    """The service's answers equal those of 58fcff7 (``expected``), with every record in the typed
+    layout (and the scenario's fields added since at their empty defaults)."""
+    old = expected["scenario"]["resolved"]
+    got["scenario"]["resolved"] = {k: v for k, v in got["scenario"]["resolved"].items()
+                                   if k in old or v not in ({}, [], None)}
     assert {k: v for k, v in got.items() if k not in ("cycles", "messages")} == \
-        {k: v for k, v in EXPECTED.items() if k not in ("cycles", "messages")}
-    assert got["cycles"].keys() == EXPECTED["cycles"].keys()
+        {k: v for k, v in expected.items() if k not in ("cycles", "messages")}
+    assert got["cycles"].keys() == expected["cycles"].keys()
     for run_id, records in got["cycles"].items():
         for record in records:
             CycleRecord.model_validate(record)  # what the engine and the page read
-        assert len(records) == len(EXPECTED["cycles"][run_id])
-        assert all(same(flat(r), old) for r, old in zip(records, EXPECTED["cycles"][run_id], strict=True))
-    assert got["messages"].keys() == EXPECTED["messages"].keys()
+        assert len(records) == len(expected["cycles"][run_id])
+        assert all(same(flat(r), old) for r, old in zip(records, expected["cycles"][run_id], strict=True))
+    assert got["messages"].keys() == expected["messages"].keys()
     for run_id, messages in got["messages"].items():
-        old = EXPECTED["messages"][run_id]
+        old = expected["messages"][run_id]
         assert [m["seq"] for m in messages] == [m["seq"] for m in old]
         for new, before in zip(messages, old, strict=True):
             if before["type"] == "cycle":
@@ -128,8 +133,10 @@ def test_the_first_revision_makes_the_schema_of_main(tmp_path):
     legacy = sqlite_schema(legacy_copy(tmp_path))  # the file is never opened in place (WAL files)
     assert "alembic_version" not in {r[1] for r in legacy}  # made by create_all
     fresh = tmp_path / "fresh.sqlite3"
-    migrate(f"sqlite:///{fresh}")
+    migrate(f"sqlite:///{fresh}", BASELINE)
     assert sqlite_schema(fresh) == legacy  # the same DDL, constraint by constraint
+    migrate(f"sqlite:///{fresh}")
+    assert legacy < sqlite_schema(fresh)  # later revisions add tables, the old ones are as they were
     engine = create_engine(f"sqlite:///{fresh}")
     with engine.connect() as conn:
         assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []  # models = migrations
@@ -142,11 +149,13 @@ def test_the_first_revision_makes_the_schema_of_main(tmp_path):
 def test_a_database_of_main_58fcff7_is_upgraded_and_read_back(tmp_path):
     path = legacy_copy(tmp_path)
     before = sqlite_schema(path)
-    with TestClient(create_app(make_settings(tmp_path))) as client:
+    with LocalClient(create_app(make_settings(tmp_path))) as client:
         assert_read_back(read_back(client))
     assert revision_of(f"sqlite:///{path}") == head_revision()
-    assert sqlite_schema(path) == before  # stamped and upgraded, not rebuilt
-    with TestClient(create_app(make_settings(tmp_path))) as client:  # and a second start changes nothing
+    after = sqlite_schema(path)
+    assert before < after  # stamped and upgraded, not rebuilt: the old tables as they were, new ones added
+    assert {r[2] for r in after - before} == NEW_TABLES
+    with LocalClient(create_app(make_settings(tmp_path))) as client:  # and a second start changes nothing
         assert_read_back(read_back(client))
 
 
@@ -154,7 +163,7 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path):
     legacy_copy(tmp_path)
     paused = EXPECTED["run"]["2"]
     assert (paused["status"], paused["cycles"]) == ("paused", 3)
-    with TestClient(create_app(make_settings(tmp_path))) as client:
+    with LocalClient(create_app(make_settings(tmp_path))) as client:
         assert client.post("/api/runs/2/resume").status_code == 200
         wait_for(lambda: client.get("/api/runs/2").json()["status"] == "finished")
         cycles = client.get("/api/runs/2/cycles").json()

@@ -55,8 +55,15 @@ def test_comparison_group_to_shutdown_and_acknowledgement(client):
 
 def test_group_list_records_and_case_rules(client):
     upload(client, SUBSEA_QUICK)
-    group = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 2, "as_fast_as_possible": True,
-                                             "start": True}).json()
+    group = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 2, "as_fast_as_possible": True
+                                             }).json()
+    # The baseline first, to its end: then every cycle of the others finds the baseline's (their
+    # runs step in parallel processes, so which is ahead would otherwise depend on the machine).
+    baseline = group["runs"][0]["id"]
+    client.post(f"/api/runs/{baseline}/start")
+    wait_for(lambda: client.get(f"/api/runs/{baseline}").json()["status"] == "finished")
+    for r in group["runs"][1:]:
+        client.post(f"/api/runs/{r['id']}/start")
     info = group["runs"][0]["info"]
     assert info["shutdown"] == {"model": "D2", "consecutive": 5} and info["maintenance"]["cycle"] == 40
     listed = client.get("/api/groups").json()
@@ -67,7 +74,8 @@ def test_group_list_records_and_case_rules(client):
     # phi minus the baseline's phi at the same cycle, stored with the record once the baseline had it
     diffs = [(e["phi_vs_baseline"], e["phi"] - b["phi"]) for e, b in zip(ecm, base, strict=True)
              if e.get("phi_vs_baseline") is not None]
-    assert diffs and all(abs(d - expected) < 1e-12 for d, expected in diffs)
+    operating = [e for e in ecm if e.get("phi") is not None]  # shut down: no phi
+    assert diffs and len(diffs) == len(operating) and all(abs(d - expected) < 1e-12 for d, expected in diffs)
     assert all(c["phi_vs_baseline"] is None for c in base)
     with client.websocket_connect("/ws/alarms?resume_from=0") as ws:
         ws.receive_json()

@@ -8,15 +8,14 @@ from datetime import UTC, datetime
 import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, insert, inspect, select, text
 
 from idopt.api import create_app
 from idopt.api.db import Base
-from idopt.api.migrate import current_revision, head_revision, upgrade
+from idopt.api.migrate import PRE_MIGRATION_SCHEMA, current_revision, head_revision, upgrade
 
-from .conftest import SUBSEA_QUICK, make_settings, upload, wait_for
-from .test_migrations import EXPECTED, legacy_copy, read_back, revision_of
+from .conftest import SUBSEA_QUICK, LocalClient, make_settings, upload, wait_for
+from .test_migrations import EXPECTED, assert_read_back, legacy_copy, read_back, revision_of
 
 URL = os.environ.get("IDOPT_TEST_POSTGRES_URL")
 ISO_TIME = re.compile(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(\.\d+)?(Z|[+-]\d\d:\d\d)")
@@ -35,7 +34,7 @@ def postgres_url():
 
 def test_operator_flow_and_restart_on_postgres(tmp_path, postgres_url):
     settings = make_settings(tmp_path, database_url=postgres_url)
-    with TestClient(create_app(settings)) as client:
+    with LocalClient(create_app(settings)) as client:
         upload(client, SUBSEA_QUICK)
         group = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 1, "as_fast_as_possible": True,
                                                  "start": True}).json()
@@ -51,7 +50,7 @@ def test_operator_flow_and_restart_on_postgres(tmp_path, postgres_url):
         assert seqs == [1, 2, 3, 4, 5]
         before = {r["id"]: client.get(f"/api/runs/{r['id']}/cycles").json() for r in runs}
         alarms = client.get("/api/alarms").json()
-    with TestClient(create_app(settings)) as client:  # a new process's view of the same database
+    with LocalClient(create_app(settings)) as client:  # a new process's view of the same database
         assert {r["id"]: client.get(f"/api/runs/{r['id']}/cycles").json() for r in runs} == before
         assert client.get("/api/alarms").json() == alarms
         trail = client.get("/api/alarms/audit", params={"alarm_id": shutdown["id"]}).json()
@@ -110,9 +109,10 @@ def test_a_database_made_before_migrations_is_stamped_and_read_back(tmp_path, po
     """main 58fcff7's create_all on PostgreSQL, holding the runs of tests/api/legacy_db, then today's service."""
     (tmp_path / "old").mkdir()
     old, new = create_engine(f"sqlite:///{legacy_copy(tmp_path / 'old')}"), create_engine(postgres_url)
-    Base.metadata.create_all(new)
+    legacy_tables = [Base.metadata.tables[t] for t in PRE_MIGRATION_SCHEMA]  # what create_all made then
+    Base.metadata.create_all(new, tables=legacy_tables)
     with old.connect() as src, new.begin() as dst:
-        for table in Base.metadata.sorted_tables:
+        for table in (t for t in Base.metadata.sorted_tables if t.name in PRE_MIGRATION_SCHEMA):
             rows = [{k: v.replace(tzinfo=UTC) if isinstance(v, datetime) else v for k, v in row.items()}
                     for row in src.execute(select(table)).mappings()]
             if rows:
@@ -124,8 +124,8 @@ def test_a_database_made_before_migrations_is_stamped_and_read_back(tmp_path, po
     assert "alembic_version" not in inspect(new).get_table_names()
     new.dispose()
     settings = make_settings(tmp_path, database_url=postgres_url)
-    with TestClient(create_app(settings)) as client:
-        assert utc(read_back(client)) == utc(EXPECTED)
+    with LocalClient(create_app(settings)) as client:
+        assert_read_back(utc(read_back(client)), utc(EXPECTED))
         created = client.post("/api/runs", json={"scenario": "cstr_fixture", "algorithm": "ecm"})
         assert created.status_code == 201 and created.json()["id"] == 7
     assert revision_of(postgres_url) == head_revision()

@@ -63,24 +63,23 @@ def test_a_slow_client_is_closed_and_the_run_goes_on(tmp_path, monkeypatch):
     import asyncio
     import threading
 
-    from fastapi.testclient import TestClient
     from starlette.websockets import WebSocket, WebSocketDisconnect
 
     from idopt.api import create_app
 
-    from .conftest import make_settings
+    from .conftest import LocalClient, make_settings
 
-    send = WebSocket.send_json
+    send = WebSocket.send_text
     link = threading.Event()
     link.set()
 
-    async def stalling_send(self, data, mode="text"):
+    async def stalling_send(self, data):
         while not link.is_set():
             await asyncio.sleep(0.01)
-        await send(self, data, mode)
+        await send(self, data)
 
-    monkeypatch.setattr(WebSocket, "send_json", stalling_send)
-    with TestClient(create_app(make_settings(tmp_path, websocket_queue=8))) as client:
+    monkeypatch.setattr(WebSocket, "send_text", stalling_send)
+    with LocalClient(create_app(make_settings(tmp_path, websocket_queue=8))) as client:
         upload(client, CSTR_SHORT.replace("cycles: 12", "cycles: 60"))
         run = client.post("/api/runs", json={"scenario": "cstr_short", "algorithm": "baseline",
                                              "as_fast_as_possible": True}).json()

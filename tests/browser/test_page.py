@@ -327,7 +327,7 @@ def test_api_errors_are_shown_in_words_next_to_the_control(ui):
     # A bad pace is refused with the field named.
     page.fill(tid("pace-change-input"), "0")
     page.click(tid("pace-apply-button"))
-    expect()(page.locator(tid("pace-error"))).to_contain_text("pace: Input should be greater than 0")
+    expect()(page.locator(tid("pace-error"))).to_contain_text("pace: Input should be greater than or equal to 0.001")
     page.click(tid("stop-button"))
     wait_state(ui, "s => s.runs[0].status === 'stopped'")
     ui.screenshot("04b_bad_pace_refused_in_words")
@@ -376,17 +376,22 @@ def test_reconnects_after_a_server_restart_and_back_fills(chromium, tmp_path):
 
 def test_token_from_the_fragment_is_kept_and_sent(chromium, tmp_path):
     """With tokens configured, the page takes #token=... from the address, removes it from the address
-    bar, keeps it in sessionStorage (a reload still works) and sends it on REST and websockets."""
-    srv = Server(tmp_path / "data", env={"IDOPT_TOKENS": json.dumps({"op-s3cret": "operator"})}).start()
+    bar, keeps it in sessionStorage (a reload still works) and sends it on REST (the Authorization
+    header) and websockets (their first message: never in a URL, which logs keep)."""
+    token = "op-s3cret-0123456789abcdef"
+    srv = Server(tmp_path / "data", env={"IDOPT_TOKENS": json.dumps({token: {"name": "ann", "role": "operator"}})}
+                 ).start()
     context, ui = new_ui(chromium, srv)
     try:
         page = ui.page
         sent = []
         page.on("request", lambda req: sent.append((req.url, req.headers.get("authorization"))))
-        page.goto(f"{srv.url}/#token=op-s3cret")
+        frames = []
+        page.on("websocket", lambda ws: ws.on("framesent", lambda payload: frames.append(payload)))
+        page.goto(f"{srv.url}/#token={token}")
         page.wait_for_function("() => document.querySelector('#scenario option')")
         assert "token" not in page.url and "#" not in page.url
-        assert page.evaluate("sessionStorage.getItem('idopt.token')") == "op-s3cret"
+        assert page.evaluate("sessionStorage.getItem('idopt.token')") == token
         expect()(page.locator(tid("alarm-connection"))).to_have_attribute("data-state", "open")
         page.reload()
         page.wait_for_function("() => document.querySelector('#scenario option')")
@@ -394,9 +399,12 @@ def test_token_from_the_fragment_is_kept_and_sent(chromium, tmp_path):
         page.click(tid("start-button"))
         wait_state(ui, "s => s.view && s.connection === 'open' && Object.values(s.beliefPoints)[0] >= 3")
         api_calls = [(u, a) for u, a in sent if "/api/" in u]
-        assert api_calls and all(a == "Bearer op-s3cret" for _, a in api_calls), api_calls
+        assert api_calls and all(a == f"Bearer {token}" for _, a in api_calls), api_calls
         sockets = [u for u in ui.guard.urls if u.startswith("ws:")]
-        assert sockets and all("token=op-s3cret" in u for u in sockets), sockets
+        assert sockets and not any(token in u for u in sockets), sockets
+        auth = [json.loads(f) for f in frames if isinstance(f, str) and '"auth"' in f]
+        assert auth and all(m == {"type": "auth", "token": token} for m in auth)
+        assert token not in srv.log.read_text()  # not in any access log line
         ui.guard.check()
     finally:
         context.close()

@@ -156,8 +156,57 @@ class AuditRow(Base):
     comment: Mapped[str | None] = mapped_column(Text, nullable=True)
 
 
+class RunAuditRow(Base):
+    """Append-only trail of what people did to runs (control actions, retracted observations): who, when."""
+
+    __tablename__ = "run_audit"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    actor: Mapped[str] = mapped_column(String(100))
+    role: Mapped[str] = mapped_column(String(20))
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"))
+    action: Mapped[str] = mapped_column(String(30))
+    cycle: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    comment: Mapped[str | None] = mapped_column(Text, nullable=True)
+
+
+class ObservationRow(Base):
+    """An advisory run's observation as the external plant sent it (kept to re-run the estimate
+    after a retraction); a retracted one stays, marked."""
+
+    __tablename__ = "observations"
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"), primary_key=True)
+    cycle: Mapped[int] = mapped_column(Integer, primary_key=True)
+    body: Mapped[dict] = mapped_column(JSON)
+    received_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    retracted_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    retracted_by: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    retraction_comment: Mapped[str | None] = mapped_column(Text, nullable=True)
+
+
+class TokenRow(Base):
+    """A named bearer token (``idopt token create``); only its SHA-256 is stored."""
+
+    __tablename__ = "tokens"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    name: Mapped[str] = mapped_column(String(100), unique=True)
+    role: Mapped[str] = mapped_column(String(20))
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    revoked_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+
+
+class ProbeRow(Base):
+    """One row that readiness rewrites: proof that the database takes writes."""
+
+    __tablename__ = "probe"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+@event.listens_for(RunAuditRow, "before_update")
 @event.listens_for(AuditRow, "before_update")
-def _audit_is_append_only(mapper: Mapper[AuditRow], connection: Any, target: AuditRow) -> None:
+def _audit_is_append_only(mapper: Mapper[Any], connection: Any, target: Any) -> None:
     raise RuntimeError("the audit trail is append-only")
 
 

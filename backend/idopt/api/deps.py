@@ -2,26 +2,20 @@
 
 from __future__ import annotations
 
+import asyncio
+import json
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, WebSocket, status
+from starlette.websockets import WebSocketDisconnect
 
 from idopt.api.config import Role, ServiceSettings
 from idopt.api.services.alarms import AlarmService
 from idopt.api.services.runs import RunService
 from idopt.api.services.scenarios import ScenarioService
-
-
-@dataclass(frozen=True)
-class Principal:
-    role: Role
-    token_configured: bool
-
-    @property
-    def name(self) -> str:
-        return self.role.name if self.token_configured else "local"
+from idopt.api.services.tokens import Principal, TokenService
+from idopt.errors import InvalidInput
 
 
 def get_runs(request: Request) -> RunService:
@@ -36,37 +30,70 @@ def get_scenarios(request: Request) -> ScenarioService:
     return request.app.state.scenarios
 
 
-def principal_for(settings: ServiceSettings, token: str | None) -> Principal | None:
-    """The caller of a token; None if tokens are configured and this one is not among them."""
-    if not settings.tokens:
-        return Principal(Role.engineer, False)  # no tokens: loopback only, everything allowed
-    role = settings.tokens.get(token or "")
-    return Principal(role, True) if role is not None else None
+def bearer(authorization: str | None) -> str | None:
+    scheme, _, token = (authorization or "").partition(" ")
+    return token.strip() if scheme.lower() == "bearer" else None
 
 
 def require(minimum: Role) -> Callable[[Request], Principal]:
     """A dependency that admits bearer tokens with at least ``minimum``."""
 
     def check(request: Request) -> Principal:
-        settings: ServiceSettings = request.app.state.settings
-        scheme, _, token = request.headers.get("authorization", "").partition(" ")
-        who = principal_for(settings, token if scheme.lower() == "bearer" else None)
+        tokens: TokenService = request.app.state.tokens
+        who = tokens.principal(bearer(request.headers.get("authorization")))
         if who is None:
             raise HTTPException(status.HTTP_401_UNAUTHORIZED, "a valid bearer token is required",
                                 headers={"WWW-Authenticate": "Bearer"})
         if who.role < minimum:
             raise HTTPException(status.HTTP_403_FORBIDDEN, f"this needs the {minimum.name} role; "
-                                                           f"the token has {who.role.name}")
+                                                           f"the token of {who.name} has {who.role.name}")
         return who
 
     return check
 
 
-async def websocket_principal(ws: WebSocket) -> Principal | None:
-    """Browsers cannot set headers on a websocket: the token comes as ``?token=`` (or the header)."""
+def actor(who: Principal, typed: str | None) -> str:
+    """Who the audit names: the token's identity; without tokens (loopback mode, nobody
+    authenticates) the name the operator typed, else ``local``."""
+    return who.name if who.authenticated else (typed or who.name)
+
+
+class WebSocketRefused(InvalidInput):
+    """Why a websocket is closed before its stream begins (no valid token)."""
+
+
+async def websocket_principal(ws: WebSocket) -> Principal:
+    """The caller of an accepted websocket. Programs may send ``Authorization: Bearer``; a page
+    sends ``{"type": "auth", "token": "..."}`` as its first message (never in the URL, which
+    access logs and proxies keep). Raises :class:`WebSocketRefused` with the reason."""
+    tokens: TokenService = ws.app.state.tokens
     settings: ServiceSettings = ws.app.state.settings
-    scheme, _, token = ws.headers.get("authorization", "").partition(" ")
-    return principal_for(settings, token if scheme.lower() == "bearer" else ws.query_params.get("token"))
+    if "token" in ws.query_params:
+        raise WebSocketRefused("a token in the URL is not accepted: send {\"type\": \"auth\", \"token\": ...} "
+                               "as the first message")
+    if not tokens.configured():
+        who = tokens.principal(None)
+        assert who is not None
+        return who
+    token = bearer(ws.headers.get("authorization"))
+    if token is None:
+        try:
+            first = await asyncio.wait_for(ws.receive_text(), settings.websocket_auth_timeout)
+        except TimeoutError:
+            raise WebSocketRefused(f"no token within {settings.websocket_auth_timeout:g} s") from None
+        except (WebSocketDisconnect, RuntimeError, KeyError):
+            raise WebSocketRefused("closed before sending a token") from None
+        try:
+            message = json.loads(first) if len(first) <= 4096 else None
+        except ValueError:
+            message = None
+        if not isinstance(message, dict) or message.get("type") != "auth" or not isinstance(message.get("token"), str):
+            raise WebSocketRefused("the first message must be {\"type\": \"auth\", \"token\": \"...\"}")
+        token = message["token"]
+    who = tokens.principal(token)
+    if who is None:
+        raise WebSocketRefused("a valid token is required")
+    return who
 
 
 Runs = Annotated[RunService, Depends(get_runs)]

@@ -12,6 +12,8 @@ request validation (FastAPI)      422     ``detail``: one ``{loc, msg}`` per bad
 ``NotFound``                      404     ``detail``: text
 ``Conflict``                      409     ``detail``: text
 ``SolverFailure``                 422     ``detail``: text (the input leads where the solver fails)
+a storage fault (disk full, I/O   503     ``detail``: text (the database's words); ``Retry-After``
+error, read-only, damaged page)
 ================================  ======  =====================================================
 """
 
@@ -23,8 +25,10 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import DBAPIError
 
 from idopt.api.schemas import ErrorOut
+from idopt.api.storage import is_storage_fault
 from idopt.errors import BadScenario, Conflict, IdoptError, InvalidInput, Loc, NotFound, SolverFailure
 from idopt.scenario import ScenarioError
 
@@ -69,6 +73,15 @@ def install(app: FastAPI) -> None:
         return problems_response(422, [(e["loc"], e["msg"]) for e in exc.errors()])
 
     app.add_exception_handler(RequestValidationError, request_invalid)
+
+    async def storage_failed(request: Request, exc: Exception) -> JSONResponse:
+        if not is_storage_fault(exc):
+            raise exc  # a bug (a constraint, a bad statement): the logged 500 of the middleware
+        text = request.app.state.health.fault(exc)
+        return JSONResponse({"detail": f"storage unavailable: {text}; nothing was changed, try again later"},
+                            status_code=503, headers={"Retry-After": "5"})
+
+    app.add_exception_handler(DBAPIError, storage_failed)
 
 
 __all__ = ["RESPONSES", "STATUS", "install", "problems_response"]

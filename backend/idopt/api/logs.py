@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextvars
 import logging
+import re
 import sys
 
 from pythonjsonlogger.json import JsonFormatter
@@ -30,6 +31,20 @@ class RunContext(logging.Filter):
         return True
 
 
+#: a token in a URL's query (``?token=``, ``&access_token=``): never written to a log
+_TOKEN_IN_URL = re.compile(r"((?:^|[?&#])(?:access_)?token=)[^&\s\"']+", re.IGNORECASE)
+
+
+class RedactTokens(logging.Filter):
+    """Replaces tokens in URLs (an access log line of ``/ws/alarms?token=...``) by ``***``."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        message = record.getMessage()
+        if "token=" in message.lower():
+            record.msg, record.args = _TOKEN_IN_URL.sub(r"\1***", message), None
+        return True
+
+
 def formatter(json_logs: bool = True) -> logging.Formatter:
     if json_logs:
         return JsonFormatter(JSON_FIELDS, rename_fields={"asctime": "time", "levelname": "level"})
@@ -39,6 +54,7 @@ def formatter(json_logs: bool = True) -> logging.Formatter:
 def configure(json_logs: bool = True, level: int = logging.INFO) -> None:
     handler = logging.StreamHandler(sys.stderr)
     handler.addFilter(RunContext())
+    handler.addFilter(RedactTokens())
     handler.setFormatter(formatter(json_logs))
     root = logging.getLogger()
     root.handlers[:] = [handler]

@@ -8,6 +8,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 
+from idopt.api.config import MAX_PACE, MIN_PACE
 from idopt.api.states import AlarmState, Priority, RunStatus
 
 
@@ -23,8 +24,20 @@ Algorithm = Literal["baseline", "ecm", "jsdr"]
 Name = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
 
 
+#: a measured value: a JSON number (a string such as "8" is refused, not converted)
+Measured = Annotated[float, Field(strict=True)]
+Pace = Field(default=None, ge=MIN_PACE, le=MAX_PACE, description="cycles per second; null: as fast as possible")
+
+
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _no_nul(cls, v: object) -> object:
+        if isinstance(v, str) and "\x00" in v:
+            raise ValueError("must not contain NUL characters")
+        return v
 
 
 class RunCreate(Strict):
@@ -39,7 +52,7 @@ class RunCreate(Strict):
     scenario_text: str | None = Field(default=None, max_length=262144, description="an inline scenario (YAML)")
     algorithm: Algorithm | None = Field(default=None, description="default: the scenario's")
     seed: int | None = Field(default=None, ge=0, lt=2**63)
-    pace: float | None = Field(default=None, gt=0, le=1000, description="cycles per second; null: as fast as possible")
+    pace: float | None = Pace
     as_fast_as_possible: bool = False
     advisory: bool = Field(default=False, description="an external plant: observations are POSTed per cycle")
     start: bool = False
@@ -52,14 +65,14 @@ class GroupCreate(Strict):
         {"scenario": "subsea_paper", "seed": 1, "pace": 5.0, "start": True}]})
     scenario: str = Name
     seed: int | None = Field(default=None, ge=0, lt=2**63)
-    pace: float | None = Field(default=None, gt=0, le=1000)
+    pace: float | None = Pace
     as_fast_as_possible: bool = False
     start: bool = False
 
 
 class RunUpdate(Strict):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"pace": 10.0}]})
-    pace: float | None = Field(default=None, gt=0, le=1000)
+    pace: float | None = Pace
     as_fast_as_possible: bool = False
 
 
@@ -148,17 +161,22 @@ class Observation(Strict):
         "cycle": 1, "u": {"F1": 8.0}, "y": {"Cb": 0.023, "Cc": 0.49, "Cd": 0.031},
         "dydu": {"Cb": {"F1": -0.0015}, "Cc": {"F1": -0.021}, "Cd": {"F1": -0.0046}}, "d": {}}]})
     cycle: int = Field(ge=1, le=10**7)
-    u: dict[str, float]
-    y: dict[str, float]
-    dydu: dict[str, dict[str, float]]
-    d: dict[str, float] = Field(default_factory=dict)
+    u: dict[str, Measured] = Field(max_length=50)
+    y: dict[str, Measured] = Field(max_length=50)
+    dydu: dict[str, Annotated[dict[str, Measured], Field(max_length=50)]] = Field(max_length=50)
+    d: dict[str, Measured] = Field(default_factory=dict, max_length=50)
     label: str | None = Field(default=None, max_length=100, description="the true model, for scoring only")
+
+
+#: who acts: only without tokens (loopback mode); with a token, the token's name is the actor
+Actor = Field(default=None, min_length=1, max_length=100,
+              description="who acts, without tokens; with a token the audit names the token's identity")
 
 
 class Acknowledge(Strict):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
         {"operator": "A. Operator", "comment": "compressor inspection requested"}]})
-    operator: str = Field(min_length=1, max_length=100)
+    operator: str | None = Actor
     comment: str = Field(min_length=1, max_length=2000)
 
 
@@ -169,8 +187,38 @@ class Shelve(Acknowledge):
 
 
 class Unshelve(Strict):
-    operator: str = Field(min_length=1, max_length=100)
+    operator: str | None = Actor
     comment: str | None = Field(default=None, max_length=2000)
+
+
+class Retract(Strict):
+    """Why an observation is withdrawn (kept in the run's audit trail)."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"comment": "analyser Cc was being recalibrated"}]})
+    comment: str = Field(min_length=1, max_length=2000)
+
+
+class RetractOut(BaseModel):
+    run_id: int
+    retracted_cycle: int
+    rerun_cycles: list[int] = Field(description="[first, last] cycles re-run")
+    belief: dict | None
+    identified: str | None
+    u_next: dict | None
+
+
+class RunAuditOut(BaseModel):
+    id: int
+    at: Time
+    actor: str
+    role: str
+    run_id: int
+    action: str
+    cycle: int | None
+    comment: str | None
+
+    model_config = ConfigDict(from_attributes=True)
 
 
 class AlarmOut(BaseModel):

@@ -22,7 +22,7 @@ from idopt.engine.alarms import AlarmTracker
 from idopt.engine.assembly import RunError, assemble
 from idopt.engine.conditions import AlarmConditions
 from idopt.engine.operation import After, Operation
-from idopt.engine.record import ConstraintInfo, CycleRecord, RunResult
+from idopt.engine.record import ConstraintInfo, CycleRecord, RunResult, SolverOutcome
 from idopt.engine.recorder import Recorder
 from idopt.engine.summary import summarize
 from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, Reading, RecordedCycle
@@ -109,6 +109,25 @@ class Run:
             self._renew()
         self.finished = after is After.end
         log.debug("cycle %d done", k, extra={"cycle": k})
+        return record
+
+    def withhold(self, u: np.ndarray, reason: str) -> CycleRecord:
+        """Cycle ``self.cycle + 1`` without its observation (one an engineer retracted): nothing is
+        learnt, so the belief and the modifiers are held, and the advice is to hold ``u`` (the
+        input the plant applied, shape (n_u,)). The record says why (``solver.status``
+        ``observation_withheld``, ``solver.message`` the reason)."""
+        if self.finished:
+            raise RunError("the run is finished")
+        self.cycle += 1
+        k = self.cycle
+        identified, belief = self.belief.map_estimate(), self.belief.as_dict()
+        alarms = self._alarms(solver_status=None, identified=identified, belief=belief)
+        record = self.recorder.failed_plant(k, self.plant_cycle, np.asarray(u, dtype=float), belief, identified,
+                                            reason, alarms)
+        record = record.model_copy(update={"solver": SolverOutcome(status="observation_withheld", seconds=0.0,
+                                                                   message=reason)})
+        self.records.append(record)
+        self.finished = self.operation.after(k) is After.end
         return record
 
     def _operating_cycle(self, k: int) -> CycleRecord:

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Path, Query
 
 from idopt.api.db import AlarmRow, AuditRow
-from idopt.api.deps import Alarms, Operator, Viewer
+from idopt.api.deps import Alarms, Operator, Viewer, actor
 from idopt.api.http_errors import RESPONSES
 from idopt.api.schemas import Acknowledge, AlarmOut, AuditOut, Shelve, Unshelve
 from idopt.api.services import alarms as rules
@@ -52,16 +52,16 @@ def get_alarm(alarm_id: AlarmId, alarms: Alarms, _: Viewer) -> AlarmRow:
 @router.post("/{alarm_id}/acknowledge", response_model=AlarmOut, responses=RESPONSES,
              summary="Acknowledge (operator name and comment required; acknowledging twice changes nothing)")
 def acknowledge(alarm_id: AlarmId, body: Acknowledge, alarms: Alarms, who: Operator) -> dict[str, Any]:
-    return _act(alarms, alarm_id, rules.acknowledge, body.operator, who.name, body.comment)
+    return _act(alarms, alarm_id, rules.acknowledge, actor(who, body.operator), who.role.name, body.comment)
 
 
 @router.post("/{alarm_id}/shelve", response_model=AlarmOut, responses=RESPONSES,
              summary="Shelve until an expiry; it annunciates again after it")
 def shelve(alarm_id: AlarmId, body: Shelve, alarms: Alarms, who: Operator) -> dict[str, Any]:
     until = datetime.now(UTC) + timedelta(minutes=body.minutes)
-    return _act(alarms, alarm_id, rules.shelve, body.operator, who.name, body.comment, until)
+    return _act(alarms, alarm_id, rules.shelve, actor(who, body.operator), who.role.name, body.comment, until)
 
 
 @router.post("/{alarm_id}/unshelve", response_model=AlarmOut, responses=RESPONSES)
 def unshelve(alarm_id: AlarmId, body: Unshelve, alarms: Alarms, who: Operator) -> dict[str, Any]:
-    return _act(alarms, alarm_id, rules.unshelve, body.operator, who.name, body.comment)
+    return _act(alarms, alarm_id, rules.unshelve, actor(who, body.operator), who.role.name, body.comment)

@@ -2,13 +2,13 @@
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path
+from fastapi import APIRouter, Path, Response
 from fastapi.concurrency import run_in_threadpool
 
 from idopt.api.db import GroupRow, RunRow
 from idopt.api.deps import Operator, Runs, Viewer
 from idopt.api.http_errors import RESPONSES
-from idopt.api.routes.runs import out
+from idopt.api.routes.runs import json_response, out
 from idopt.api.schemas import GroupCreate, GroupOut
 from idopt.api.services.lifecycle import RunAction
 from idopt.api.services.runs import RunService
@@ -25,32 +25,32 @@ def group_out(runs: RunService, group: GroupRow, rows: list[RunRow]) -> dict[str
 
 @router.post("", status_code=201, response_model=GroupOut, responses=RESPONSES,
              summary="Start baseline, ECM and JSDR side by side on one scenario and seed")
-async def create_group(spec: GroupCreate, runs: Runs, _: Operator) -> dict[str, Any]:
-    group, rows = await run_in_threadpool(runs.create_group, spec)
-    return group_out(runs, group, rows)
+async def create_group(spec: GroupCreate, runs: Runs, who: Operator) -> dict[str, Any]:
+    group, rows = await run_in_threadpool(runs.create_group, spec, who)
+    return await run_in_threadpool(group_out, runs, group, rows)
 
 
 @router.get("", response_model=list[GroupOut], summary="Every comparison group with its runs")
-def list_groups(runs: Runs, _: Viewer) -> list[dict[str, Any]]:
-    return [group_out(runs, g, rows) for g, rows in runs.groups()]
+def list_groups(runs: Runs, _: Viewer) -> Response:
+    return json_response([group_out(runs, g, rows) for g, rows in runs.groups()])
 
 
 @router.get("/{group_id}", response_model=GroupOut, responses=RESPONSES, summary="A comparison group")
-def get_group(group_id: GroupId, runs: Runs, _: Viewer) -> dict[str, Any]:
-    return group_out(runs, *runs.group(group_id))
+def get_group(group_id: GroupId, runs: Runs, _: Viewer) -> Response:
+    return json_response(group_out(runs, *runs.group(group_id)))
 
 
 @router.post("/{group_id}/{action}", response_model=GroupOut, responses=RESPONSES,
              summary="Control every run of a group (runs for which the action does not apply are left)")
-def control_group(group_id: GroupId, action: RunAction, runs: Runs, _: Operator) -> dict[str, Any]:
+def control_group(group_id: GroupId, action: RunAction, runs: Runs, who: Operator) -> Response:
     rows = runs.group(group_id)[1]
     applied = 0
     for row in rows:
         try:
-            runs.control(row.id, action)
+            runs.control(row.id, action, who)
             applied += 1
         except Conflict:
             continue
     if not applied:
         raise Conflict(f"cannot {action} any run of group {group_id}")
-    return group_out(runs, *runs.group(group_id))
+    return json_response(group_out(runs, *runs.group(group_id)))

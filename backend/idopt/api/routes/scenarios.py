@@ -3,6 +3,7 @@
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
+from fastapi.concurrency import run_in_threadpool
 
 from idopt.api.deps import Engineer, Scenarios, Viewer
 from idopt.api.http_errors import RESPONSES
@@ -33,11 +34,13 @@ async def _text(request: Request) -> str:
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > limit:
         raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"a scenario is at most {limit} bytes")
-    body = b""
+    chunks, size = [], 0
     async for chunk in request.stream():
-        body += chunk
-        if len(body) > limit:
+        chunks.append(chunk)
+        size += len(chunk)
+        if size > limit:
             raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"a scenario is at most {limit} bytes")
+    body = b"".join(chunks)
     try:
         return body.decode("utf-8")
     except UnicodeDecodeError:
@@ -60,8 +63,8 @@ def get_scenario(name: str, scenarios: Scenarios, _: Viewer) -> dict[str, Any]:
              summary="Validate a scenario without storing it; 422 names every bad field")
 async def validate(request: Request, scenarios: Scenarios, _: Viewer) -> dict[str, Any]:
     text = await _text(request)
-    try:
-        sc = scenarios.parse(text, "body")
+    try:  # parsing and validating is CPU work: off the event loop
+        sc = await run_in_threadpool(scenarios.parse, text, "body")
     except ScenarioError as exc:
         raise scenario_problems(exc, ("body",)) from None
     return {"valid": True, "name": sc.name, "resolved": resolved_dict(sc)}
@@ -74,7 +77,7 @@ async def upload(request: Request, scenarios: Scenarios, _: Engineer,
                  ) -> dict[str, Any]:
     text = await _text(request)
     try:
-        src = scenarios.upload(text, replace=replace)  # a name taken is a Conflict: 409
+        src = await run_in_threadpool(scenarios.upload, text, replace)  # a name taken is a Conflict: 409
     except ScenarioError as exc:
         raise scenario_problems(exc, ("body",)) from None
-    return {"text": src.text, "resolved": None, **scenarios.describe(src)}
+    return {"text": src.text, "resolved": None, **await run_in_threadpool(scenarios.describe, src)}

@@ -14,7 +14,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from idopt.api.db import AlarmRow, CycleRow, Database, GroupRow, MessageRow, RunRow
+from idopt.api.db import AlarmRow, CycleRow, Database, GroupRow, MessageRow, ObservationRow, RunAuditRow, RunRow
 from idopt.api.states import RunStatus
 from idopt.errors import NotFound
 
@@ -72,31 +72,40 @@ class RunRepository:
             locked_run(s, run_id).pace = pace
         return self.get(run_id)
 
-    def set_status(self, run_id: int, status: RunStatus, error: str | None = None) -> dict[str, Any]:
-        """Store the status (and the error) with its stream message; returns the message."""
+    def set_status(self, run_id: int, status: RunStatus, error: str | None = None,
+                   clear_error: bool = False) -> dict[str, Any]:
+        """Store the status (and the error, or clear the last one) with its stream message;
+        returns the message."""
         with self.transaction() as s:
             row = locked_run(s, run_id)
             row.status = status
-            if error is not None:
+            if error is not None or clear_error:
                 row.error = error
             return append_message(s, row, {"type": "status", "status": status.value, "cycles": row.cycles,
                                            "error": error})
 
     # --- cycles and messages -------------------------------------------------------------------
-    def records(self, run_id: int, first: int = 1, last: int | None = None) -> list[dict[str, Any]]:
-        """The run's committed cycle records, ``first`` to ``last``."""
+    def records(self, run_id: int, first: int = 1, last: int | None = None,
+                limit: int | None = None) -> list[dict[str, Any]]:
+        """The run's committed cycle records, ``first`` to ``last`` (at most ``limit`` of them)."""
         self.get(run_id)
         with self.db.sessions() as s:
             q = select(CycleRow.record).where(CycleRow.run_id == run_id, CycleRow.cycle >= first)
             if last is not None:
                 q = q.where(CycleRow.cycle <= last)
-            return list(s.scalars(q.order_by(CycleRow.cycle)))
+            q = q.order_by(CycleRow.cycle)
+            if limit is not None:
+                q = q.limit(limit)
+            return list(s.scalars(q))
 
-    def last_state(self, run_id: int) -> dict[str, Any] | None:
-        """The engine state after the run's last committed cycle; None before its first."""
+    def last_state(self, run_id: int, after: int | None = None) -> dict[str, Any] | None:
+        """The engine state after the run's last committed cycle (or after cycle ``after``); None
+        before its first."""
         with self.db.sessions() as s:
-            return s.scalar(select(CycleRow.state).where(CycleRow.run_id == run_id)
-                            .order_by(CycleRow.cycle.desc()).limit(1))
+            q = select(CycleRow.state).where(CycleRow.run_id == run_id)
+            if after is not None:
+                q = q.where(CycleRow.cycle <= after)
+            return s.scalar(q.order_by(CycleRow.cycle.desc()).limit(1))
 
     @staticmethod
     def add_cycle(s: Session, run_id: int, record: dict[str, Any], state: dict[str, Any]) -> None:
@@ -124,6 +133,30 @@ class RunRepository:
                                      .order_by(CycleRow.cycle)))
             alarms = list(s.scalars(select(AlarmRow).where(AlarmRow.run_id == run_id)))
             return row.last_seq, records, alarms
+
+    # --- audit, observations, alarms -----------------------------------------------------------
+    def add_run_audit(self, run_id: int, actor: str, role: str, action: str, cycle: int | None,
+                      comment: str | None) -> None:
+        with self.transaction() as s:
+            s.add(RunAuditRow(run_id=run_id, actor=actor, role=role, action=action, cycle=cycle, comment=comment))
+
+    def run_audit(self, run_id: int, after: int = 0, limit: int = 1000) -> list[RunAuditRow]:
+        with self.db.sessions() as s:
+            return list(s.scalars(select(RunAuditRow).where(RunAuditRow.run_id == run_id, RunAuditRow.id > after)
+                                  .order_by(RunAuditRow.id).limit(limit)))
+
+    def observations(self, run_id: int, first: int = 1) -> list[ObservationRow]:
+        """An advisory run's observations as received, from cycle ``first`` on."""
+        with self.db.sessions() as s:
+            return list(s.scalars(select(ObservationRow).where(ObservationRow.run_id == run_id,
+                                                               ObservationRow.cycle >= first)
+                                  .order_by(ObservationRow.cycle)))
+
+    def alarm_ids(self, run_id: int) -> dict[int, bool]:
+        """The engine's alarms of a run (by engine id) and whether each is active."""
+        with self.db.sessions() as s:
+            return dict(s.execute(select(AlarmRow.engine_id, AlarmRow.active)
+                                  .where(AlarmRow.run_id == run_id, AlarmRow.engine_id > 0)).tuples())
 
     # --- groups --------------------------------------------------------------------------------
     def add_group(self, scenario: str, seed: int) -> GroupRow:

@@ -2,11 +2,15 @@
 their cycles, and the advisory input of an external plant.
 
 The parts: :mod:`~idopt.api.services.repository` stores, :mod:`~idopt.api.services.worker`
-steps (one worker per stepping run), :mod:`~idopt.api.services.lifecycle` says which control
-action is allowed when. Each cycle is committed (its record, the engine state after it, the
-stream message, the alarm transitions) in one transaction before anything is broadcast; the
-engine state makes a run resumable after a restart with the trajectory it would have had
-uninterrupted.
+steps (one worker per stepping run: a thread, or a run in the pool of worker processes),
+:mod:`~idopt.api.services.lifecycle` says which control action is allowed when. Each cycle is
+committed (its record, the engine state after it, the stream message, the alarm transitions)
+in one transaction before anything is broadcast; the engine state makes a run resumable after a
+restart with the trajectory it would have had uninterrupted.
+
+Storage that fails a commit holds the run: its cycle waits (in the worker's hands) and is
+committed when storage takes writes again, the run shows paused with the reason meanwhile, and
+the outage is recorded as an alarm once it can be; nothing is lost or stepped twice.
 """
 
 from __future__ import annotations
@@ -14,24 +18,41 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
+from datetime import UTC, datetime
 from typing import Any
 
+import numpy as np
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from idopt.api import schemas
 from idopt.api.config import ServiceSettings
-from idopt.api.db import AlarmRow, GroupRow, RunRow
+from idopt.api.db import AlarmRow, CycleRow, GroupRow, ObservationRow, RunAuditRow, RunRow
 from idopt.api.services import alarms as alarm_rules
+from idopt.api.services import service_alarms
+from idopt.api.services.alarms import Change
 from idopt.api.services.case_info import case_info
 from idopt.api.services.lifecycle import TERMINAL, RunAction, next_status
 from idopt.api.services.observations import engine_observation
 from idopt.api.services.repository import RunRepository, append_message, locked_run
+from idopt.api.services.run_locks import RunLocks
 from idopt.api.services.scenarios import ScenarioNotFound, ScenarioService, ScenarioSource, scenario_problems
+from idopt.api.services.service_alarms import ServiceAlarm
 from idopt.api.services.stream import Broadcaster
-from idopt.api.services.worker import RunWorker, ThreadWorker, WorkerFactory
+from idopt.api.services.tokens import LOCAL, Principal
+from idopt.api.services.worker import (
+    CommitAbandoned,
+    CycleOutcome,
+    EngineSpec,
+    RunWorker,
+    ThreadWorker,
+    WorkerFactory,
+    build_engine,
+)
 from idopt.api.states import RunStatus
-from idopt.engine import CycleRecord, Run
-from idopt.engine.output import sanitize
+from idopt.api.storage import PreviousServer, StorageHealth, is_storage_fault
+from idopt.engine import Run
 from idopt.engine.record import NOT_STREAMED
 from idopt.errors import Conflict, InvalidInput, Loc, NotFound
 from idopt.scenario import Scenario, ScenarioError
@@ -40,6 +61,8 @@ log = logging.getLogger(__name__)
 
 #: the runs of a comparison group
 ALGORITHMS: tuple[schemas.Algorithm, ...] = ("baseline", "ecm", "jsdr")
+#: adds rows of its own to a cycle's transaction; returns alarm changes to stream with it
+Extra = Callable[[Session, RunRow], list[Change]]
 
 
 def streamed(record: dict[str, Any]) -> dict[str, Any]:
@@ -55,13 +78,22 @@ def streamed(record: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _now() -> str:
+    return datetime.now(UTC).isoformat()
+
+
 class RunService:
     def __init__(self, repo: RunRepository, broadcaster: Broadcaster, scenarios: ScenarioService,
-                 settings: ServiceSettings, worker_factory: WorkerFactory = ThreadWorker) -> None:
+                 settings: ServiceSettings, worker_factory: WorkerFactory = ThreadWorker,
+                 run_locks: RunLocks | None = None, health: StorageHealth | None = None) -> None:
         self.repo, self.broadcaster, self.scenarios, self.settings = repo, broadcaster, scenarios, settings
         self.worker_factory = worker_factory
+        self.locks = run_locks or RunLocks(None)
+        self.health = health or StorageHealth()
         self.workers: dict[int, RunWorker] = {}
         self.advisory: dict[int, Run] = {}  # advisory runs' engines, between observations
+        self.held: dict[int, str] = {}  # runs whose cycle waits for storage: why
+        self._closing = threading.Event()
         self._lock = threading.RLock()  # control actions and worker ends, one at a time
         self._run_locks: dict[int, threading.Lock] = {}
         self._info: dict[int, dict[str, Any]] = {}
@@ -73,8 +105,17 @@ class RunService:
     def find(self, status: RunStatus | None = None, group_id: int | None = None) -> list[RunRow]:
         return self.repo.find(status, group_id)
 
-    def records(self, run_id: int, first: int = 1, last: int | None = None) -> list[dict[str, Any]]:
-        return self.repo.records(run_id, first, last)
+    def view(self, row: RunRow) -> dict[str, Any]:
+        """The run as the API shows it: a run held by a storage fault shows paused, with why."""
+        data = schemas.RunOut.model_validate(row, from_attributes=True).model_dump(mode="json")
+        held = self.held.get(row.id)
+        if held is not None:
+            data["status"], data["error"] = RunStatus.paused.value, held
+        return data
+
+    def records(self, run_id: int, first: int = 1, last: int | None = None,
+                limit: int | None = None) -> list[dict[str, Any]]:
+        return self.repo.records(run_id, first, last, limit)
 
     def messages_after(self, run_id: int, seq: int) -> list[dict[str, Any]]:
         return self.repo.messages_after(run_id, seq)
@@ -98,8 +139,12 @@ class RunService:
     def groups(self) -> list[tuple[GroupRow, list[RunRow]]]:
         return [(g, self.repo.find(group_id=g.id)) for g in self.repo.groups()]
 
+    def audit(self, run_id: int, after: int = 0, limit: int = 1000) -> list[RunAuditRow]:
+        self.get(run_id)
+        return self.repo.run_audit(run_id, after, limit)
+
     # --- creating ------------------------------------------------------------------------------
-    def create(self, spec: schemas.RunCreate, group_id: int | None = None) -> RunRow:
+    def create(self, spec: schemas.RunCreate, group_id: int | None = None, who: Principal = LOCAL) -> RunRow:
         where: Loc
         if spec.scenario is not None and spec.scenario_text is None:
             src = self._named_scenario(spec.scenario)
@@ -128,10 +173,11 @@ class RunService:
             seed=sc.seed if spec.seed is None else spec.seed, advisory=spec.advisory,
             status=RunStatus.advisory if spec.advisory else RunStatus.created, pace=pace, group_id=group_id,
             horizon=sc.cycles))
-        log.info("run %d created: %s %s seed %d", row.id, row.scenario, row.algorithm, row.seed,
+        log.info("run %d created by %s: %s %s seed %d", row.id, who.name, row.scenario, row.algorithm, row.seed,
                  extra={"run_id": row.id})
+        self.repo.add_run_audit(row.id, who.name, who.role.name, "create", None, None)
         if spec.start and not spec.advisory:
-            return self.control(row.id, RunAction.start)
+            return self.control(row.id, RunAction.start, who)
         return row
 
     def _named_scenario(self, name: str) -> ScenarioSource:
@@ -140,7 +186,7 @@ class RunService:
         except ScenarioNotFound:
             raise InvalidInput(problems=[(("body", "scenario"), f"no scenario named {name!r}")]) from None
 
-    def create_group(self, spec: schemas.GroupCreate) -> tuple[GroupRow, list[RunRow]]:
+    def create_group(self, spec: schemas.GroupCreate, who: Principal = LOCAL) -> tuple[GroupRow, list[RunRow]]:
         """Baseline, ECM and JSDR on one scenario and seed."""
         src = self._named_scenario(spec.scenario)
         try:
@@ -150,18 +196,29 @@ class RunService:
         seed = sc.seed if spec.seed is None else spec.seed
         group = self.repo.add_group(sc.name, seed)
         runs = [self.create(schemas.RunCreate(scenario=spec.scenario, algorithm=alg, seed=seed, pace=spec.pace,
-                                              as_fast_as_possible=spec.as_fast_as_possible), group_id=group.id)
+                                              as_fast_as_possible=spec.as_fast_as_possible), group_id=group.id,
+                            who=who)
                 for alg in ALGORITHMS]
         if spec.start:
-            runs = [self.control(r.id, RunAction.start) for r in runs]
+            runs = [self.control(r.id, RunAction.start, who) for r in runs]
         return group, runs
 
     # --- control -------------------------------------------------------------------------------
-    def control(self, run_id: int, action: RunAction) -> RunRow:
+    def control(self, run_id: int, action: RunAction, who: Principal = LOCAL) -> RunRow:
         """Apply a control action; :class:`Conflict` when the run's status does not allow it."""
         with self._lock:
             row = self.get(run_id)
-            row = self._set_status(run_id, next_status(run_id, row.status, action, row.advisory))
+            status = next_status(run_id, RunStatus.paused if run_id in self.held else row.status, action,
+                                 row.advisory)
+            if action in (RunAction.start, RunAction.resume, RunAction.step) and run_id not in self.workers:
+                self.locks.acquire(run_id)  # another server stepping it: RunBusy (409), nothing changed
+            try:
+                row = self._set_status(run_id, status, clear_error=action in (RunAction.start, RunAction.resume))
+            except BaseException:
+                if run_id not in self.workers:
+                    self.locks.release(run_id)
+                raise
+            self.repo.add_run_audit(run_id, who.name, who.role.name, action.value, row.cycles, None)
             if row.advisory:
                 self.advisory.pop(run_id, None)
                 return row
@@ -189,33 +246,69 @@ class RunService:
             worker.set_pace(pace)
         return row
 
-    def _set_status(self, run_id: int, status: RunStatus, error: str | None = None) -> RunRow:
-        self.broadcaster.publish(f"run:{run_id}", self.repo.set_status(run_id, status, error))
+    def _set_status(self, run_id: int, status: RunStatus, error: str | None = None,
+                    clear_error: bool = False) -> RunRow:
+        self.broadcaster.publish(f"run:{run_id}", self.repo.set_status(run_id, status, error, clear_error))
         return self.get(run_id)
 
     # --- stepping (the worker's host) ------------------------------------------------------------
-    def build_engine(self, run_id: int) -> Run:
-        """The run's engine, continued from its last committed cycle."""
+    def engine_spec(self, run_id: int, after: int | None = None) -> EngineSpec:
+        """What the run's engine is built from, continued from its last committed cycle (or from
+        cycle ``after``)."""
         row = self.get(run_id)
-        engine = Run(self.scenario_of(row), algorithm=row.algorithm, seed=row.seed, external=row.advisory)
-        state = self.repo.last_state(run_id)
-        if state is not None:
-            engine.restore(state, [CycleRecord.model_validate(r) for r in self.records(run_id)])
-        return engine
+        return EngineSpec(run_id=run_id, scenario=row.scenario_data, base_dir=row.base_dir, settings=self.settings,
+                          algorithm=row.algorithm, seed=row.seed, advisory=row.advisory,
+                          state=self.repo.last_state(run_id, after))
 
-    def commit_cycle(self, run_id: int, engine: Run, cycle: CycleRecord) -> dict[str, Any]:
-        """Commit a cycle, its engine state, alarm transitions and stream message; then broadcast."""
-        record = cycle.to_json()
+    def build_engine(self, run_id: int) -> Run:
+        return build_engine(self.engine_spec(run_id))
+
+    def commit_cycle(self, run_id: int, cycle: CycleOutcome) -> dict[str, Any]:
+        """Commit a cycle, its engine state, alarm transitions and stream message; then broadcast.
+
+        A storage fault holds the run (shown paused, with the reason, an alarm on the streams) and
+        the commit is retried every ``storage_retry_seconds`` until storage takes it; then the
+        outage is stored as an alarm with the cycle. :class:`CommitAbandoned` if the service
+        closes or the run ends meanwhile (the cycle is recomputed, identically, on resume)."""
+        outage: tuple[float, str] | None = None
+        while True:
+            try:
+                record = self._commit(run_id, cycle, self._outage_alarm(cycle, outage) if outage else None)
+                break
+            except Exception as exc:
+                if not is_storage_fault(exc):
+                    raise
+                reason = self.health.fault(exc)
+                if outage is None:
+                    outage = (time.time(), reason)
+                    self._hold(run_id, cycle.record["cycle"], reason)
+                if self._closing.wait(self.settings.storage_retry_seconds) or self._ended(run_id):
+                    raise CommitAbandoned(f"run {run_id}: cycle {cycle.record['cycle']} not stored") from None
+        if outage is not None:
+            self._release(run_id, cycle.record["cycle"])
+        self.health.recovered()
+        return record
+
+    def _ended(self, run_id: int) -> bool:
+        try:
+            return self.get(run_id).status in TERMINAL
+        except Exception:  # storage still failing: not known to have ended
+            return False
+
+    def _commit(self, run_id: int, cycle: CycleOutcome, extra: Extra | None = None) -> dict[str, Any]:
+        record = dict(cycle.record)
         with self.repo.transaction() as s:
             row = locked_run(s, run_id)
             if row.group_id is not None:  # the service's annotation; the engine record is left as it is
                 record["phi_vs_baseline"] = self._phi_vs_baseline(s, row, record)
-            self.repo.add_cycle(s, run_id, record, sanitize(engine.state()))
+            self.repo.add_cycle(s, run_id, record, cycle.state)
             changes = alarm_rules.apply_engine_events(s, run_id, record.get("alarms", []),
                                                       plant_running=record.get("plant_state") == "running")
+            if extra is not None:
+                changes += extra(s, row)
             row.cycles = record["cycle"]
-            if engine.shutdown_cycles and row.shutdown_cycle is None:
-                row.shutdown_cycle = engine.shutdown_cycles[0]
+            if cycle.shutdown_cycle is not None and row.shutdown_cycle is None:
+                row.shutdown_cycle = cycle.shutdown_cycle
             msg = append_message(s, row, {"type": "cycle", "cycle": record["cycle"], "data": streamed(record),
                                           "alarms": [alarm_rules.alarm_out(a) for a, _ in changes]})
             alarm_msgs = [alarm_rules.alarm_message(a, audit) for a, audit in changes]
@@ -224,6 +317,47 @@ class RunService:
         for m in alarm_msgs:
             self.broadcaster.publish("alarms", {**m, "committed_at": committed_at})
         return record
+
+    def _outage_alarm(self, cycle: CycleOutcome, outage: tuple[float, str]) -> Extra:
+        since, reason = outage
+        k = cycle.record["cycle"]
+
+        def extra(s: Session, row: RunRow) -> list[Change]:
+            held = time.time() - since
+            return service_alarms.closed_alarm(
+                s, row.id, ServiceAlarm.storage_fault,
+                f"storage failed to take cycle {k} ({reason}); the run was held {held:.0f} s and went on when "
+                f"storage returned, nothing lost", k, {"seconds": round(held, 1), "error": reason})
+
+        return extra
+
+    def _hold(self, run_id: int, cycle: int, reason: str) -> None:
+        message = (f"storage: cycle {cycle} could not be stored ({reason}); the run is held and goes on by "
+                   f"itself when storage takes writes again")
+        self.held[run_id] = message
+        log.error("run %d: %s", run_id, message, extra={"run_id": run_id, "cycle": cycle})
+        self.broadcaster.publish(f"run:{run_id}", {"type": "status", "run_id": run_id, "status": "paused",
+                                                   "cycles": cycle - 1, "error": message, "storage_fault": True})
+        # Not stored yet (storage is what failed): shown on the alarm stream now, stored on return.
+        alarm = {"id": -run_id, "run_id": run_id, "kind": ServiceAlarm.storage_fault.value, "source": "storage",
+                 "priority": "high", "state": "unacknowledged", "active": True, "message": message, "values": {},
+                 "raised_cycle": cycle, "cleared_cycle": None, "acked_by": None, "ack_comment": None,
+                 "acked_at": None, "shelved_until": None, "created_at": _now(), "updated_at": _now()}
+        self.broadcaster.publish("alarms", {"type": "alarm", "action": "activate", "alarm": alarm,
+                                            "stored": False})
+
+    def _release(self, run_id: int, cycle: int) -> None:
+        self.held.pop(run_id, None)
+        log.warning("run %d: storage took cycle %d; the run goes on", run_id, cycle, extra={"run_id": run_id})
+        row = self.get(run_id)
+        self.broadcaster.publish(f"run:{run_id}", {"type": "status", "run_id": run_id, "status": row.status.value,
+                                                   "cycles": row.cycles, "error": None})
+        gone = {"id": -run_id, "run_id": run_id, "kind": ServiceAlarm.storage_fault.value, "source": "storage",
+                "priority": "high", "state": "normal", "active": False, "message": "storage returned",
+                "values": {}, "raised_cycle": cycle, "cleared_cycle": cycle, "acked_by": None, "ack_comment": None,
+                "acked_at": None, "shelved_until": None, "created_at": _now(), "updated_at": _now()}
+        self.broadcaster.publish("alarms", {"type": "alarm", "action": "return_to_normal", "alarm": gone,
+                                            "stored": False})
 
     def _phi_vs_baseline(self, s: Session, row: RunRow, record: dict[str, Any]) -> float | None:
         """phi minus the phi of the group's baseline run at the same cycle (when it has got there);
@@ -238,12 +372,39 @@ class RunService:
     def worker_ended(self, run_id: int, status: RunStatus | None, error: str | None = None) -> None:
         with self._lock:
             self.workers.pop(run_id, None)
-            if status is not None and self.get(run_id).status not in TERMINAL:
-                self._set_status(run_id, status, error)
+            self.held.pop(run_id, None)
+            try:
+                if status is not None and self.get(run_id).status not in TERMINAL:
+                    self._set_status(run_id, status, error)
+            finally:
+                self.locks.release(run_id)
+
+    def worker_died(self, run_id: int, why: str) -> None:
+        """The run's worker process died: the run fails with the reason, and an alarm says so."""
+        with self._lock:
+            error = why
+            try:
+                row = self.get(run_id)
+                error = f"{why} while stepping cycle {row.cycles + 1}"
+                if row.status not in TERMINAL:
+                    with self.repo.transaction() as s:
+                        changes = service_alarms.raise_alarm(s, run_id, ServiceAlarm.worker_failed,
+                                                             f"run {run_id} failed: {error}", row.cycles,
+                                                             {"error": why})
+                        msgs = [append_message(s, locked_run(s, run_id), alarm_rules.alarm_change(a, e))
+                                for a, e in changes]
+                        stream = [alarm_rules.alarm_message(a, e) for a, e in changes]
+                    for m in msgs:
+                        self.broadcaster.publish(f"run:{run_id}", m)
+                    for m in stream:
+                        self.broadcaster.publish("alarms", m)
+            finally:
+                self.worker_ended(run_id, RunStatus.failed, error)
 
     # --- advisory ------------------------------------------------------------------------------
-    def observe(self, run_id: int, obs: schemas.Observation) -> dict[str, Any]:
-        """One cycle of an external plant; a bad observation changes nothing."""
+    def observe(self, run_id: int, obs: schemas.Observation, who: Principal = LOCAL) -> dict[str, Any]:
+        """One cycle of an external plant; a bad observation changes nothing (an implausible one
+        raises an alarm, cleared by the next plausible one)."""
         lock = self._run_locks.setdefault(run_id, threading.Lock())
         with lock:
             row = self.get(run_id)
@@ -251,43 +412,194 @@ class RunService:
                 raise Conflict(f"run {run_id} simulates its plant; it takes no observations")
             if row.status is not RunStatus.advisory:
                 raise Conflict(f"run {run_id} is {row.status}")
-            engine = self.advisory.get(run_id) or self.build_engine(run_id)
-            self.advisory[run_id] = engine
-            if obs.cycle != engine.cycle + 1:
-                raise Conflict(f"expected the observation of cycle {engine.cycle + 1}, got cycle {obs.cycle}")
-            observation = engine_observation(engine.case, obs)
+            self.locks.acquire(run_id)
             try:
-                record = engine.step(observation, obs.label)
-                record = self.commit_cycle(run_id, engine, record)
-            except Exception:
-                self.advisory.pop(run_id, None)  # rebuilt from the last committed cycle next time
-                raise
-            if engine.finished:
-                self.advisory.pop(run_id, None)
-                with self._lock:
-                    if self.get(run_id).status not in TERMINAL:
-                        self._set_status(run_id, RunStatus.finished)
-            return record
+                return self._observe(run_id, row, obs)
+            finally:
+                self.locks.release(run_id)
+
+    def _observe(self, run_id: int, row: RunRow, obs: schemas.Observation) -> dict[str, Any]:
+        engine = self.advisory.get(run_id) or self.build_engine(run_id)
+        self.advisory[run_id] = engine
+        if obs.cycle != engine.cycle + 1:
+            raise Conflict(f"expected the observation of cycle {engine.cycle + 1}, got cycle {obs.cycle}")
+        try:
+            n_y = len(engine.outputs)
+            sigma = np.sqrt(np.diag(engine.observation_model.covariance)[:n_y])
+            observation = engine_observation(engine.case, obs, engine.scenario.measurement_ranges, sigma)
+        except InvalidInput as bad:
+            self._implausible(run_id, engine.cycle + 1, bad)
+            raise
+        body = obs.model_dump(mode="json")
+
+        def extra(s: Session, run: RunRow) -> list[Change]:
+            s.add(ObservationRow(run_id=run.id, cycle=obs.cycle, body=body))
+            return service_alarms.clear_alarm(s, run.id, ServiceAlarm.implausible_measurement, obs.cycle,
+                                              "a plausible observation arrived")
+
+        try:
+            stored = self._commit(run_id, CycleOutcome.of(engine, engine.step(observation, obs.label)), extra)
+            engine.records.clear()
+        except Exception as exc:
+            self.advisory.pop(run_id, None)  # rebuilt from the last committed cycle next time
+            if is_storage_fault(exc):
+                self.health.fault(exc)
+            raise
+        if engine.finished:
+            self.advisory.pop(run_id, None)
+            with self._lock:
+                if self.get(run_id).status not in TERMINAL:
+                    self._set_status(run_id, RunStatus.finished)
+        return stored
+
+    def _implausible(self, run_id: int, cycle: int, bad: InvalidInput) -> None:
+        fields = ", ".join(".".join(map(str, loc[1:])) for loc, _ in bad.problems) or "the observation"
+        first = bad.problems[0][1] if bad.problems else str(bad)
+        with self.repo.transaction() as s:
+            changes = service_alarms.raise_alarm(
+                s, run_id, ServiceAlarm.implausible_measurement,
+                f"observation of cycle {cycle} refused: {fields} ({first})", cycle,
+                {"fields": [".".join(map(str, loc[1:])) for loc, _ in bad.problems]})
+            msgs = [append_message(s, locked_run(s, run_id), alarm_rules.alarm_change(a, e)) for a, e in changes]
+            stream = [alarm_rules.alarm_message(a, e) for a, e in changes]
+        for m in msgs:
+            self.broadcaster.publish(f"run:{run_id}", m)
+        for m in stream:
+            self.broadcaster.publish("alarms", m)
+
+    def retract(self, run_id: int, cycle: int, who: Principal, comment: str) -> dict[str, Any]:
+        """Retract the observation of ``cycle`` of an advisory run: its cycle is re-run without it
+        (nothing learnt, the input held) and every later cycle is re-run from there on its own
+        observation, so the belief and the advice are what they would have been without it.
+        Alarms raised from the retracted history are returned to normal; the re-run raises what
+        holds now. Audited (who, when, why)."""
+        lock = self._run_locks.setdefault(run_id, threading.Lock())
+        with lock:
+            row = self.get(run_id)
+            if not row.advisory:
+                raise Conflict(f"run {run_id} simulates its plant; it has no observations to retract")
+            if not 1 <= cycle <= row.cycles:
+                raise NotFound(f"run {run_id} has no observation of cycle {cycle} (it has {row.cycles} cycles)")
+            self.locks.acquire(run_id)
+            try:
+                return self._retract(run_id, row, cycle, who, comment)
+            finally:
+                self.locks.release(run_id)
+
+    def _retract(self, run_id: int, row: RunRow, cycle: int, who: Principal, comment: str) -> dict[str, Any]:
+        kept = self.repo.observations(run_id, cycle)
+        if [o.cycle for o in kept] != list(range(cycle, row.cycles + 1)):
+            raise Conflict(f"run {run_id}: the observations from cycle {cycle} on were not all kept (they are "
+                           f"from before this version); they cannot be re-run")
+        if kept[0].retracted_at is not None:
+            raise Conflict(f"the observation of cycle {cycle} was retracted already (by {kept[0].retracted_by})")
+        spec = self.engine_spec(run_id, after=cycle - 1)
+        alarms = self.repo.alarm_ids(run_id)
+        engine = build_engine(self._with_alarms(spec, alarms))
+        reason = f"retracted by {who.name}: {comment}"
+        outcomes: list[CycleOutcome] = []
+        for o in kept:
+            body = schemas.Observation.model_validate(o.body)
+            if o.cycle == cycle or o.retracted_at is not None:
+                record = engine.withhold(engine_observation(engine.case, body).u, reason if o.cycle == cycle else
+                                         f"retracted by {o.retracted_by}: {o.retraction_comment}")
+            else:
+                record = engine.step(engine_observation(engine.case, body), body.label)
+            outcomes.append(CycleOutcome.of(engine, record))
+        engine.records.clear()
+        with self.repo.transaction() as s:
+            run = locked_run(s, run_id)
+            s.execute(delete(CycleRow).where(CycleRow.run_id == run_id, CycleRow.cycle >= cycle))
+            changes: list[Change] = []
+            for alarm in s.scalars(select(AlarmRow).where(AlarmRow.run_id == run_id, AlarmRow.engine_id > 0,
+                                                          AlarmRow.raised_cycle >= cycle, AlarmRow.active.is_(True))):
+                before = alarm.state
+                alarm.active, alarm.cleared_cycle = False, cycle
+                alarm.state = alarm_rules.RETURN_TO_NORMAL.get(before, before)
+                changes.append((alarm, service_alarms._entry(
+                    s, alarm, "return_to_normal", before, f"the observation of cycle {cycle} was retracted")))
+            obs_row = s.get_one(ObservationRow, (run_id, cycle))
+            obs_row.retracted_at, obs_row.retracted_by, obs_row.retraction_comment = (
+                datetime.now(UTC), who.name, comment)
+            s.add(RunAuditRow(run_id=run_id, actor=who.name, role=who.role.name, action="retract", cycle=cycle,
+                              comment=comment, at=datetime.now(UTC)))
+            msgs = [append_message(s, run, alarm_rules.alarm_change(a, e)) for a, e in changes]
+            stream = [alarm_rules.alarm_message(a, e) for a, e in changes]
+            for outcome in outcomes:
+                rerun = outcome.record
+                self.repo.add_cycle(s, run_id, rerun, outcome.state)
+                events = alarm_rules.apply_engine_events(s, run_id, rerun.get("alarms", []), plant_running=True)
+                msgs.append(append_message(s, run, {"type": "cycle", "cycle": rerun["cycle"],
+                                                    "data": streamed(rerun), "rerun": True,
+                                                    "alarms": [alarm_rules.alarm_out(a) for a, _ in events]}))
+                stream += [alarm_rules.alarm_message(a, e) for a, e in events]
+            run.shutdown_cycle = outcomes[-1].shutdown_cycle
+        self.advisory[run_id] = engine
+        for m in msgs:
+            self.broadcaster.publish(f"run:{run_id}", m)
+        for m in stream:
+            self.broadcaster.publish("alarms", m)
+        log.info("run %d: observation of cycle %d retracted by %s; cycles %d-%d re-run", run_id, cycle, who.name,
+                 cycle, row.cycles, extra={"run_id": run_id})
+        last = outcomes[-1].record
+        return {"run_id": run_id, "retracted_cycle": cycle, "rerun_cycles": [cycle, row.cycles],
+                "belief": last.get("belief"), "identified": last.get("identified"), "u_next": last.get("u_next")}
+
+    @staticmethod
+    def _with_alarms(spec: EngineSpec, alarms: dict[int, bool]) -> EngineSpec:
+        """``spec`` with its alarm tracker told which of its alarms are still active (the others
+        were closed since) and to number new ones after every alarm the run has had."""
+        if spec.state is None:
+            return spec
+        tracker = dict(spec.state["alarms"])
+        tracker["active"] = [a for a in tracker["active"] if alarms.get(a["id"], False)]
+        tracker["next_id"] = max([tracker["next_id"], *(i + 1 for i in alarms)])
+        return EngineSpec(**{**spec.__dict__, "state": {**spec.state, "alarms": tracker}})
 
     # --- service life cycle ----------------------------------------------------------------------
-    def recover(self) -> list[int]:
-        """After a restart, runs that were running come back paused at their last committed cycle."""
-        ids = [r.id for r in self.find(status=RunStatus.running)]
-        for run_id in ids:
-            self._set_status(run_id, RunStatus.paused)
-            log.info("run %d paused after a restart at its last committed cycle", run_id, extra={"run_id": run_id})
+    def recover(self, previous: PreviousServer | None = None) -> list[int]:
+        """After a restart, runs that were running come back paused at their last committed cycle,
+        saying why (a crash of the last server, if its lock file says it did not shut down) and
+        with an alarm. On a shared PostgreSQL database, runs another live server steps are left."""
+        why = previous.why_interrupted() if previous is not None and not previous.clean else \
+            "the service stopped while it was running"
+        ids = []
+        for row in self.find(status=RunStatus.running):
+            if self.locks.held_elsewhere(row.id):
+                continue
+            error = f"interrupted at cycle {row.cycles}: {why}; resume to go on from cycle {row.cycles + 1}"
+            with self.repo.transaction() as s:
+                run = locked_run(s, row.id)
+                run.status, run.error = RunStatus.paused, error
+                changes = service_alarms.closed_alarm(s, row.id, ServiceAlarm.run_interrupted,
+                                                      f"run {row.id} {error}", row.cycles)
+                msgs = [append_message(s, run, {"type": "status", "status": "paused", "cycles": run.cycles,
+                                                "error": error})]
+                msgs += [append_message(s, run, alarm_rules.alarm_change(a, e)) for a, e in changes]
+            for m in msgs:
+                self.broadcaster.publish(f"run:{row.id}", m)
+            ids.append(row.id)
+            log.warning("run %d paused after a restart: %s", row.id, error, extra={"run_id": row.id})
         return ids
 
     def close(self, timeout: float = 10.0) -> None:
         """Stop the workers; their runs are left paused so that they can resume after a restart."""
+        self._closing.set()
         with self._lock:
             workers = list(self.workers.items())
         for _, worker in workers:
             worker.stop()
         for run_id, worker in workers:
             worker.join(timeout)
-            if self.get(run_id).status is RunStatus.running:
-                self._set_status(run_id, RunStatus.paused)
+            try:
+                if self.get(run_id).status is RunStatus.running:
+                    self._set_status(run_id, RunStatus.paused)
+            except Exception:  # storage failing at shutdown: the next start pauses it
+                log.exception("run %d could not be paused at shutdown", run_id)
+        self.locks.close()
+
+    def stepping(self) -> int:
+        return len(self.workers)
 
 
 __all__ = ["NOT_STREAMED", "Conflict", "InvalidInput", "NotFound", "RunService", "streamed"]

@@ -1,10 +1,12 @@
 """Workers: what steps a run's engine in the background, at its pace, committing every cycle.
 
 The run service talks to a worker only through :class:`RunWorker` (resume, pause, one step, stop,
-pace, join), and a worker talks back only through :class:`CycleHost` (build the engine, commit a
-cycle, report the end). Today each worker is a thread (:class:`ThreadWorker`; CasADi releases the
-GIL inside its solvers, so the event loop stays responsive); a worker process can replace it
-behind the same two protocols.
+pace, join), and a worker talks back only through :class:`CycleHost` (what the engine is built
+from, commit a cycle, report the end). A worker builds the engine itself from an
+:class:`EngineSpec` (plain data, so that it can cross to another process) and hands each cycle
+back as a :class:`CycleOutcome` (plain data too). Two kinds implement the protocol: a thread
+(:class:`ThreadWorker`) and a run in a pool of worker processes
+(:mod:`idopt.api.services.processes`, the service's default).
 """
 
 from __future__ import annotations
@@ -13,30 +15,91 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from idopt.api.logs import current_run
 from idopt.api.states import RunStatus
 from idopt.engine import CycleRecord, Run
+from idopt.engine.output import sanitize
+from idopt.errors import Conflict
+from idopt.scenario import parse_scenario
+from idopt.settings import Settings
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class EngineSpec:
+    """Everything a worker needs to build a run's engine where it runs, continued from the run's
+    last committed cycle (``state``; None before its first)."""
+
+    run_id: int
+    scenario: dict[str, Any]
+    base_dir: str
+    settings: Settings
+    algorithm: str
+    seed: int
+    advisory: bool = False
+    state: dict[str, Any] | None = None
+    records: list[dict[str, Any]] = field(default_factory=list)
+
+
+def build_engine(spec: EngineSpec) -> Run:
+    """The engine of ``spec`` (holding this process's symbolic lock while it builds)."""
+    sc = parse_scenario(spec.scenario, f"run {spec.run_id}", spec.base_dir, spec.settings)
+    engine = Run(sc, algorithm=spec.algorithm, seed=spec.seed, external=spec.advisory)
+    if spec.state is not None:
+        engine.restore(spec.state, [CycleRecord.model_validate(r) for r in spec.records])
+    return engine
+
+
+@dataclass(frozen=True)
+class CycleOutcome:
+    """One stepped cycle as plain data: its record (JSON-ready), the engine state after it, the
+    first shutdown cycle so far, and whether the run is over."""
+
+    record: dict[str, Any]
+    state: dict[str, Any]
+    shutdown_cycle: int | None
+    finished: bool
+
+    @classmethod
+    def of(cls, engine: Run, record: CycleRecord) -> CycleOutcome:
+        return cls(record.to_json(), sanitize(engine.state()),
+                   engine.shutdown_cycles[0] if engine.shutdown_cycles else None, engine.finished)
+
+
+def step(engine: Run) -> CycleOutcome:
+    """One cycle of a service worker's engine. The service keeps the records (in its database),
+    so the engine does not: a long run's memory stays flat."""
+    outcome = CycleOutcome.of(engine, engine.step())
+    engine.records.clear()
+    return outcome
 
 
 class CycleHost(Protocol):
     """The side a worker reports to (the run service)."""
 
-    def build_engine(self, run_id: int) -> Run:
-        """The run's engine, continued from its last committed cycle."""
+    def engine_spec(self, run_id: int) -> EngineSpec:
+        """What the run's engine is built from, continued from its last committed cycle."""
         ...
 
-    def commit_cycle(self, run_id: int, engine: Run, cycle: CycleRecord) -> dict[str, Any]:
-        """Commit one cycle (and broadcast it); returns the stored record."""
+    def commit_cycle(self, run_id: int, cycle: CycleOutcome) -> dict[str, Any]:
+        """Commit one cycle (and broadcast it); returns the stored record. While storage fails it
+        waits and retries (the run shows paused, with an alarm); :class:`CommitAbandoned` when
+        the run was stopped or the service closes meanwhile."""
         ...
 
     def worker_ended(self, run_id: int, status: RunStatus | None, error: str | None = None) -> None:
         """The worker is done: the run ``finished`` or ``failed`` (``error`` says why), or it
         was asked to stop (``None``: its status was set by whoever asked)."""
         ...
+
+
+class CommitAbandoned(Conflict):
+    """A cycle that was not committed because its run stopped or the service closed first (it is
+    recomputed, identically, when the run resumes)."""
 
 
 class RunWorker(Protocol):
@@ -71,16 +134,43 @@ class RunWorker(Protocol):
 WorkerFactory = Callable[[int, float | None, CycleHost], RunWorker]
 
 
+class Commands:
+    """The commands of one stepping run (running or paused, single steps, stop, pace) and when
+    its next cycle is due; shared by both kinds of worker."""
+
+    def __init__(self, pace: float | None) -> None:
+        self.running = False  # stepping at the pace (else paused)
+        self.steps = 0  # single steps asked for while paused
+        self.stopping = False
+        self.pace = pace
+        self.due = time.monotonic()
+
+    def ready(self, now: float) -> bool:
+        """Whether a cycle should be stepped now."""
+        return not self.stopping and (self.steps > 0 or (self.running and (not self.pace or now >= self.due)))
+
+    def wait(self, now: float) -> float | None:
+        """Seconds until a cycle may become ready without a new command (None: not before one)."""
+        if self.stopping or self.steps > 0:
+            return 0.0
+        if not self.running:
+            return None
+        return max(0.0, self.due - now) if self.pace else 0.0
+
+    def stepped(self) -> None:
+        """A cycle was stepped: use a single step up, and set when the next is due."""
+        if self.steps > 0 and not self.running:
+            self.steps -= 1
+        self.due = time.monotonic() + (1.0 / self.pace if self.pace else 0.0)
+
+
 class ThreadWorker:
     """A :class:`RunWorker` on a daemon thread: it builds the engine, then steps it when told to."""
 
     def __init__(self, run_id: int, pace: float | None, host: CycleHost) -> None:
         self.run_id, self.host = run_id, host
         self._cond = threading.Condition()
-        self._running = False  # stepping at the pace (else paused)
-        self._steps = 0  # single steps asked for while paused
-        self._stopping = False
-        self._pace = pace
+        self._commands = Commands(pace)
         self._thread = threading.Thread(target=self._work, name=f"run-{run_id}", daemon=True)
         self._thread.start()
 
@@ -92,17 +182,17 @@ class ThreadWorker:
 
     def step_once(self) -> None:
         with self._cond:
-            self._steps += 1
+            self._commands.steps += 1
             self._cond.notify_all()
 
     def stop(self) -> None:
         with self._cond:
-            self._stopping = True
+            self._commands.stopping = True
             self._cond.notify_all()
 
     def set_pace(self, pace: float | None) -> None:
         with self._cond:
-            self._pace = pace
+            self._commands.pace = pace
             self._cond.notify_all()
 
     def join(self, timeout: float | None = None) -> None:
@@ -110,51 +200,49 @@ class ThreadWorker:
 
     def _command(self, running: bool) -> None:
         with self._cond:
-            self._running = running
+            self._commands.running = running
             self._cond.notify_all()
 
-    def _next_cycle(self, due: float) -> float | None:
-        """Wait until a cycle is due (or asked for); its pace, or None when stopping."""
+    def _next_cycle(self) -> bool:
+        """Wait until a cycle is due (or asked for); False when stopping."""
         with self._cond:
-            while not self._stopping:
-                if self._steps > 0:
-                    break
-                if self._running:
-                    wait = due - time.monotonic() if self._pace else 0.0
-                    if wait <= 0:
-                        break
-                    self._cond.wait(wait)
-                else:
-                    self._cond.wait()
-            if self._stopping:
-                return None
-            if self._steps > 0 and not self._running:
-                self._steps -= 1
-            return self._pace or 0.0
+            while not self._commands.ready(time.monotonic()):
+                if self._commands.stopping:
+                    return False
+                self._cond.wait(self._commands.wait(time.monotonic()))
+            return True
 
     def _work(self) -> None:
         run_id = self.run_id
         current_run.set(run_id)
         try:
-            engine = self.host.build_engine(run_id)
+            engine = build_engine(self.host.engine_spec(run_id))
         except Exception as exc:  # a broken scenario or solver set-up: the run fails, the service stays
             log.exception("run %d could not start", run_id)
             self.host.worker_ended(run_id, RunStatus.failed, f"could not start: {exc}")
             return
-        due = time.monotonic()
-        while (pace := self._next_cycle(due)) is not None:
+        while self._next_cycle():
             try:
-                record = engine.step()
-                self.host.commit_cycle(run_id, engine, record)
+                outcome = step(engine)
             except Exception as exc:
                 log.exception("run %d failed at cycle %d", run_id, engine.cycle, extra={"cycle": engine.cycle})
                 self.host.worker_ended(run_id, RunStatus.failed, f"cycle {engine.cycle}: {exc}")
                 return
-            due = time.monotonic() + (1.0 / pace if pace else 0.0)
-            if engine.finished:
+            with self._cond:
+                self._commands.stepped()
+            try:
+                self.host.commit_cycle(run_id, outcome)
+            except CommitAbandoned:
+                break
+            except Exception as exc:
+                log.exception("run %d: committing cycle %d failed", run_id, engine.cycle)
+                self.host.worker_ended(run_id, RunStatus.failed, f"cycle {engine.cycle} could not be stored: {exc}")
+                return
+            if outcome.finished:
                 self.host.worker_ended(run_id, RunStatus.finished)
                 return
         self.host.worker_ended(run_id, None)
 
 
-__all__ = ["CycleHost", "RunWorker", "ThreadWorker", "WorkerFactory"]
+__all__ = ["CommitAbandoned", "CycleHost", "CycleOutcome", "EngineSpec", "RunWorker", "ThreadWorker",
+           "WorkerFactory", "build_engine", "step"]

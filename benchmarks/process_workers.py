@@ -1,0 +1,141 @@
+"""Runs in worker processes: total throughput of 10 runs against one, and the event loop's
+responsiveness meanwhile, on a real ``idopt serve``.
+
+    python benchmarks/process_workers.py [--workers process|thread] [--runs 10] [--clients 50]
+                                         [--scenario cstr_paper] [--algorithm ecm] [--seconds 30]
+
+Phase 1: one run alone, as fast as possible; its committed cycles per second over the window.
+Phase 2: ``--runs`` runs at once (seeds 1..N) with ``--clients`` websocket clients spread over
+them, each reading every message; the total committed cycles per second over the window, and
+``/healthz`` timed every 50 ms from another connection. Targets (issue 18): total >= 1.6 x one
+run's, ``/healthz`` p95 < 50 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+from websockets.asyncio.client import connect
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.api.server import Server
+
+LONG = 100_000  # cycles: no run ends within the window
+
+
+async def committed(api: httpx.AsyncClient, run_ids: list[int]) -> int:
+    rows = [(await api.get(f"/api/runs/{rid}")).json() for rid in run_ids]
+    failed = [r for r in rows if r["status"] == "failed"]
+    if failed:
+        raise RuntimeError(f"run {failed[0]['id']} failed: {failed[0]['error']}")
+    return sum(r["cycles"] for r in rows)
+
+
+async def throughput(api: httpx.AsyncClient, run_ids: list[int], seconds: float, warm: int = 3) -> float:
+    """Committed cycles per second over ``seconds``, from when every run has ``warm`` cycles."""
+    deadline = time.monotonic() + 600
+    while True:
+        rows = [(await api.get(f"/api/runs/{rid}")).json() for rid in run_ids]
+        if all(r["cycles"] >= warm for r in rows):
+            break
+        if any(r["status"] == "failed" for r in rows) or time.monotonic() > deadline:
+            raise RuntimeError(f"runs did not warm up: {[(r['id'], r['status'], r['error']) for r in rows]}")
+        await asyncio.sleep(0.2)
+    start_cycles, started = await committed(api, run_ids), time.monotonic()
+    await asyncio.sleep(seconds)
+    end_cycles, ended = await committed(api, run_ids), time.monotonic()
+    return (end_cycles - start_cycles) / (ended - started)
+
+
+async def create(api: httpx.AsyncClient, args, seed: int) -> int:
+    r = await api.post("/api/runs", json={"scenario": "bench", "algorithm": args.algorithm, "seed": seed,
+                                          "as_fast_as_possible": True})
+    r.raise_for_status()
+    return r.json()["id"]
+
+
+async def watcher(url: str, counts: list[int], i: int, stop: asyncio.Event) -> None:
+    async with connect(url, max_size=None) as ws:
+        while not stop.is_set():
+            try:
+                await asyncio.wait_for(ws.recv(), timeout=0.5)
+                counts[i] += 1
+            except TimeoutError:
+                continue
+
+
+async def probe(url: str, stop: asyncio.Event, latencies: list[float]) -> None:
+    async with httpx.AsyncClient(timeout=30) as http:
+        while not stop.is_set():
+            started = time.perf_counter()
+            (await http.get(f"{url}/healthz")).raise_for_status()
+            latencies.append(time.perf_counter() - started)
+            await asyncio.sleep(0.05)
+
+
+async def main_async(args) -> None:
+    scenario_text = (Path(__file__).resolve().parents[1] / "scenarios" / f"{args.scenario}.yaml").read_text()
+    scenario_text = "\n".join(line for line in scenario_text.splitlines()
+                              if not line.startswith(("name:", "cycles:", "maintenance:")))
+    scenario_text = f"name: bench\ncycles: {LONG}\n{scenario_text}\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        server = Server(Path(tmp) / "data", env={"IDOPT_WORKERS": args.workers, "IDOPT_LOG_JSON": "false"}).start()
+        try:
+            async with httpx.AsyncClient(base_url=server.url, timeout=60) as api:
+                (await api.post("/api/scenarios", content=scenario_text,
+                                headers={"content-type": "application/yaml"})).raise_for_status()
+                alone = await create(api, args, 1)
+                await api.post(f"/api/runs/{alone}/start")
+                one = await throughput(api, [alone], args.seconds)
+                await api.post(f"/api/runs/{alone}/stop")
+
+                run_ids = [await create(api, args, seed) for seed in range(1, args.runs + 1)]
+                stop = asyncio.Event()
+                counts = [0] * args.clients
+                watchers = [asyncio.create_task(watcher(f"ws://127.0.0.1:{server.port}/ws/runs/"
+                                                        f"{run_ids[i % len(run_ids)]}", counts, i, stop))
+                            for i in range(args.clients)]
+                for rid in run_ids:
+                    await api.post(f"/api/runs/{rid}/start")
+                latencies: list[float] = []
+                prober = asyncio.create_task(probe(server.url, stop, latencies))
+                await asyncio.sleep(0.5)
+                total = await throughput(api, run_ids, args.seconds)
+                stop.set()
+                await asyncio.gather(prober, *watchers)
+                for rid in run_ids:
+                    await api.post(f"/api/runs/{rid}/stop")
+        finally:
+            server.stop()
+    lat = np.array(latencies) * 1000
+    print(f"workers: {args.workers}; scenario {args.scenario}, {args.algorithm}; window {args.seconds:g} s")
+    print(f"one run alone:                 {one:.1f} cycles/s")
+    print(f"{args.runs} runs + {args.clients} websockets:   {total:.1f} cycles/s in total "
+          f"({total / one:.2f}x one run's; target >= 1.6x)")
+    print(f"/healthz meanwhile ({len(lat)} requests): p50 {np.percentile(lat, 50):.1f} ms, "
+          f"p95 {np.percentile(lat, 95):.1f} ms, max {lat.max():.1f} ms (target p95 < 50 ms)")
+    print(f"websocket messages received: {sum(counts)} (min per client {min(counts)}, "
+          f"median {statistics.median(counts):.0f})")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--workers", choices=("process", "thread"), default="process")
+    p.add_argument("--runs", type=int, default=10)
+    p.add_argument("--clients", type=int, default=50)
+    p.add_argument("--scenario", default="cstr_paper")
+    p.add_argument("--algorithm", default="ecm")
+    p.add_argument("--seconds", type=float, default=30.0)
+    asyncio.run(main_async(p.parse_args()))
+
+
+if __name__ == "__main__":
+    main()
