@@ -93,3 +93,86 @@ def test_simulated_runs_take_no_observations(client, recorded):
 def test_advisory_needs_a_covariance_file(client):
     r = client.post("/api/runs", json={"scenario": "cstr_paper", "advisory": True})
     assert r.status_code == 422 and "covariance" in r.text
+
+
+def advisory_run(client, scenario) -> int:
+    upload(client, json.dumps(scenario))
+    return client.post("/api/runs", json={"scenario": scenario["name"], "advisory": True}).json()["id"]
+
+
+def alarms_of(client, run_id, kind="implausible_measurement"):
+    return [a for a in client.get("/api/alarms", params={"run_id": run_id}).json() if a["kind"] == kind]
+
+
+@pytest.mark.parametrize(("change", "loc", "words"), [
+    (lambda b: b["y"].update(Cc=1e308), ["body", "y", "Cc"], "outside the physically possible range"),
+    (lambda b: b["y"].update(Cb=-0.5), ["body", "y", "Cb"], "outside the physically possible range"),
+    (lambda b: b["u"].update(F1=50.0), ["body", "u", "F1"], "outside the input's bounds [0.1, 10]"),
+    (lambda b: b["dydu"]["Cb"].update(F1=-1e9), ["body", "dydu", "Cb", "F1"], "no plausible gradient"),
+])
+def test_impossible_measurements_are_refused_with_an_alarm(client, recorded, change, loc, words):
+    scenario, live, _ = recorded
+    run_id = advisory_run(client, scenario)
+    bad = body(live.observations_log[0][0])
+    change(bad)
+    r = client.post(f"/api/runs/{run_id}/observations", json=bad)
+    assert r.status_code == 422
+    (problem,) = [p for p in r.json()["detail"] if p["loc"] == loc]
+    assert words in problem["msg"]
+    assert client.get(f"/api/runs/{run_id}").json()["cycles"] == 0  # nothing stored
+    (alarm,) = alarms_of(client, run_id)
+    assert alarm["state"] == "unacknowledged" and alarm["active"] and ".".join(loc[1:]) in alarm["message"]
+    assert client.post(f"/api/runs/{run_id}/observations", json=body(live.observations_log[0][0])).status_code == 200
+    (alarm,) = alarms_of(client, run_id)
+    assert not alarm["active"] and alarm["state"] == "rtn_unacknowledged"  # cleared, waiting to be seen
+
+
+def test_a_number_given_as_text_is_refused_not_converted(client, recorded):
+    scenario, live, _ = recorded
+    run_id = advisory_run(client, scenario)
+    bad = body(live.observations_log[0][0])
+    bad["u"]["F1"] = "8"
+    r = client.post(f"/api/runs/{run_id}/observations", json=bad)
+    assert r.status_code == 422 and ["body", "u", "F1"] in [p["loc"] for p in r.json()["detail"]]
+
+
+def test_the_scenario_can_narrow_the_plausible_ranges(client, recorded):
+    scenario, live, _ = recorded
+    obs = body(live.observations_log[0][0])
+    narrow = {**scenario, "name": "cstr_narrow", "measurement_ranges": {"Cc": [0.0, obs["y"]["Cc"] / 2]}}
+    run_id = advisory_run(client, narrow)
+    r = client.post(f"/api/runs/{run_id}/observations", json=obs)
+    assert r.status_code == 422 and "the scenario's measurement range" in r.text
+    wrong = {**scenario, "name": "cstr_wrong", "measurement_ranges": {"Cx": [0, 1]}}
+    r = client.post("/api/scenarios", content=json.dumps(wrong), headers={"content-type": "application/json"})
+    assert r.status_code == 422 and ["body", "measurement_ranges", "Cx"] in [p["loc"] for p in r.json()["detail"]]
+
+
+def test_retracting_an_observation_reruns_the_estimate_from_that_cycle(client, recorded, settings):
+    scenario, live, _ = recorded
+    run_id = advisory_run(client, scenario)
+    for obs, label in live.observations_log:
+        assert client.post(f"/api/runs/{run_id}/observations", json=body(obs, label)).status_code == 200
+    before = client.get(f"/api/runs/{run_id}/cycles").json()
+    r = client.post(f"/api/runs/{run_id}/observations/3/retract", json={"comment": "analyser Cc recalibrating"})
+    assert r.status_code == 200, r.text
+    assert r.json()["rerun_cycles"] == [3, 6]
+    after = client.get(f"/api/runs/{run_id}/cycles").json()
+
+    # What the estimate is without cycle 3's observation: the same plant data, cycle 3 withheld.
+    expected = Run(parse_scenario(scenario, base_dir=settings.scenarios_dir), external=True)
+    records = [expected.withhold(obs.u, "x") if k == 3 else expected.step(obs, label)
+               for k, (obs, label) in enumerate(live.observations_log, start=1)]
+    assert after[:2] == before[:2]  # the cycles before are untouched
+    assert [c["cycle"] for c in after] == [1, 2, 3, 4, 5, 6]
+    for got, want in zip(after, records, strict=True):
+        assert got["belief"] == pytest.approx(want.belief, abs=1e-12)
+        assert got["u_next"] == pytest.approx(want.u_next, abs=1e-12)
+    assert after[2]["solver"]["status"] == "observation_withheld"
+    assert after[2]["solver"]["message"] == "retracted by local: analyser Cc recalibrating"
+    assert after[3]["belief"] != before[3]["belief"]  # the later estimate did change
+    (entry,) = [e for e in client.get(f"/api/runs/{run_id}/audit").json() if e["action"] == "retract"]
+    assert (entry["actor"], entry["cycle"], entry["comment"]) == ("local", 3, "analyser Cc recalibrating")
+    again = client.post(f"/api/runs/{run_id}/observations/3/retract", json={"comment": "twice"})
+    assert again.status_code == 409
+    assert client.post(f"/api/runs/{run_id}/observations/9/retract", json={"comment": "x"}).status_code == 404

@@ -156,7 +156,7 @@ class RunRepository:
         """The engine's alarms of a run (by engine id) and whether each is active."""
         with self.db.sessions() as s:
             return dict(s.execute(select(AlarmRow.engine_id, AlarmRow.active)
-                                  .where(AlarmRow.run_id == run_id, AlarmRow.engine_id > 0)).tuples())
+                                  .where(AlarmRow.run_id == run_id, AlarmRow.engine_id > 0)).all())
 
     # --- groups --------------------------------------------------------------------------------
     def add_group(self, scenario: str, seed: int) -> GroupRow:
