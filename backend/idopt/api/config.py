@@ -62,6 +62,10 @@ class ServiceSettings(Settings):
                                  description="messages buffered per client before it is dropped")
     websocket_send_timeout: float = Field(default=10.0, gt=0, le=300,
                                           description="seconds a send to a client may wait before it is closed (4008)")
+    websocket_send_buffer: int = Field(default=256 * 1024, ge=4096, le=16 * 1024 * 1024,
+                                       description="bytes the kernel and the server each buffer per websocket")
+    websocket_close_grace: float = Field(default=2.0, gt=0, le=60,
+                                         description="seconds a closing websocket has to take what was sent")
     websocket_auth_timeout: float = Field(default=10.0, gt=0, le=300,
                                           description="seconds a websocket has to send its token")
     default_pace: float | None = Field(default=2.0, ge=MIN_PACE, le=MAX_PACE,

@@ -183,8 +183,10 @@ def serve(host: str | None = None, port: int | None = None) -> int:
         print(f"idopt serve: cannot open the database {settings.url}: {storage.fault_text(exc)}", file=sys.stderr)
         return 1
     try:
-        uvicorn.run(create_app(settings, lock), host=host, port=port, log_config=None, server_header=False,
-                    ws=wsproto.protocol(settings.websocket_send_timeout), ws_max_size=64 * 1024)
+        ws = wsproto.protocol(settings.websocket_send_timeout, settings.websocket_send_buffer,
+                              settings.websocket_close_grace)
+        uvicorn.run(create_app(settings, lock), host=host, port=port, log_config=None, server_header=False, ws=ws,
+                    ws_max_size=64 * 1024)
     finally:
         if lock is not None:
             lock.release(clean=True)
