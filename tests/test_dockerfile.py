@@ -77,8 +77,12 @@ def test_the_exact_start_command_serves_and_passes_its_healthcheck(tmp_path):
             assert proc.poll() is None, log.read_text()
             assert time.monotonic() < deadline, "health check never passed: " + log.read_text()
             time.sleep(0.3)
-        # Listening beyond loopback without configured tokens: it made one and logged the URL.
-        token = re.search(r"#token=([\w-]+)", log.read_text()).group(1)
+        # Listening beyond loopback without configured tokens: it made one and wrote its URL to a
+        # file only this user reads (the log says where, never the token).
+        url_file = tmp_path / "data" / "bootstrap-token"
+        assert url_file.stat().st_mode & 0o077 == 0 and str(url_file) in log.read_text()
+        token = re.search(r"#token=([\w-]+)", url_file.read_text()).group(1)
+        assert token not in log.read_text()
         base = f"http://127.0.0.1:{env['IDOPT_PORT']}"
         with httpx.Client(base_url=base, timeout=10) as http:
             assert http.get("/api/scenarios").status_code == 401
