@@ -1,4 +1,5 @@
-"""The ``idopt`` command: run, replay and validate scenarios (and serve the dashboard)."""
+"""The ``idopt`` command: run, replay and validate scenarios, serve the dashboard, serve a simulated
+plant over OPC UA."""
 
 from __future__ import annotations
 
@@ -6,24 +7,26 @@ import argparse
 import logging
 import os
 import sys
+from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 from rich.text import Text
 
+from idopt.controller.policies import ALGORITHMS
 from idopt.engine import CycleRecord, Run, RunError, RunResult
 from idopt.engine.output import write_result
+from idopt.errors import InvalidInput, SolverFailure
 from idopt.estimator import CovarianceError
 from idopt.plant import PlantFailure, RecordedCycle, ReplayError
 from idopt.plant.recorded import read_observations, write_observations
 from idopt.scenario import ScenarioError, load_scenario
-from idopt.scenario.loader import resolved_dict
+from idopt.scenario.loader import parse_assignment, resolved_dict
 from idopt.simulator.noise import RecordedNoiseError
 
-ALGORITHMS = ("baseline", "ecm", "jsdr")
 #: errors that are the user's input, reported in one line each with exit code 2
-INPUT_ERRORS = (ScenarioError, RunError, ReplayError, RecordedNoiseError, CovarianceError)
+INPUT_ERRORS = (ScenarioError, InvalidInput, ReplayError, RecordedNoiseError, CovarianceError)
 
 err = Console(stderr=True)
 
@@ -74,15 +77,23 @@ def print_summary(result: RunResult, console: Console) -> None:
         console.print(line)
 
 
+def _overrides(args) -> list[tuple[str, object]]:
+    return [parse_assignment(text) for text in args.set or []]
+
+
+def _load(args):
+    return load_scenario(args.scenario, _overrides(args))
+
+
 def cmd_run(args) -> int:
-    scenario = load_scenario(args.scenario)
+    scenario = _load(args)
     run = Run(scenario, algorithm=args.algorithm, seed=args.seed, noise_file=args.noise, cycles=args.cycles)
     result = _step_all(run, f"{scenario.name} {run.algorithm.value}")
     return _finish(args, run, result)
 
 
 def cmd_replay(args) -> int:
-    scenario = load_scenario(args.scenario)
+    scenario = _load(args)
     from idopt.cases import get_case_class
 
     case = get_case_class(scenario.case).from_parameters(scenario.plant)
@@ -93,8 +104,19 @@ def cmd_replay(args) -> int:
     return _finish(args, run, result)
 
 
+def resolved_run_scenario(run: Run) -> dict:
+    """The scenario exactly as run: every field explicit, with the command line's algorithm, seed,
+    horizon and noise file; ``idopt run`` of it repeats the run."""
+    data = resolved_dict(run.scenario)
+    data.update(algorithm=run.algorithm.value, seed=run.seed, cycles=run.horizon)
+    if run.noise_source is not None:
+        data["noise"]["recorded"] = str(Path(run.noise_source).resolve())
+    return data
+
+
 def _finish(args, run: Run, result: RunResult) -> int:
     if args.out:
+        result = result.model_copy(update={"resolved_scenario": resolved_run_scenario(run)})
         write_result(args.out, result, drop_timings=args.no_timings)
     if getattr(args, "observations_out", None):
         cycles = [RecordedCycle(obs, label) for obs, label in run.observations_log]
@@ -105,7 +127,7 @@ def _finish(args, run: Run, result: RunResult) -> int:
 
 
 def cmd_validate(args) -> int:
-    scenario = load_scenario(args.scenario)
+    scenario = _load(args)
     if args.show:
         import yaml
 
@@ -140,7 +162,8 @@ def cmd_study(args) -> int:
         sweep = Sweep.parse(args.sweep) if args.sweep else None
     except ValueError as exc:
         raise RunError(str(exc)) from None
-    study = Study(args.scenario, algorithms, seeds, args.out, sweep=sweep, settle=args.settle)
+    study = Study(args.scenario, algorithms, seeds, args.out, sweep=sweep, settle=args.settle,
+                  overrides=_overrides(args))
     tasks = study.tasks()
     started = time.perf_counter()
     with _progress(len(tasks)) as bar:
@@ -205,6 +228,8 @@ def cmd_score(args) -> int:
 def cmd_serve(args) -> int:
     from idopt.api.main import serve
 
+    if args.plant_server:  # the setting the service reads (IDOPT_PLANT_SERVER)
+        os.environ["IDOPT_PLANT_SERVER"] = args.plant_server
     return serve(host=args.host, port=args.port)
 
 
@@ -246,13 +271,81 @@ def cmd_token(args) -> int:
     return 0
 
 
+def _server_security(args):
+    """Basic256Sha256 from ``--security DIR`` (the server's pair made there if absent)."""
+    from idopt.plant.opcua import ServerSecurity
+    from idopt.plant.opcua.certificates import make_certificate
+
+    if args.security is None:
+        if args.user:
+            raise RunError("--user needs --security DIR (a password is never sent without encryption)")
+        return None
+    folder = Path(args.security)
+    cert, key = folder / "server.der", folder / "server.pem"
+    if not (cert.is_file() and key.is_file()):
+        make_certificate(folder, "server", "urn:idopt:plant-server", server=True)
+        err.print(f"made the server certificate {cert} and its key {key}")
+    trusted = folder / "trusted"
+    trusted.mkdir(parents=True, exist_ok=True)
+    users = {}
+    if args.user:
+        password = os.environ.get("IDOPT_PLANT_SERVER_PASSWORD")
+        if not password:
+            raise RunError("--user needs its password in the environment variable IDOPT_PLANT_SERVER_PASSWORD")
+        users[args.user] = password
+    return ServerSecurity(cert, key, (trusted,), users)
+
+
+def cmd_plant_server(args) -> int:
+    """Serve a scenario's simulated plant over OPC UA until interrupted."""
+    import asyncio
+    import json
+
+    from idopt.cases import get_case_class
+    from idopt.plant.opcua import PlantServer, standard_node_map
+
+    scenario = _load(args)
+    security = _server_security(args)
+    server = PlantServer.from_scenario(scenario, seed=args.seed, noise_file=args.noise, endpoint=args.endpoint,
+                                       settle=args.settle, period=args.period or None, security=security)
+    if args.node_map:
+        case = get_case_class(scenario.case).from_parameters(scenario.plant)
+        Path(args.node_map).write_text(json.dumps(standard_node_map(case).model_dump(exclude_none=True), indent=2))
+
+    async def serve() -> None:
+        async with server:
+            err.print(f"plant {scenario.name} (seed {server.info['Seed']}) at {args.endpoint}: a steady state "
+                      f"{args.settle:g} s after each setpoint write" +
+                      (f" and every {args.period:g} s" if args.period else "") +
+                      ("; Basic256Sha256 SignAndEncrypt" if security else "; no security") + ". Ctrl-C stops it.")
+            await asyncio.Event().wait()
+
+    asyncio.run(serve())
+    return 0
+
+
+def cmd_certificate(args) -> int:
+    """A self-signed OPC UA application certificate and its key."""
+    from idopt.plant.opcua.certificates import make_certificate
+
+    cert, key = make_certificate(Path(args.folder), args.name, args.uri, server=args.server, days=args.days)
+    Console().print(f"certificate {cert} and key {key} for {args.uri}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="idopt", description=__doc__)
     p.add_argument("-v", "--verbose", action="store_true", help="log solver details")
     sub = p.add_subparsers(dest="command", required=True)
 
+    def settable(sp):
+        sp.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                        help="set a scenario field before validation (repeatable; dotted names as in --sweep, "
+                             "YAML values), e.g. --set jsdr.alpha=0.95")
+
     def common(sp, needs_out=True):
         sp.add_argument("scenario", help="scenario file, or the name of one in scenarios/")
+        settable(sp)
         sp.add_argument("--algorithm", choices=ALGORITHMS, help="default: the scenario's")
         sp.add_argument("--cycles", type=int, help="horizon (default: the scenario's)")
         if needs_out:
@@ -276,6 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check a scenario")
     v.add_argument("scenario")
     v.add_argument("--show", action="store_true", help="print the resolved scenario (presets made explicit)")
+    settable(v)
     v.set_defaults(func=cmd_validate)
 
     sc = sub.add_parser("score", help="the metrics of stored run files (idopt run --out)")
@@ -292,6 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--scheduler", help="Dask scheduler address (tcp://host:8786): run on the cluster")
     st.add_argument("--out", default="out/study", help="results folder (resumes what is stored there)")
     st.add_argument("--sweep", help="PATH=V1,V2,...: vary one scenario field, e.g. jsdr.divergence_weight=0.5,1,2")
+    settable(st)
     st.add_argument("--settle", type=int, default=20, help="cycles excluded from the late identification fraction")
     st.add_argument("--metrics", help="comma-separated metrics for the printed table (default: all)")
     st.add_argument("--per-seed", action="store_true", help="also print every run's metrics")
@@ -300,6 +395,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("serve", help="start the operator service")
     s.add_argument("--host", default=None)
     s.add_argument("--port", type=int, default=None)
+    s.add_argument("--plant-server", metavar="SCENARIO",
+                   help="also serve this scenario's simulated plant over OPC UA (IDOPT_PLANT_SERVER_* settings)")
     s.set_defaults(func=cmd_serve)
 
     t = sub.add_parser("token", help="named bearer tokens of the service (create, revoke, list)")
@@ -311,6 +408,31 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("name")
     tsub.add_parser("list", help="every token's name, role and dates (never the token)")
     t.set_defaults(func=cmd_token)
+
+    ps = sub.add_parser("plant-server", help="serve a scenario's simulated plant over OPC UA")
+    ps.add_argument("scenario", help="scenario file, or the name of one in scenarios/")
+    settable(ps)
+    ps.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
+    ps.add_argument("--noise", help="recorded standard normals (reference/noise format)")
+    ps.add_argument("--endpoint", default="opc.tcp://127.0.0.1:4840/idopt/", help="where to listen")
+    ps.add_argument("--settle", type=float, default=1.0,
+                    help="seconds from a setpoint write to the next steady state (default 1)")
+    ps.add_argument("--period", type=float, default=10.0,
+                    help="seconds between steady states without a write (default 10; 0: only after writes)")
+    ps.add_argument("--security", metavar="DIR", help="Basic256Sha256 SignAndEncrypt only: the server's "
+                    "certificate DIR/server.der and key DIR/server.pem (made if absent), the trusted client "
+                    "certificates in DIR/trusted/")
+    ps.add_argument("--user", help="admit this user name only (its password: IDOPT_PLANT_SERVER_PASSWORD)")
+    ps.add_argument("--node-map", metavar="FILE", help="write the node map of a run against this server (JSON)")
+    ps.set_defaults(func=cmd_plant_server)
+
+    cert = sub.add_parser("certificate", help="make a self-signed OPC UA application certificate and key")
+    cert.add_argument("folder")
+    cert.add_argument("name", help="file names: NAME.der (certificate), NAME.pem (key)")
+    cert.add_argument("--uri", default="urn:idopt:client", help="application URI (default urn:idopt:client)")
+    cert.add_argument("--server", action="store_true", help="a server's certificate (else a client's)")
+    cert.add_argument("--days", type=int, default=365)
+    cert.set_defaults(func=cmd_certificate)
     return p
 
 
@@ -324,7 +446,10 @@ def main(argv: list[str] | None = None) -> int:
         err.print(Text("error: ", style="red") + Text(str(exc)), soft_wrap=True)
         return 2
     except PlantFailure as exc:
-        err.print(Text("plant failure: ", style="red") + Text(str(exc)))
+        err.print(Text("plant failure: ", style="red") + Text(str(exc)), soft_wrap=True)
+        return 1
+    except SolverFailure as exc:  # on_solver_failure: stop
+        err.print(Text("solver failure: ", style="red") + Text(str(exc)), soft_wrap=True)
         return 1
     except KeyboardInterrupt:
         err.print("interrupted")

@@ -6,7 +6,7 @@ from starlette.websockets import WebSocketDisconnect
 from idopt.api import create_app
 from idopt.api.config import ServiceSettings
 
-from .conftest import CSTR_SHORT, LocalClient, make_settings
+from .conftest import CSTR_SHORT, LocalClient, make_settings, receive_json
 
 TOKENS = {"v-token-0123456789abcdef": "viewer", "o-token-0123456789abcdef": "operator",
           "e-token-0123456789abcdef": "engineer"}
@@ -53,19 +53,19 @@ def test_websocket_needs_a_token_in_its_first_message(secured):
     for path in ("/ws/alarms", "/ws/runs/1"):
         with pytest.raises(WebSocketDisconnect) as exc, secured.websocket_connect(path) as ws:
             ws.send_json({"type": "auth", "token": "wrong-token-0123456789"})
-            ws.receive_json()  # accepted, then closed with the reason's code
+            receive_json(ws, f"the close of {path} after a wrong token")  # accepted, then closed with the code
         assert exc.value.code == 4401
     with secured.websocket_connect("/ws/alarms") as ws:
         ws.send_json({"type": "auth", "token": VIEWER})
-        assert ws.receive_json()["type"] == "hello"
+        assert receive_json(ws, "the hello of a viewer's alarm stream")["type"] == "hello"
     with secured.websocket_connect("/ws/alarms", headers=auth(VIEWER)) as ws:  # a program may send the header
-        assert ws.receive_json()["type"] == "hello"
+        assert receive_json(ws, "the hello of an alarm stream authenticated by its header")["type"] == "hello"
 
 
 def test_a_token_in_the_url_is_refused(secured):
     """A URL is kept by access logs, proxies and browser history: a token there is refused."""
     with pytest.raises(WebSocketDisconnect) as exc, secured.websocket_connect(f"/ws/alarms?token={VIEWER}") as ws:
-        ws.receive_json()
+        receive_json(ws, "the close of a stream with a token in its URL")
     assert exc.value.code == 4401 and "first message" in exc.value.reason
 
 

@@ -17,16 +17,21 @@ from sqlalchemy import create_engine, inspect
 from idopt import Run, parse_scenario
 from idopt.api import create_app
 from idopt.api.db import Base, Database
-from idopt.api.migrate import BASELINE, PRE_MIGRATION_SCHEMA, SchemaMismatch, current_revision, head_revision, upgrade
+from idopt.api.migrate import (
+    BASELINE,
+    PRE_MIGRATION_SCHEMA,
+    SchemaMismatch,
+    current_revision,
+    head_revision,
+    upgrade,
+)
 from idopt.engine import CycleRecord
 
-from .conftest import LocalClient, make_settings, wait_for
+from .conftest import LocalClient, make_settings, receive_json, wait_for
 
 LEGACY = Path(__file__).with_name("legacy_db")
 LEGACY_DB = LEGACY / "idopt-58fcff7.sqlite3"
 EXPECTED = json.loads((LEGACY / "expected-58fcff7.json").read_text())
-#: the tables revisions after 0002 add
-NEW_TABLES = {"tokens", "observations", "run_audit", "probe"}
 
 
 def sqlite_schema(path: Path) -> set[tuple]:
@@ -52,6 +57,12 @@ def migrate(url: str, revision: str = "head") -> None:
         engine.dispose()
 
 
+#: the tables and columns the revisions after 0001 add (0003_opcua: a run's plant connection, approvals;
+#: 0004: named tokens, advisory observations as received, the run audit, the readiness probe)
+ADDED_TABLES = {"approvals", "setpoint_audit", "tokens", "observations", "run_audit", "probe"}
+CHANGED_TABLES = {"runs"}
+
+
 def legacy_copy(tmp_path: Path) -> Path:
     """A copy of the database of main 58fcff7 where the service of ``make_settings(tmp_path)`` has it."""
     data = tmp_path / "data"
@@ -60,23 +71,32 @@ def legacy_copy(tmp_path: Path) -> Path:
     return data / "idopt.sqlite3"
 
 
+#: run fields added since 58fcff7, left out of a run that has them at their default
+ADDED_RUN_FIELDS = {"plant": None}
+
+
+def as_then(run: dict) -> dict:
+    return {k: v for k, v in run.items() if k not in ADDED_RUN_FIELDS or v != ADDED_RUN_FIELDS[k]}
+
+
 def read_back(client: LocalClient) -> dict:
     """What the service says about the database, in the shape of EXPECTED."""
-    runs = client.get("/api/runs").json()
+    runs = [as_then(r) for r in client.get("/api/runs").json()]
     messages = {}
     for r in runs:
         with client.websocket_connect(f"/ws/runs/{r['id']}?resume_from=0") as ws:
-            assert ws.receive_json()["type"] == "hello"
-            messages[str(r["id"])] = [ws.receive_json() for _ in range(r["last_seq"])]
+            assert receive_json(ws, f"the hello of run {r['id']}")["type"] == "hello"
+            messages[str(r["id"])] = [receive_json(ws, f"message {n} of run {r['id']}'s backlog")
+                                      for n in range(1, r["last_seq"] + 1)]
     return {
         "commit": EXPECTED["commit"],
         "runs": runs,
-        "run": {str(r["id"]): client.get(f"/api/runs/{r['id']}").json() for r in runs},
+        "run": {str(r["id"]): as_then(client.get(f"/api/runs/{r['id']}").json()) for r in runs},
         "cycles": {str(r["id"]): client.get(f"/api/runs/{r['id']}/cycles").json() for r in runs},
         "messages": messages,
         "alarms": client.get("/api/alarms").json(),
         "audit": client.get("/api/alarms/audit").json(),
-        "groups": client.get("/api/groups").json(),
+        "groups": [{**g, "runs": [as_then(r) for r in g["runs"]]} for g in client.get("/api/groups").json()],
         "scenario": client.get("/api/scenarios/cstr_fixture").json(),
     }
 
@@ -93,25 +113,33 @@ def flat(record: dict) -> dict:
     return out
 
 
-def same(new: dict, old: dict) -> bool:
-    """Equal, but for the nulls the typed record has for fields that 58fcff7 did not write."""
+#: what the typed record holds for a field that 58fcff7 did not write (its default)
+DEFAULTS = (None, {}, [], 0)
+
+
+def same(new, old, added_ok: bool = False) -> bool:
+    """Equal, but for fields added since 58fcff7 at their defaults (with ``added_ok``: at any value)."""
 
     def drop(n, o):
         if isinstance(n, dict) and isinstance(o, dict):
-            return {k: drop(v, o.get(k)) for k, v in n.items() if not (v is None and k not in o)}
+            return {k: drop(v, o.get(k)) for k, v in n.items() if k in o or not (added_ok or v in DEFAULTS)}
+        if isinstance(n, list) and isinstance(o, list) and len(n) == len(o):
+            return [drop(x, y) for x, y in zip(n, o, strict=True)]
         return n
 
     return drop(new, old) == old
 
 
-def assert_read_back(got: dict, expected: dict = EXPECTED) -> None:
-    """The service's answers equal those of 58fcff7 (``expected``), with every record in the typed
-    layout (and the scenario's fields added since at their empty defaults)."""
-    old = expected["scenario"]["resolved"]
-    got["scenario"]["resolved"] = {k: v for k, v in got["scenario"]["resolved"].items()
-                                   if k in old or v not in ({}, [], None)}
-    assert {k: v for k, v in got.items() if k not in ("cycles", "messages")} == \
-        {k: v for k, v in expected.items() if k not in ("cycles", "messages")}
+def assert_read_back(got: dict, normalize=lambda value: value) -> None:
+    """The service's answers equal those of 58fcff7, with every record in the typed layout;
+    ``normalize`` is applied to both first (e.g. times as instants)."""
+    got, expected = normalize(got), normalize(EXPECTED)
+    assert {k: v for k, v in got.items() if k not in ("cycles", "messages", "scenario")} == \
+        {k: v for k, v in expected.items() if k not in ("cycles", "messages", "scenario")}
+    # the resolved scenario is computed when read: fields added since 58fcff7 appear, the old ones are unchanged
+    assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == \
+        {k: v for k, v in expected["scenario"].items() if k != "resolved"}
+    assert same(got["scenario"]["resolved"], expected["scenario"]["resolved"], added_ok=True)
     assert got["cycles"].keys() == expected["cycles"].keys()
     for run_id, records in got["cycles"].items():
         for record in records:
@@ -135,14 +163,16 @@ def test_the_first_revision_makes_the_schema_of_main(tmp_path):
     fresh = tmp_path / "fresh.sqlite3"
     migrate(f"sqlite:///{fresh}", BASELINE)
     assert sqlite_schema(fresh) == legacy  # the same DDL, constraint by constraint
-    migrate(f"sqlite:///{fresh}")
-    assert legacy < sqlite_schema(fresh)  # later revisions add tables, the old ones are as they were
     engine = create_engine(f"sqlite:///{fresh}")
     with engine.connect() as conn:
-        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []  # models = migrations
         columns = {t: frozenset(c["name"] for c in inspect(conn).get_columns(t)) for t in PRE_MIGRATION_SCHEMA}
     engine.dispose()
     assert columns == PRE_MIGRATION_SCHEMA
+    migrate(f"sqlite:///{fresh}")
+    engine = create_engine(f"sqlite:///{fresh}")
+    with engine.connect() as conn:
+        assert compare_metadata(MigrationContext.configure(conn), Base.metadata) == []  # models = migrations
+    engine.dispose()
     assert revision_of(f"sqlite:///{fresh}") == head_revision()
 
 
@@ -152,14 +182,17 @@ def test_a_database_of_main_58fcff7_is_upgraded_and_read_back(tmp_path):
     with LocalClient(create_app(make_settings(tmp_path))) as client:
         assert_read_back(read_back(client))
     assert revision_of(f"sqlite:///{path}") == head_revision()
-    after = sqlite_schema(path)
-    assert before < after  # stamped and upgraded, not rebuilt: the old tables as they were, new ones added
-    assert {r[2] for r in after - before} == NEW_TABLES
+    after = sqlite_schema(path)  # stamped and upgraded, not rebuilt: only the later revisions' changes
+    assert {r[1] for r in before - after} <= CHANGED_TABLES
+    assert {r[2] for r in after - before} == CHANGED_TABLES | ADDED_TABLES
     with LocalClient(create_app(make_settings(tmp_path))) as client:  # and a second start changes nothing
         assert_read_back(read_back(client))
 
 
-def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path):
+def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch):
+    # 58fcff7 solved with what is now the reference numerics profile; resumed with the fast one,
+    # the run would continue within 1e-6 of its inputs (tests/test_numerics.py), not bitwise.
+    monkeypatch.setenv("IDOPT_NUMERICS", "reference")
     legacy_copy(tmp_path)
     paused = EXPECTED["run"]["2"]
     assert (paused["status"], paused["cycles"]) == ("paused", 3)
@@ -173,12 +206,18 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path):
     scenario = parse_scenario(yaml.safe_load(EXPECTED["scenario"]["text"]))
     uninterrupted = [c.to_json() for c in Run(scenario, algorithm="baseline", seed=5).run().cycles]
 
-    def strip(record: dict) -> dict:
-        """Without the wall-clock seconds, and without the blend weights that 58fcff7 did not store."""
-        return {k: strip(v) if isinstance(v, dict) else v for k, v in record.items()
-                if k != "seconds" and k != "health"}
+    def strip(record, leave=("seconds",)):
+        """Without the wall-clock seconds (and the other fields ``leave`` names), at every depth."""
+        if isinstance(record, dict):
+            return {k: strip(v, leave) for k, v in record.items() if k not in leave}
+        return [strip(v, leave) for v in record] if isinstance(record, list) else record
 
-    assert [strip(c) for c in cycles] == [strip(c) for c in uninterrupted]
+    assert len(cycles) == len(uninterrupted)
+    # the cycles 58fcff7 stored hold what it wrote (no blend weights, no IPOPT outcomes) ...
+    not_then = ("seconds", "health", "nlp", "iterations")
+    assert [strip(c, not_then) for c in cycles[:3]] == [strip(u, not_then) for u in uninterrupted[:3]]
+    # ... and the run went on exactly as if uninterrupted
+    assert [strip(c) for c in cycles[3:]] == [strip(c) for c in uninterrupted[3:]]
 
 
 def test_a_database_that_is_not_idopts_is_refused_untouched(tmp_path):

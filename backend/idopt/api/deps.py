@@ -12,6 +12,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from idopt.api.config import Role, ServiceSettings
 from idopt.api.services.alarms import AlarmService
+from idopt.api.services.approvals import ApprovalService
 from idopt.api.services.runs import RunService
 from idopt.api.services.scenarios import ScenarioService
 from idopt.api.services.tokens import Principal, TokenService
@@ -28,6 +29,10 @@ def get_alarms(request: Request) -> AlarmService:
 
 def get_scenarios(request: Request) -> ScenarioService:
     return request.app.state.scenarios
+
+
+def get_approvals(request: Request) -> ApprovalService:
+    return request.app.state.approvals
 
 
 def bearer(authorization: str | None) -> str | None:
@@ -99,6 +104,7 @@ async def websocket_principal(ws: WebSocket) -> Principal:
 Runs = Annotated[RunService, Depends(get_runs)]
 Alarms = Annotated[AlarmService, Depends(get_alarms)]
 Scenarios = Annotated[ScenarioService, Depends(get_scenarios)]
+Approvals = Annotated[ApprovalService, Depends(get_approvals)]
 Viewer = Annotated[Principal, Depends(require(Role.viewer))]
 Operator = Annotated[Principal, Depends(require(Role.operator))]
 Engineer = Annotated[Principal, Depends(require(Role.engineer))]

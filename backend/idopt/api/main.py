@@ -20,9 +20,12 @@ from idopt.api.config import Role, ServiceSettings
 from idopt.api.db import Database
 from idopt.api.limits import BodyLimits
 from idopt.api.middleware import RequestId
-from idopt.api.routes import alarms, frontend, groups, health, runs, scenarios, ws
+from idopt.api.routes import alarms, approvals, frontend, groups, health, plant_server, runs, scenarios, ws
 from idopt.api.security import RequestGuard, SecurityHeaders, is_loopback
 from idopt.api.services.alarms import AlarmService
+from idopt.api.services.approvals import ApprovalService
+from idopt.api.services.plant_link import PlantLinks
+from idopt.api.services.plant_server import start_plant_server
 from idopt.api.services.processes import ProcessPool
 from idopt.api.services.repository import RunRepository
 from idopt.api.services.run_locks import RunLocks
@@ -68,9 +71,14 @@ def create_app(settings: ServiceSettings | None = None, lock: storage.WriterLock
         app.state.scenarios = ScenarioService(db, settings)
         app.state.alarms = AlarmService(db, broadcaster)
         app.state.pool = pool
-        app.state.runs = RunService(RunRepository(db), broadcaster, app.state.scenarios, settings, factory,
+        repo = RunRepository(db)
+        app.state.runs = RunService(repo, broadcaster, app.state.scenarios, settings, factory,
                                     RunLocks(settings.database_url), app.state.health)
+        app.state.approvals = ApprovalService(db, broadcaster)
+        # runs of a plant over OPC UA step on a thread of this process (their session lives here)
+        app.state.runs.plant_worker_factory = PlantLinks(repo, broadcaster, app.state.approvals).worker
         app.state.runs.recover(held.previous if held is not None else None)
+        app.state.plant_server = simulated = await asyncio.to_thread(start_plant_server, settings)
 
         async def expire_shelves() -> None:
             while True:
@@ -88,6 +96,8 @@ def create_app(settings: ServiceSettings | None = None, lock: storage.WriterLock
             await asyncio.to_thread(app.state.runs.close)
             if pool is not None:
                 await asyncio.to_thread(pool.close)
+            if simulated is not None:
+                await asyncio.to_thread(simulated.stop)
             db.dispose()
             if held is not None:
                 held.release(clean=True)
@@ -111,8 +121,8 @@ def create_app(settings: ServiceSettings | None = None, lock: storage.WriterLock
                        allowed_origins=settings.cors_origins)
     app.add_middleware(SecurityHeaders)
     http_errors.install(app)
-    for router in (health.router, scenarios.router, runs.router, groups.router, alarms.router, ws.router,
-                   frontend.router):
+    for router in (health.router, scenarios.router, runs.router, groups.router, alarms.router, approvals.router,
+                   plant_server.router, ws.router, frontend.router):
         app.include_router(router)
     if app.state.frontend_dir.is_dir():
         app.mount("/static", StaticFiles(directory=app.state.frontend_dir), name="static")

@@ -8,10 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from idopt.cases import CaseStudy, ModelParameterEstimator, get_case_class
-from idopt.controller.algorithms import AlphaSettings, Baseline, Ecm, Jsdr, Policy
 from idopt.controller.economic import PlantOptimum
-from idopt.controller.jsdr import JsdrProblem, JsdrSettings
 from idopt.controller.modifiers import Modifiers
+from idopt.controller.policies import POLICIES, Build, NlpStart, Policy
 from idopt.errors import InvalidInput
 from idopt.estimator.belief import Belief, SkipRule
 from idopt.estimator.likelihood import (
@@ -76,6 +75,31 @@ class RunParts:
     optimum: PlantOptimum | None
 
 
+def initial_input(case: CaseStudy, sc) -> np.ndarray:
+    """u0 of the scenario, shape (n_u,), in the case's input order."""
+    return np.array([sc.initial_input[n] for n in case.input_names], dtype=float)
+
+
+def probe_steps(case: CaseStudy, sc) -> np.ndarray:
+    """The finite-difference probe step h of each input, shape (n_u,)."""
+    return np.array([sc.probe_step[n] if isinstance(sc.probe_step, dict) else sc.probe_step
+                     for n in case.input_names], dtype=float)
+
+
+def simulated_plant(scenario, seed: int | None = None, noise_file: str | None = None,
+                    horizon: int | None = None) -> tuple[SimulatedPlant, str | None]:
+    """The scenario's simulated plant, exactly as a run of it steps it (its noise and schedules),
+    for serving it elsewhere (``idopt plant-server``); and the recorded-noise file it reads."""
+    sc = scenario
+    with SYMBOLIC_LOCK:
+        case = get_case_class(sc.case).from_parameters(sc.plant)
+        plant, noise_source = _plant(case, sc, initial_input(case, sc), probe_steps(case, sc),
+                                     sc.seed if seed is None else int(seed), horizon or sc.cycles, noise_file,
+                                     None, False)
+    assert isinstance(plant, SimulatedPlant)
+    return plant, noise_source
+
+
 def _plant(case: CaseStudy, sc, u0, step, seed, horizon, noise_file, observations, external):
     """The plant and the recorded-noise file it reads (None for seeded noise or no simulation)."""
     if observations is not None:
@@ -91,25 +115,6 @@ def _plant(case: CaseStudy, sc, u0, step, seed, horizon, noise_file, observation
         (str(noise_path) if noise_path else None)
 
 
-def _policy(sc, algorithm: AlgorithmName, case: CaseStudy, models, observation_model, seed: int,
-            rebuild: bool) -> Policy:
-    if algorithm is AlgorithmName.baseline:
-        return Baseline(case, models, sc.baseline.total_modifier, rebuild)
-    if algorithm is AlgorithmName.ecm:
-        return Ecm(case, models, rebuild)
-    j = sc.jsdr
-    settings = JsdrSettings(
-        divergence=j.divergence, divergence_weight=j.divergence_weight,
-        cost_scale=case.objective_scale if j.cost_scale == "case" else float(j.cost_scale),
-        modifier_sign=float(j.modifier_sign), sensitivity_sign=float(j.sensitivity_sign),
-        output_bounds=j.output_bounds, constraint_belief=j.constraint_belief,
-    )
-    problem = JsdrProblem(case, models, observation_model.cholesky, settings, rebuild)
-    alpha = AlphaSettings(rule=j.alpha.rule, values=tuple(j.alpha.values), strata=j.alpha.strata,
-                          band_only=tuple(j.alpha.band_only))
-    return Jsdr(case, models, problem, alpha, seed)
-
-
 def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | None = None,
              cycles: int | None = None, observations: list[RecordedCycle] | None = None,
              external: bool = False, rebuild_nlps: bool = False, plant: Plant | None = None,
@@ -120,13 +125,15 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
         case = get_case_class(sc.case).from_parameters(sc.plant)
         models = list(case.candidate_models().values())
         inputs, outputs = case.input_names, case.output_names
-        u0 = np.array([sc.initial_input[n] for n in inputs], dtype=float)
-        step = np.array([sc.probe_step[n] if isinstance(sc.probe_step, dict) else sc.probe_step for n in inputs],
-                        dtype=float)
+        u0, step = initial_input(case, sc), probe_steps(case, sc)
         horizon = int(cycles or sc.cycles)
         if observations is not None:
             horizon = min(horizon, len(observations)) if cycles else len(observations)
         noise_source = None
+        if sc.nlp_start == NlpStart.plant_state and (external or observations is not None
+                                                     or (plant is not None and not plant.simulated)):
+            raise RunError("nlp_start 'plant_state' needs a simulated plant (the noise-free plant state); "
+                           "set nlp_start: model_states for a replay or an external plant")
         if plant is None:
             plant, noise_source = _plant(case, sc, u0, step, seed, horizon, noise_file, observations, external)
 
@@ -146,7 +153,13 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
         belief = Belief(names, prior, b.floor, transition_matrix(b.transition, len(names)), skip)
         modifiers = Modifiers(len(models), len(outputs), len(inputs), sc.filters.k_eps, sc.filters.k_lambda)
         if policy is None:
-            policy = _policy(sc, algorithm, case, models, observation_model, seed, rebuild_nlps)
+            spec = POLICIES[algorithm.value]
+            settings = getattr(sc, spec.name) if spec.settings is not None else None
+            try:
+                policy = spec.build(Build(case, models, settings, observation_model, seed, horizon, rebuild_nlps,
+                                          sc.on_solver_failure))
+            except ValueError as exc:  # settings the scenario allowed but this run cannot use
+                raise RunError(str(exc)) from None
         return RunParts(
             case=case, models=models, u0=u0, step=step, horizon=horizon, plant=plant, noise_source=noise_source,
             observation_model=observation_model, belief=belief, modifiers=modifiers,

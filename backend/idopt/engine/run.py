@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from idopt.controller.algorithms import CycleContext, Decision, Policy
+from idopt.controller.policies import CycleContext, Decision, NlpStart, Policy
 from idopt.engine.alarms import AlarmTracker
 from idopt.engine.assembly import RunError, assemble
 from idopt.engine.conditions import AlarmConditions
@@ -25,7 +25,9 @@ from idopt.engine.operation import After, Operation
 from idopt.engine.record import ConstraintInfo, CycleRecord, RunResult, SolverOutcome
 from idopt.engine.recorder import Recorder
 from idopt.engine.summary import summarize
-from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, Reading, RecordedCycle
+from idopt.errors import SolverFailure
+from idopt.model import numerics
+from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, PlantUnavailable, Reading, RecordedCycle
 from idopt.scenario.schema import AlgorithmName
 
 log = logging.getLogger(__name__)
@@ -44,7 +46,7 @@ class Run:
         external: the plant is outside (advisory input): ``step`` receives each observation.
         rebuild_nlps: rebuild every NLP at every solve (only for the speed benchmark).
         plant, policy: replace the scenario's plant or policy (anything implementing
-            :class:`idopt.plant.Plant` or :class:`idopt.controller.algorithms.Policy`).
+            :class:`idopt.plant.Plant` or :class:`idopt.controller.policies.Policy`).
     """
 
     def __init__(self, scenario, algorithm: str | None = None, seed: int | None = None,
@@ -64,7 +66,7 @@ class Run:
         self.belief, self.modifiers, self.estimator = parts.belief, parts.modifiers, parts.estimator
         self.operation = Operation(sc.shutdown, sc.maintenance, self.horizon, can_repair=self.plant.applies_inputs)
         self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown)
-        self.recorder = Recorder(self.case, self.names, self.algorithm.value, parts.optimum, sc.filters.k_u)
+        self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u)
         self.alarms = AlarmTracker()
         self.cycle = 0
         self.u = self.u0.copy()
@@ -86,7 +88,8 @@ class Run:
         """Run cycle ``self.cycle + 1`` and return its record.
 
         ``observation`` (and its true-state ``label``, if known) is required for an external
-        plant (advisory mode) and ignored otherwise.
+        plant (advisory mode) and ignored otherwise. :class:`~idopt.plant.PlantUnavailable` (a
+        plant that cannot be reached) leaves the run at its last cycle, so the step can be retried.
         """
         if self.finished:
             raise RunError("the run is finished")
@@ -101,7 +104,11 @@ class Run:
             alarms = self._alarms(solver_status=None)
             record = self.recorder.shut_down(k, self.plant_cycle, alarms)
         else:
-            record = self._operating_cycle(k)
+            try:
+                record = self._operating_cycle(k)
+            except PlantUnavailable:
+                self.cycle -= 1  # the plant was not reached: nothing of cycle k happened
+                raise
         record = record.model_copy(update={"seconds": time.perf_counter() - started})
         self.records.append(record)
         after = self.operation.after(k)
@@ -145,7 +152,11 @@ class Run:
         u_k = obs.u
         theta = self.estimator.update(obs, obs.disturbance, reading.truth)
         thetas = np.tile(theta, (len(self.models), 1))
-        predictions = [m.solve(u_k, theta, x) for m, x in zip(self.models, self._model_x, strict=True)]
+        # as coded, every model solve and NLP starts from the noise-free plant state
+        starts = (np.tile(reading.truth.x, (len(self.models), 1))
+                  if self.scenario.nlp_start == NlpStart.plant_state and reading.truth is not None else None)
+        predictions = [m.solve(u_k, theta, x)
+                       for m, x in zip(self.models, self._model_x if starts is None else starts, strict=True)]
         failed_models = [n for n, p in zip(self.names, predictions, strict=True) if not p.success]
         for i, p in enumerate(predictions):
             if p.success:
@@ -163,8 +174,11 @@ class Run:
             self.modifiers.update(obs.y, obs.dydu, np.array([p.y for p in predictions]),
                                   np.array([p.dydu for p in predictions]))
             ctx = CycleContext(k, obs, self._decision_thetas(k, theta, thetas), predictions, self.modifiers,
-                               self.belief)
+                               self.belief, starts)
             decision = self.policy.decide(ctx)
+            if decision.stop:  # on_solver_failure: stop, as the original code did
+                raise SolverFailure(f"cycle {k}: the {self.algorithm.value} solve failed ({decision.status}); "
+                                    f"the run stops (on_solver_failure: {self.scenario.on_solver_failure})")
 
         k_u = self._input_filter(k, obs)
         # On a failure the input is held: no move without a solver behind it.
@@ -175,16 +189,17 @@ class Run:
         belief = self.belief.as_dict()
         margins = self.case.constraint_margins(obs.u, obs.y)
         alarms = self._alarms(solver_status=decision.status, identified=decision.identified, belief=belief,
-                              mahalanobis2=mahalanobis2, u=obs.u, y=obs.y, margins=margins)
+                              mahalanobis2=mahalanobis2, u=obs.u, y=obs.y, margins=margins,
+                              held=decision.u_target is None)
         return self.recorder.operating(k, self.plant_cycle, reading, belief, self.belief.last_skipped, decision,
                                        u_next, mahalanobis2, alarms)
 
     def _alarms(self, solver_status: str | None, identified: str | None = None, belief: dict | None = None,
                 mahalanobis2: np.ndarray | None = None, u: np.ndarray | None = None, y: np.ndarray | None = None,
-                margins: dict | None = None) -> list[dict]:
+                margins: dict | None = None, held: bool = True) -> list[dict]:
         conditions = self.conditions.evaluate(
-            solver_status=solver_status, shut_down_at=self.operation.state.shutdown_cycle, identified=identified,
-            belief=belief,
+            solver_status=solver_status, input_held=held, shut_down_at=self.operation.state.shutdown_cycle,
+            identified=identified, belief=belief,
             mahalanobis2=mahalanobis2, u=u, y=y, margins=margins or {})
         return self.alarms.evaluate(self.cycle, conditions)
 
@@ -268,6 +283,7 @@ class Run:
             shutdown_cycles=list(self.shutdown_cycles),
             shutdown_model=self.scenario.shutdown.model if self.scenario.shutdown else None,
             summary=summarize(self.case, self.records, self.names),
+            numerics=numerics.current().describe(),
         )
 
 

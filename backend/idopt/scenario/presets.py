@@ -9,6 +9,8 @@ import copy
 
 METHOD_PRESETS: dict[str, dict] = {
     "paper": {
+        "nlp_start": "model_states",
+        "on_solver_failure": "hold",
         "baseline": {"total_modifier": "frobenius"},  # Eq. (7)
         "jsdr": {
             "divergence": "js_variational",  # Eq. (13) with a closed-form approximation
@@ -18,6 +20,7 @@ METHOD_PRESETS: dict[str, dict] = {
             "sensitivity_sign": 1,
             "output_bounds": True,
             "constraint_belief": 1e-3,
+            "inputs": "shared",
             # Eq. (16): the alpha whose optimal regularized cost is least, over [0.05, 0.95].
             # V*(alpha) is concave, so the two ends decide: solving them is exact.
             "alpha": {"rule": "min_value", "values": [0.05, 0.95]},
@@ -25,6 +28,8 @@ METHOD_PRESETS: dict[str, dict] = {
     },
     "as_coded": {
         "feedforward_disturbance": False,
+        # every solve starts from the noise-free plant state (subsea.md 4, cstr.md 7 and 12)
+        "nlp_start": "plant_state",
         "baseline": {"total_modifier": "squared"},
         "jsdr": {
             "divergence": "pairwise_kl",
@@ -34,6 +39,7 @@ METHOD_PRESETS: dict[str, dict] = {
             "sensitivity_sign": 1,
             "output_bounds": False,
             "constraint_belief": 0.0,
+            "inputs": "per_model",  # u_1 = u_m coupling rows: IPOPT's path, hence the local optimum
             "alpha": {"rule": "min_value", "strata": 10, "band_only": [0.0, 1.0]},
         },
     },
@@ -51,6 +57,8 @@ CASE_PRESETS: dict[str, dict[str, dict]] = {
             "plant": {"impurity": "measured_mean"},
         },
         "as_coded": {
+            # the baseline and ECM code used whatever IPOPT returned; the JSDR code stopped (cstr.md 7, 13)
+            "on_solver_failure": "apply_returned",
             "cycles": 50,
             "initial_input": {"F1": 10.0},
             "noise": {"sigma": 0.02},
@@ -88,6 +96,8 @@ CASE_PRESETS: dict[str, dict[str, dict]] = {
             },
         },
         "as_coded": {
+            # a failed NLP ended the original run with an error (subsea.md 4)
+            "on_solver_failure": "stop",
             "cycles": 250,
             "initial_input": {"v_ch": 0.8, "N": 0.9},
             "noise": {"sigma": 0.01},

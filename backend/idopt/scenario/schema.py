@@ -8,22 +8,24 @@ in the scenario overrides its preset.
 from __future__ import annotations
 
 from enum import StrEnum
-from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    ValidationInfo,
     create_model,
     field_validator,
     model_validator,
 )
 
 from idopt.cases import CASES, CaseStudy
-from idopt.controller.algorithms import AlphaRule, TotalModifier
-from idopt.controller.jsdr import Divergence
+from idopt.controller.policies import ALGORITHMS, POLICIES, NlpStart, OnFailure
+
+if TYPE_CHECKING:
+    from idopt.controller.policies.baseline import BaselineSettings
+    from idopt.controller.policies.jsdr import JsdrSettings
+from idopt.files import DataFile, resolve_data_file
 
 #: the longest horizon of a run, in SS cycles
 MAX_CYCLES = 100_000
@@ -36,56 +38,13 @@ class Method(StrEnum):
     as_coded = "as_coded"
 
 
-class AlgorithmName(StrEnum):
-    baseline = "baseline"
-    ecm = "ecm"
-    jsdr = "jsdr"
+#: the policies of the registry (``idopt.controller.policies.POLICIES``)
+AlgorithmName = StrEnum("AlgorithmName", {name: name for name in ALGORITHMS})  # type: ignore[misc]
 
 
 class Strict(BaseModel):
     # Every number finite: an infinite pace, sigma or weight is never meant.
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-
-#: the largest data file (recorded noise, covariance) a scenario may name
-MAX_DATA_FILE_BYTES = 16 * 1024 * 1024
-
-
-def _inside(path: Path, root: Path) -> bool:
-    return path == root or root in path.parents
-
-
-def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | None:
-    """Resolve ``reference:<rel>`` against the reference folder and other relative paths against
-    the scenario's folder. The file must lie inside the scenario's folder, the scenarios folder
-    or the reference folder (after symbolic links are followed; nothing is said about files
-    elsewhere, not even whether they exist), exist, and be at most ``MAX_DATA_FILE_BYTES``."""
-    if value is None:
-        return None
-    ctx = info.context or {}
-    text = str(value)
-    reference = Path(ctx["reference_dir"]).resolve()
-    if text.startswith("reference:"):
-        path = reference / text.removeprefix("reference:")
-        hint = " (the reference folder is set by IDOPT_REFERENCE_DIR)"
-    else:
-        path = Path(text)
-        if not path.is_absolute():
-            path = Path(ctx.get("base_dir", ".")) / path
-        hint = ""
-    roots = [reference, *(Path(p).resolve() for p in (ctx.get("base_dir", "."), *ctx.get("roots", ())))]
-    resolved = path.resolve()
-    if not any(_inside(resolved, root) for root in roots):
-        raise ValueError("a data file must lie in the scenario's folder, the scenarios folder or the reference "
-                         "folder ('reference:<path>'); this one is outside them")
-    if not resolved.is_file():
-        raise ValueError(f"file not found: {path}{hint}")
-    if resolved.stat().st_size > MAX_DATA_FILE_BYTES:
-        raise ValueError(f"{path} is larger than {MAX_DATA_FILE_BYTES // (1024 * 1024)} MB")
-    return str(resolved)
-
-
-DataFile = Annotated[str | None, Field(description="a file: absolute, relative to the scenario, or 'reference:<path>'")]
 
 
 class NoiseSettings(Strict):
@@ -173,36 +132,6 @@ class BeliefSettings(Strict):
         return v
 
 
-class BaselineSettings(Strict):
-    total_modifier: TotalModifier
-
-
-class AlphaScenario(Strict):
-    rule: AlphaRule
-    values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list, max_length=100)
-    strata: int = Field(default=0, ge=0, le=100)
-    band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list, max_length=100)
-
-    @model_validator(mode="after")
-    def _some_candidate(self) -> AlphaScenario:
-        if not self.values and not self.strata:
-            raise ValueError("give candidate 'values' or 'strata' > 0")
-        return self
-
-
-class JsdrScenario(Strict):
-    divergence: Divergence
-    divergence_weight: float = Field(gt=0, le=1e6)
-    cost_scale: Annotated[float, Field(gt=0, le=1e12)] | Literal["case"] = Field(
-        description="phi scale; 'case' = the case's nominal |phi|")
-    modifier_sign: Literal[1, -1]
-    sensitivity_sign: Literal[1, -1]
-    output_bounds: bool
-    constraint_belief: float = Field(ge=0, le=1, description="a model's constraints hold while its belief is at "
-                                                             "least this (0: every model)")
-    alpha: AlphaScenario
-
-
 class AlarmSettings(Strict):
     outside_model_set_p_value: float = Field(default=1e-3, gt=0, lt=1,
                                              description="chi-square level below which no model explains f")
@@ -225,7 +154,9 @@ class MaintenanceSettings(Strict):
                                        description="cycles from a shutdown to its repair (replace_and_continue)")
 
 
-class ScenarioBase(Strict):
+class CommonScenario(Strict):
+    """The fields of every scenario; :data:`ScenarioBase` adds each policy's section."""
+
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
     description: str = Field(default="", max_length=2000)
     method: Method = Method.paper
@@ -239,8 +170,14 @@ class ScenarioBase(Strict):
     filters: FilterSettings
     covariance: CovarianceSettings
     belief: BeliefSettings = Field(default_factory=BeliefSettings)
-    baseline: BaselineSettings
-    jsdr: JsdrScenario
+    nlp_start: NlpStart = Field(
+        default=NlpStart.model_states,
+        description="start of every model solve and NLP: the models' own steady states at u_k, or the "
+                    "noise-free plant state (as coded; a simulated plant only)")
+    on_solver_failure: OnFailure = Field(
+        default=OnFailure.hold,
+        description="a failed solve: hold the input and alarm, apply the point IPOPT returned (baseline, ECM; "
+                    "JSDR stops), or stop the run (as the original code did)")
     feedforward_disturbance: bool = Field(
         default=True, description="optimize u_{k+1} for the known disturbance of cycle k+1 (else that of cycle k)")
     alarms: AlarmSettings = Field(default_factory=AlarmSettings)
@@ -260,6 +197,12 @@ class ScenarioBase(Strict):
         return v
 
 
+#: the common fields and one section per policy of the registry that has settings (``baseline``, ``jsdr``)
+ScenarioBase: type[CommonScenario] = create_model(
+    "ScenarioBase", __base__=CommonScenario,
+    **{name: (spec.settings, ...) for name, spec in POLICIES.items() if spec.settings is not None})
+
+
 def _has_defaults(model: type[BaseModel]) -> bool:
     return all(not f.is_required() for f in model.model_fields.values())
 
@@ -274,11 +217,12 @@ def case_scenario(case: type[CaseStudy]) -> type[ScenarioBase]:
 
 #: a scenario of any registered case study, told apart by its ``case`` field
 SCENARIO_MODELS = {name: case_scenario(cls) for name, cls in CASES.items()}
-if TYPE_CHECKING:
-    class Scenario(ScenarioBase):
-        """What every case's scenario model has (for the type checker)."""
 
+if TYPE_CHECKING:  # the models above are made at run time; to a type checker a scenario is this
+    class Scenario(CommonScenario):
         case: str
         plant: Any
+        baseline: BaselineSettings
+        jsdr: JsdrSettings
 else:
     Scenario = Annotated[Union[tuple(SCENARIO_MODELS.values())], Field(discriminator="case")]  # noqa: UP007

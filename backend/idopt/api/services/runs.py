@@ -52,15 +52,18 @@ from idopt.api.services.worker import (
 )
 from idopt.api.states import RunStatus
 from idopt.api.storage import PreviousServer, StorageHealth, is_storage_fault
+from idopt.cases import get_case_class
+from idopt.controller.policies import ALGORITHMS as POLICY_NAMES
 from idopt.engine import Run
 from idopt.engine.record import NOT_STREAMED
 from idopt.errors import Conflict, InvalidInput, Loc, NotFound
+from idopt.plant.opcua import PlantConnection
 from idopt.scenario import Scenario, ScenarioError
 
 log = logging.getLogger(__name__)
 
 #: the runs of a comparison group
-ALGORITHMS: tuple[schemas.Algorithm, ...] = ("baseline", "ecm", "jsdr")
+ALGORITHMS: tuple[str, ...] = POLICY_NAMES
 #: adds rows of its own to a cycle's transaction; returns alarm changes to stream with it
 Extra = Callable[[Session, RunRow], list[Change]]
 
@@ -90,6 +93,8 @@ class RunService:
         self.worker_factory = worker_factory
         self.locks = run_locks or RunLocks(None)
         self.health = health or StorageHealth()
+        #: the workers of runs whose plant is over OPC UA (:mod:`~idopt.api.services.plant_link`)
+        self.plant_worker_factory: WorkerFactory | None = None
         self.workers: dict[int, RunWorker] = {}
         self.advisory: dict[int, Run] = {}  # advisory runs' engines, between observations
         self.held: dict[int, str] = {}  # runs whose cycle waits for storage: why
@@ -130,7 +135,9 @@ class RunService:
     def info(self, row: RunRow) -> dict[str, Any]:
         """Case facts the page needs: variables with units, models, constraints, the schedule."""
         if row.id not in self._info:
-            self._info[row.id] = case_info(self.scenario_of(row), row.horizon, row.advisory)
+            nodes = (row.plant or {}).get("opcua", {}).get("nodes")
+            real = row.advisory or (row.plant is not None and nodes is not None and not nodes.get("truth"))
+            self._info[row.id] = case_info(self.scenario_of(row), row.horizon, real)
         return self._info[row.id]
 
     def group(self, group_id: int) -> tuple[GroupRow, list[RunRow]]:
@@ -159,12 +166,19 @@ class RunService:
             sc = self.scenarios.parse_data(data, source, base_dir)
         except ScenarioError as exc:
             raise scenario_problems(exc, where) from None
-        if spec.advisory:
+        if spec.advisory and spec.plant is not None:
+            raise InvalidInput(problems=[(("body", "advisory"), "'advisory' is for observations POSTed per cycle; "
+                                                                "a plant over OPC UA has its own plant.opcua.mode")])
+        real_plant = spec.advisory or (spec.plant is not None and not self._plant_is_simulated(spec.plant, sc))
+        if real_plant:
             problems: list[tuple[Loc, str]] = []
             if sc.covariance.file is None:
-                problems.append(((*where, "covariance", "file"), "an advisory run needs a covariance file"))
+                problems.append(((*where, "covariance", "file"), "a run of a real plant needs a covariance file"))
             if getattr(sc.plant, "impurity", None) == "true_plant":
                 problems.append(((*where, "plant", "impurity"), "'true_plant' needs a simulated plant"))
+            if sc.nlp_start == "plant_state":
+                problems.append(((*where, "nlp_start"), "'plant_state' needs a simulated plant (the noise-free "
+                                                        "plant state); use model_states"))
             if problems:
                 raise InvalidInput(problems=problems)
         pace = None if spec.as_fast_as_possible else (spec.pace or self.settings.default_pace)
@@ -172,13 +186,30 @@ class RunService:
             scenario=sc.name, scenario_data=data, base_dir=base_dir, algorithm=spec.algorithm or sc.algorithm.value,
             seed=sc.seed if spec.seed is None else spec.seed, advisory=spec.advisory,
             status=RunStatus.advisory if spec.advisory else RunStatus.created, pace=pace, group_id=group_id,
-            horizon=sc.cycles))
+            horizon=sc.cycles, plant=None if spec.plant is None else spec.plant.model_dump(mode="json")))
         log.info("run %d created by %s: %s %s seed %d", row.id, who.name, row.scenario, row.algorithm, row.seed,
                  extra={"run_id": row.id})
         self.repo.add_run_audit(row.id, who.name, who.role.name, "create", None, None)
         if spec.start and not spec.advisory:
             return self.control(row.id, RunAction.start, who)
         return row
+
+    @staticmethod
+    def _plant_is_simulated(plant: PlantConnection, sc: Scenario) -> bool:
+        """Check a plant connection against the scenario's case (InvalidInput naming every bad
+        field); True when its plant is simulated (the server publishes a simulation's truth)."""
+        case = get_case_class(sc.case).from_parameters(sc.plant)
+        conn = plant.opcua
+        problems = [(("body", "plant", "opcua", *loc), msg) for loc, msg in conn.problems(case)]
+        if conn.security is not None:
+            problems += [(("body", "plant", "opcua", *loc), msg) for loc, msg in conn.security.file_problems()]
+            try:
+                conn.security.password()
+            except InvalidInput as exc:
+                problems += [(("body", "plant", "opcua", *loc), msg) for loc, msg in exc.problems]
+        if problems:
+            raise InvalidInput(problems=problems)
+        return conn.node_map(case).truth is not None
 
     def _named_scenario(self, name: str) -> ScenarioSource:
         try:
@@ -224,7 +255,10 @@ class RunService:
                 return row
             worker = self.workers.get(run_id)
             if worker is None and action is not RunAction.stop:
-                worker = self.workers[run_id] = self.worker_factory(run_id, row.pace, self)
+                factory = self.plant_worker_factory if row.plant is not None else self.worker_factory
+                if factory is None:
+                    raise Conflict(f"run {run_id} reads a plant over OPC UA, which this service does not connect to")
+                worker = self.workers[run_id] = factory(run_id, row.pace, self)
             if worker is not None:
                 if action in (RunAction.start, RunAction.resume):
                     worker.resume()
@@ -256,9 +290,13 @@ class RunService:
         """What the run's engine is built from, continued from its last committed cycle (or from
         cycle ``after``)."""
         row = self.get(run_id)
+        # A run of a plant over OPC UA steps in this process (its session lives here) and needs its
+        # last record (a supervised run settles that record's recommendation before the next cycle).
+        last = row.cycles if after is None else after
         return EngineSpec(run_id=run_id, scenario=row.scenario_data, base_dir=row.base_dir, settings=self.settings,
                           algorithm=row.algorithm, seed=row.seed, advisory=row.advisory,
-                          state=self.repo.last_state(run_id, after))
+                          state=self.repo.last_state(run_id, after), plant=row.plant,
+                          records=self.records(run_id, last, last) if row.plant is not None and last else [])
 
     def build_engine(self, run_id: int) -> Run:
         return build_engine(self.engine_spec(run_id))

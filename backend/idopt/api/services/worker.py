@@ -43,12 +43,21 @@ class EngineSpec:
     advisory: bool = False
     state: dict[str, Any] | None = None
     records: list[dict[str, Any]] = field(default_factory=list)
+    #: the run's plant connection (``idopt.plant.opcua.PlantConnection`` as JSON); None: simulated
+    plant: dict[str, Any] | None = None
 
 
 def build_engine(spec: EngineSpec) -> Run:
     """The engine of ``spec`` (holding this process's symbolic lock while it builds)."""
     sc = parse_scenario(spec.scenario, f"run {spec.run_id}", spec.base_dir, spec.settings)
-    engine = Run(sc, algorithm=spec.algorithm, seed=spec.seed, external=spec.advisory)
+    plant = None
+    if spec.plant is not None:  # the run reads the plant; it writes only what an operator approved
+        from idopt.cases import get_case_class
+        from idopt.plant.opcua import OpcUaPlant, PlantConnection
+
+        case = get_case_class(sc.case).from_parameters(sc.plant)
+        plant = OpcUaPlant(PlantConnection.model_validate(spec.plant).opcua, case, applies_inputs=False)
+    engine = Run(sc, algorithm=spec.algorithm, seed=spec.seed, external=spec.advisory, plant=plant)
     if spec.state is not None:
         engine.restore(spec.state, [CycleRecord.model_validate(r) for r in spec.records])
     return engine

@@ -1,8 +1,8 @@
 """Named tokens (hashed), advisory observations as received (for retractions), the run audit
 trail, and the row that readiness rewrites.
 
-Revision ID: 0003
-Revises: 0002
+Revision ID: 0004
+Revises: 0003_opcua
 Create Date: 2026-12-17
 """
 
@@ -11,8 +11,8 @@ from __future__ import annotations
 import sqlalchemy as sa
 from alembic import op
 
-revision = "0003"
-down_revision = "0002"
+revision = "0004"
+down_revision = "0003_opcua"
 branch_labels = None
 depends_on = None
 
