@@ -148,3 +148,19 @@ def test_deep_merge_does_not_mutate():
     base = {"a": {"b": 1, "c": 2}}
     out = deep_merge(base, {"a": {"b": 3}})
     assert out == {"a": {"b": 3, "c": 2}} and base == {"a": {"b": 1, "c": 2}}
+
+
+def test_confined_data_files_lie_in_the_scenario_scenarios_or_reference_folder(tmp_path):
+    """The service's scenarios come from its users: a file they name must lie in the scenario's
+    folder, the scenarios folder or the reference folder. A script's own scenario may name any."""
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    draws = elsewhere / "draws.json"
+    draws.write_text('{"draws": [[0.1, 0.9], [0.5, 0.5]]}')
+    data = {**BASE, "jsdr": {"alpha": {"strata": 2, "draws": str(draws)}}}
+    assert parse_scenario(data).jsdr.alpha.draws == str(draws.resolve())
+    with pytest.raises(ScenarioError) as refused:
+        parse_scenario(data, base_dir=tmp_path / "scenario", confine=True)
+    (problem,) = refused.value.problems
+    assert problem.loc == "jsdr.alpha.draws" and "outside them" in problem.message
+    assert parse_scenario(data, base_dir=elsewhere, confine=True).jsdr.alpha.draws == str(draws.resolve())

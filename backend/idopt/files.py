@@ -1,9 +1,10 @@
 """Data files that scenarios name (recorded noise, covariance, alpha draws): where they resolve.
 
 Pydantic validators resolve them with the validation context ``{"base_dir", "reference_dir",
-"roots"}`` that the scenario loader passes: ``reference:<rel>`` against the reference folder,
-other relative paths against the scenario's own folder. A file must lie in the scenario's
-folder, one of the ``roots`` (the scenarios folder) or the reference folder.
+"roots", "confine"}`` that the scenario loader passes: ``reference:<rel>`` against the reference
+folder, other relative paths against the scenario's own folder. With ``confine`` (the service's
+scenarios), a file must lie in the scenario's folder, one of the ``roots`` (the scenarios
+folder) or the reference folder.
 """
 
 from __future__ import annotations
@@ -25,9 +26,10 @@ def _inside(path: Path, root: Path) -> bool:
 
 def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | None:
     """Resolve ``reference:<rel>`` against the reference folder and other relative paths against
-    the scenario's folder. The file must lie inside the scenario's folder, the scenarios folder
-    or the reference folder (after symbolic links are followed; nothing is said about files
-    elsewhere, not even whether they exist), exist, and be at most ``MAX_DATA_FILE_BYTES``."""
+    the scenario's folder. Confined, the file must lie inside the scenario's folder, the
+    scenarios folder or the reference folder (after symbolic links are followed; nothing is said
+    about files elsewhere, not even whether they exist). It must exist and be at most
+    ``MAX_DATA_FILE_BYTES``."""
     if value is None:
         return None
     ctx = info.context or {}
@@ -42,7 +44,7 @@ def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | N
             path = Path(ctx.get("base_dir", ".")) / path
     roots = [reference, *(Path(p).resolve() for p in (ctx.get("base_dir", "."), *ctx.get("roots", ())))]
     resolved = path.resolve()
-    if not any(_inside(resolved, root) for root in roots):
+    if ctx.get("confine") and not any(_inside(resolved, root) for root in roots):
         raise ValueError("a data file must lie in the scenario's folder, the scenarios folder or the reference "
                          "folder ('reference:<path>'); this one is outside them")
     if not resolved.is_file():

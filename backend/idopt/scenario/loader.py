@@ -116,16 +116,18 @@ def expand_shorthands(data: dict) -> dict:
 
 
 def parse_scenario(data: object, source: str = "<scenario>", base_dir: str | Path = ".",
-                   settings: Settings | None = None) -> Scenario:
+                   settings: Settings | None = None, confine: bool = False) -> Scenario:
     """Validate scenario data (a mapping) with its method presets; raise :class:`ScenarioError`.
-    Reference files resolve in ``settings.reference_dir`` (default: this process's settings)."""
+    Reference files resolve in ``settings.reference_dir`` (default: this process's settings).
+    ``confine``: the data files it names must lie in ``base_dir``, the scenarios folder or the
+    reference folder (the service's scenarios come from its users; a script's are its own)."""
     if not isinstance(data, dict):
         raise ScenarioError(source, [ScenarioProblem("", "a scenario must be a mapping of fields")])
     data = expand_shorthands(data)
     case, method = data.get("case"), data.get("method", Method.paper.value)
     merged = deep_merge(preset(str(case), str(method)), data) if isinstance(case, str) else data
     context = {"base_dir": Path(base_dir), "reference_dir": reference_dir(settings),
-               "roots": [scenarios_dir(settings)]}
+               "roots": [scenarios_dir(settings)], "confine": confine}
     try:
         sc = _ADAPTER.validate_python(merged, context=context)
     except ValidationError as exc:

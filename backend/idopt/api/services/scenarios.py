@@ -73,7 +73,7 @@ class ScenarioService:
 
     def parse_data(self, data: object, source: str, base_dir: str | Path) -> Scenario:
         """Validated scenario from data, its reference files in the settings' folder; raises ScenarioError."""
-        return parse_scenario(data, source, base_dir, self.settings)
+        return parse_scenario(data, source, base_dir, self.settings, confine=True)
 
     def parse(self, text: str, source: str = "upload") -> Scenario:
         """Validated scenario from text; raises ScenarioError."""

@@ -49,7 +49,7 @@ class EngineSpec:
 
 def build_engine(spec: EngineSpec) -> Run:
     """The engine of ``spec`` (holding this process's symbolic lock while it builds)."""
-    sc = parse_scenario(spec.scenario, f"run {spec.run_id}", spec.base_dir, spec.settings)
+    sc = parse_scenario(spec.scenario, f"run {spec.run_id}", spec.base_dir, spec.settings, confine=True)
     plant = None
     if spec.plant is not None:  # the run reads the plant; it writes only what an operator approved
         from idopt.cases import get_case_class
