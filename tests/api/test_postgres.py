@@ -8,7 +8,7 @@ from datetime import UTC, datetime
 import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from sqlalchemy import create_engine, insert, inspect, select, text
+from sqlalchemy import MetaData, Table, UniqueConstraint, create_engine, insert, inspect, select, text
 
 from idopt.api import create_app
 from idopt.api.db import Base
@@ -109,10 +109,16 @@ def test_a_database_made_before_migrations_is_stamped_and_read_back(tmp_path, po
     """main 58fcff7's create_all on PostgreSQL, holding the runs of tests/api/legacy_db, then today's service."""
     (tmp_path / "old").mkdir()
     old, new = create_engine(f"sqlite:///{legacy_copy(tmp_path / 'old')}"), create_engine(postgres_url)
-    legacy_tables = [Base.metadata.tables[t] for t in PRE_MIGRATION_SCHEMA]  # what create_all made then
-    Base.metadata.create_all(new, tables=legacy_tables)
+    # What create_all made then: the old tables with their old columns (later revisions add some).
+    legacy = MetaData()
+    for name, columns in PRE_MIGRATION_SCHEMA.items():
+        model = Base.metadata.tables[name]
+        Table(name, legacy, *[c._copy() for c in model.c if c.name in columns],
+              *[UniqueConstraint(*k.columns.keys(), name=k.name) for k in list(model.constraints)
+                if isinstance(k, UniqueConstraint) and set(k.columns.keys()) <= columns])
+    legacy.create_all(new)
     with old.connect() as src, new.begin() as dst:
-        for table in (t for t in Base.metadata.sorted_tables if t.name in PRE_MIGRATION_SCHEMA):
+        for table in legacy.sorted_tables:
             rows = [{k: v.replace(tzinfo=UTC) if isinstance(v, datetime) else v for k, v in row.items()}
                     for row in src.execute(select(table)).mappings()]
             if rows:
