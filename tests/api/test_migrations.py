@@ -12,7 +12,6 @@ import pytest
 import yaml
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, inspect
 
 from idopt import Run, parse_scenario
@@ -28,7 +27,7 @@ from idopt.api.migrate import (
 )
 from idopt.engine import CycleRecord
 
-from .conftest import make_settings, receive_json, wait_for
+from .conftest import LocalClient, make_settings, receive_json, wait_for
 
 LEGACY = Path(__file__).with_name("legacy_db")
 LEGACY_DB = LEGACY / "idopt-58fcff7.sqlite3"
@@ -58,8 +57,9 @@ def migrate(url: str, revision: str = "head") -> None:
         engine.dispose()
 
 
-#: the tables and columns the revisions after 0001 add (0003_opcua: a run's plant connection, approvals)
-ADDED_TABLES = {"approvals", "setpoint_audit"}
+#: the tables and columns the revisions after 0001 add (0003_opcua: a run's plant connection, approvals;
+#: 0004: named tokens, advisory observations as received, the run audit, the readiness probe)
+ADDED_TABLES = {"approvals", "setpoint_audit", "tokens", "observations", "run_audit", "probe"}
 CHANGED_TABLES = {"runs"}
 
 
@@ -79,7 +79,7 @@ def as_then(run: dict) -> dict:
     return {k: v for k, v in run.items() if k not in ADDED_RUN_FIELDS or v != ADDED_RUN_FIELDS[k]}
 
 
-def read_back(client: TestClient) -> dict:
+def read_back(client: LocalClient) -> dict:
     """What the service says about the database, in the shape of EXPECTED."""
     runs = [as_then(r) for r in client.get("/api/runs").json()]
     messages = {}
@@ -201,13 +201,13 @@ def test_the_first_revision_makes_the_schema_of_main(tmp_path):
 def test_a_database_of_main_58fcff7_is_upgraded_and_read_back(tmp_path):
     path = legacy_copy(tmp_path)
     before = sqlite_schema(path)
-    with TestClient(create_app(make_settings(tmp_path))) as client:
+    with LocalClient(create_app(make_settings(tmp_path))) as client:
         assert_read_back(read_back(client))
     assert revision_of(f"sqlite:///{path}") == head_revision()
     after = sqlite_schema(path)  # stamped and upgraded, not rebuilt: only the later revisions' changes
     assert {r[1] for r in before - after} <= CHANGED_TABLES
-    assert {r[1] for r in after - before} <= CHANGED_TABLES | ADDED_TABLES
-    with TestClient(create_app(make_settings(tmp_path))) as client:  # and a second start changes nothing
+    assert {r[2] for r in after - before} == CHANGED_TABLES | ADDED_TABLES
+    with LocalClient(create_app(make_settings(tmp_path))) as client:  # and a second start changes nothing
         assert_read_back(read_back(client))
 
 
@@ -218,7 +218,7 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch)
     legacy_copy(tmp_path)
     paused = EXPECTED["run"]["2"]
     assert (paused["status"], paused["cycles"]) == ("paused", 3)
-    with TestClient(create_app(make_settings(tmp_path))) as client:
+    with LocalClient(create_app(make_settings(tmp_path))) as client:
         assert client.post("/api/runs/2/resume").status_code == 200
         wait_for(lambda: client.get("/api/runs/2").json()["status"] == "finished")
         cycles = client.get("/api/runs/2/cycles").json()

@@ -11,25 +11,26 @@ from typing import Any
 import pytest
 import yaml
 from asyncua import Client, ua
-from fastapi.testclient import TestClient
 
 from idopt import Run, parse_scenario
 from idopt.api import create_app
 
 from ..opcua_helpers import TEST_TIMING, TcpRelay, assert_same_records, endpoint, free_port, plant_server, run_client
-from .conftest import CSTR_SHORT, make_settings, wait_for
+from .conftest import CSTR_SHORT, LocalClient, make_settings, receive_json, wait_for
 
 pytestmark = pytest.mark.slow
 #: 12 cycles, the covariance estimated (the server publishes its truth: a simulated plant)
 SCENARIO = parse_scenario(yaml.safe_load(CSTR_SHORT))
-TOKENS = {"eng": "engineer", "op": "operator", "view": "viewer"}
-AS = {role: {"Authorization": f"Bearer {token}"} for token, role in TOKENS.items()}
-OPERATOR = {"operator": "A. Operator", "comment": "within the envelope"}
+#: named tokens: the audit names the identity of the token, never a name typed in the request
+TOKENS = {f"{role}-token-0123456789abcdef": {"name": name, "role": role}
+          for name, role in (("e.engineer", "engineer"), ("a.operator", "operator"), ("v.viewer", "viewer"))}
+AS = {spec["role"]: {"Authorization": f"Bearer {token}"} for token, spec in TOKENS.items()}
+OPERATOR = {"operator": "somebody else", "comment": "within the envelope"}
 
 
 @pytest.fixture
-def client(tmp_path) -> Iterator[TestClient]:
-    with TestClient(create_app(make_settings(tmp_path, tokens=TOKENS))) as c:
+def client(tmp_path) -> Iterator[LocalClient]:
+    with LocalClient(create_app(make_settings(tmp_path, tokens=TOKENS))) as c:
         r = c.post("/api/scenarios", content=CSTR_SHORT, headers={"content-type": "application/yaml", **AS["engineer"]})
         assert r.status_code == 201, r.text
         yield c
@@ -39,7 +40,7 @@ def plant(ep: str, mode: str, **changes: Any) -> dict[str, Any]:
     return {"opcua": {"endpoint": ep, "mode": mode, "timing": TEST_TIMING, **changes}}
 
 
-def create(client: TestClient, ep: str, mode: str, algorithm: str = "ecm", seed: int = 3, **changes: Any) -> dict:
+def create(client: LocalClient, ep: str, mode: str, algorithm: str = "ecm", seed: int = 3, **changes: Any) -> dict:
     r = client.post("/api/runs", headers=AS["engineer"], json={
         "scenario": "cstr_short", "algorithm": algorithm, "seed": seed, "plant": plant(ep, mode, **changes),
         "start": True})
@@ -47,7 +48,7 @@ def create(client: TestClient, ep: str, mode: str, algorithm: str = "ecm", seed:
     return r.json()
 
 
-def get(client: TestClient, path: str, **params: Any) -> Any:
+def get(client: LocalClient, path: str, **params: Any) -> Any:
     r = client.get(path, headers=AS["viewer"], params=params)
     assert r.status_code == 200, r.text
     return r.json()
@@ -59,7 +60,7 @@ def in_process(algorithm: str, seed: int, cycles: int) -> list[dict]:
     return [r.to_json() for r in run.records]
 
 
-def pending(client: TestClient, run_id: int, cycle: int, timeout: float = 120) -> dict:
+def pending(client: LocalClient, run_id: int, cycle: int, timeout: float = 120) -> dict:
     """The pending approval of ``cycle``'s recommendation, once proposed."""
     def find() -> dict | None:
         rows = get(client, f"/api/runs/{run_id}/approvals", status="pending")
@@ -67,12 +68,12 @@ def pending(client: TestClient, run_id: int, cycle: int, timeout: float = 120) -
     return wait_for(find, timeout)
 
 
-def cycles(client: TestClient, run_id: int, n: int, timeout: float = 120) -> list[dict]:
+def cycles(client: LocalClient, run_id: int, n: int, timeout: float = 120) -> list[dict]:
     wait_for(lambda: get(client, f"/api/runs/{run_id}")["cycles"] >= n, timeout)
     return get(client, f"/api/runs/{run_id}/cycles")
 
 
-def plant_alarms(client: TestClient, run_id: int, kind: str, active: bool) -> list[dict]:
+def plant_alarms(client: LocalClient, run_id: int, kind: str, active: bool) -> list[dict]:
     return [a for a in get(client, "/api/alarms", run_id=run_id) if a["kind"] == kind and a["active"] is active]
 
 
@@ -124,7 +125,7 @@ def test_supervised_writes_only_what_an_operator_approved(client):
         assert client.post(f"/api/approvals/{first['id']}/approve", json=OPERATOR, headers=AS["viewer"]).status_code \
             == 403
         approved = client.post(f"/api/approvals/{first['id']}/approve", json=OPERATOR, headers=AS["operator"])
-        assert approved.status_code == 200 and approved.json()["decided_by"] == "A. Operator"
+        assert approved.status_code == 200 and approved.json()["decided_by"] == "a.operator"
         assert client.post(f"/api/approvals/{first['id']}/reject", json=OPERATOR,
                            headers=AS["operator"]).status_code == 409
         second = pending(client, rid, 2)
@@ -154,15 +155,16 @@ def test_supervised_writes_only_what_an_operator_approved(client):
 
     trail = get(client, "/api/approvals/audit", run_id=rid)
     assert [(e["cycle"], e["action"], e["actor"]) for e in trail] == [
-        (1, "proposed", "engine"), (1, "approved", "A. Operator"), (1, "written", "engine"),
-        (2, "proposed", "engine"), (2, "rejected", "B. Operator"),
+        (1, "proposed", "engine"), (1, "approved", "a.operator"), (1, "written", "engine"),
+        (2, "proposed", "engine"), (2, "rejected", "a.operator"),
         (3, "proposed", "engine"), (3, "expired", "engine"), (4, "proposed", "engine"), (4, "expired", "engine")]
     assert trail[1]["role"] == "operator" and trail[2]["values"] == {"written": {"F1": moved}, "before": {"F1": 8.0}}
-    assert trail[2]["comment"] == "approved by A. Operator (operator)"
+    assert trail[2]["comment"] == "approved by a.operator (operator)"
     assert trail[4]["comment"] == "hold for the lab sample"
-    with client.websocket_connect(f"/ws/runs/{rid}?resume_from=0&token=view") as ws:
-        assert ws.receive_json()["type"] == "hello"
-        kinds = [ws.receive_json()["type"] for _ in range(get(client, f"/api/runs/{rid}")["last_seq"])]
+    with client.websocket_connect(f"/ws/runs/{rid}?resume_from=0", headers=AS["viewer"]) as ws:
+        assert receive_json(ws, "the hello")["type"] == "hello"
+        kinds = [receive_json(ws, f"message {n} of the backlog")["type"]
+                 for n in range(get(client, f"/api/runs/{rid}")["last_seq"])]
     assert kinds.count("approval") == len(trail)
 
 
@@ -296,13 +298,13 @@ def test_serve_with_the_simulated_plant_server_beside_it(tmp_path):
     ep = endpoint(free_port())
     settings = make_settings(tmp_path, plant_server="cstr_paper", plant_server_endpoint=ep, plant_server_settle=0.0,
                              plant_server_period=None)
-    with TestClient(create_app(settings)) as c:
+    with LocalClient(create_app(settings)) as c:
         facts = c.get("/api/plant-server").json()
         assert facts["endpoint"] == ep and facts["scenario"] == "cstr_paper" and facts["cycle"] == 1
         run = c.post("/api/runs", json={"scenario": "cstr_paper", "plant": facts["plant"], "start": True}).json()
         first = wait_for(lambda: next(iter(c.get(f"/api/runs/{run['id']}/approvals").json()), None), 120)
         assert first["status"] == "pending" and first["current"] == {"F1": 8.0}
-    with TestClient(create_app(make_settings(tmp_path / "b"))) as c:
+    with LocalClient(create_app(make_settings(tmp_path / "b"))) as c:
         missing = c.get("/api/plant-server")
         assert missing.status_code == 404 and "--plant-server" in missing.text
 

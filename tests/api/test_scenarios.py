@@ -2,11 +2,10 @@
 they need and which setting points at it, instead of appearing broken."""
 
 import pytest
-from fastapi.testclient import TestClient
 
 from idopt.api import create_app
 
-from .conftest import make_settings
+from .conftest import LocalClient, make_settings
 
 
 def listed(client) -> dict[str, dict]:
@@ -16,7 +15,7 @@ def listed(client) -> dict[str, dict]:
 @pytest.fixture
 def service(tmp_path):
     def make(reference):
-        return TestClient(create_app(make_settings(tmp_path, reference_dir=reference)))
+        return LocalClient(create_app(make_settings(tmp_path, reference_dir=reference)))
 
     return make
 

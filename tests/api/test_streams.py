@@ -66,26 +66,27 @@ def test_a_client_that_does_not_read_is_closed_and_the_run_goes_on(tmp_path, mon
     releases it, so the client provably reads nothing more. Meanwhile the run goes to its end (60
     cycles: more messages than the client's queue of 8), so the queue overflows by construction.
     Released, the client gets the stalled message and then the close 4008; every cycle is committed."""
-    from fastapi.testclient import TestClient
+    import json
+
     from starlette.websockets import WebSocket, WebSocketDisconnect
 
     from idopt.api import create_app
 
-    from .conftest import WAIT_SECONDS, make_settings
+    from .conftest import WAIT_SECONDS, LocalClient, make_settings
 
     stalled, release = threading.Event(), threading.Event()
-    send = WebSocket.send_json
+    send = WebSocket.send_text  # the service sends its messages encoded (off the event loop)
 
-    async def stalling_send(self, data, mode="text"):
-        if data.get("type") not in ("hello", "snapshot") and not release.is_set():
+    async def stalling_send(self, data):
+        if json.loads(data).get("type") not in ("hello", "snapshot") and not release.is_set():
             stalled.set()
             if not await anyio.to_thread.run_sync(release.wait, WAIT_SECONDS):
                 raise AssertionError("the test never released the stalled send")
-        await send(self, data, mode)
+        await send(self, data)
 
-    monkeypatch.setattr(WebSocket, "send_json", stalling_send)
+    monkeypatch.setattr(WebSocket, "send_text", stalling_send)
     app = create_app(make_settings(tmp_path, websocket_queue=8))
-    with TestClient(app) as client:
+    with LocalClient(app) as client:
         upload(client, CSTR_SHORT.replace("cycles: 12", "cycles: 60"))
         run = client.post("/api/runs", json={"scenario": "cstr_short", "algorithm": "baseline",
                                              "as_fast_as_possible": True}).json()

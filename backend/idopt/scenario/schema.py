@@ -27,6 +27,11 @@ if TYPE_CHECKING:
     from idopt.controller.policies.jsdr import JsdrSettings
 from idopt.files import DataFile, resolve_data_file
 
+#: the longest horizon of a run, in SS cycles
+MAX_CYCLES = 100_000
+#: the most plant observations a covariance estimate may take at start-up (each is a plant solve)
+MAX_COVARIANCE_OBSERVATIONS = 1000
+
 
 class Method(StrEnum):
     paper = "paper"
@@ -38,14 +43,13 @@ AlgorithmName = StrEnum("AlgorithmName", {name: name for name in ALGORITHMS})  #
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
+    # Every number finite: an infinite pace, sigma or weight is never meant.
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class NoiseSettings(Strict):
-    sigma: float = Field(gt=0, description="measurement noise standard deviation (output units), "
-                                           "or a fraction of |y| when relative")
+    sigma: float = Field(gt=0, le=1e6, description="measurement noise standard deviation (output units), "
+                                                    "or a fraction of |y| when relative")
     relative: bool = Field(default=False, description="sigma is a fraction of the current |y|")
     recorded: DataFile = Field(default=None, description="recorded standard normals; replaces the seeded noise")
 
@@ -59,7 +63,9 @@ class FilterSettings(Strict):
 
 
 class CovarianceEstimate(Strict):
-    observations: int = Field(ge=2, description="independent plant observations at the initial input")
+    observations: int = Field(ge=2, le=MAX_COVARIANCE_OBSERVATIONS,
+                              description="independent plant observations at the initial input (each one is "
+                                          "a plant solve at start-up)")
 
 
 class CovarianceSettings(Strict):
@@ -92,7 +98,7 @@ class TransitionKind(StrEnum):
 class TransitionSettings(Strict):
     kind: TransitionKind
     probability: float | None = Field(default=None, ge=0, le=1)
-    matrix: list[list[float]] | None = None
+    matrix: list[Annotated[list[float], Field(max_length=100)]] | None = Field(default=None, max_length=100)
 
     @model_validator(mode="after")
     def _complete(self) -> TransitionSettings:
@@ -108,12 +114,12 @@ class TransitionSettings(Strict):
 
 
 class SkipSettings(Strict):
-    threshold: float = Field(gt=0)
-    scale: float = Field(gt=0)
+    threshold: float = Field(gt=0, le=1e6)
+    scale: float = Field(gt=0, le=1e6)
 
 
 class BeliefSettings(Strict):
-    prior: Literal["uniform"] | dict[str, float] = "uniform"
+    prior: Literal["uniform"] | Annotated[dict[str, float], Field(max_length=100)] = "uniform"
     floor: float | None = Field(default=None, ge=0, lt=1, description="lower limit on every probability")
     transition: TransitionSettings | None = None
     skip: SkipSettings | None = Field(default=None, description="as-coded subsea skip rule")
@@ -143,7 +149,7 @@ class AlarmDelay(Strict):
 class AlarmSettings(Strict):
     outside_model_set_p_value: float = Field(default=1e-3, gt=0, lt=1,
                                              description="chi-square level below which no model explains f")
-    constraint_deadband_sigmas: float = Field(default=3.0, ge=0,
+    constraint_deadband_sigmas: float = Field(default=3.0, ge=0, le=100,
                                               description="violation only beyond this many noise sigmas")
     constraint_clear_sigmas: float = Field(default=1.0, ge=0, description="an active violation returns to normal "
                                            "only within this many sigmas of the limit (deadband)")
@@ -173,15 +179,16 @@ class AlarmSettings(Strict):
 
 class ShutdownSettings(Strict):
     model: str = Field(description="the identified model that counts towards a shutdown")
-    consecutive: int = Field(ge=1, description="consecutive identifications that shut the plant down")
+    consecutive: int = Field(ge=1, le=MAX_CYCLES,
+                             description="consecutive identifications that shut the plant down")
 
 
 class MaintenanceSettings(Strict):
-    cycle: int | None = Field(default=None, ge=1, description="scheduled maintenance: ends the run "
+    cycle: int | None = Field(default=None, ge=1, le=MAX_CYCLES, description="scheduled maintenance: ends the run "
                                                               "unless replace_and_continue")
     replace_and_continue: bool = Field(default=False, description="maintenance replaces the degraded "
                                                                   "unit and the run goes on")
-    after_shutdown: int | None = Field(default=None, ge=1,
+    after_shutdown: int | None = Field(default=None, ge=1, le=MAX_CYCLES,
                                        description="cycles from a shutdown to its repair (replace_and_continue)")
 
 
@@ -189,14 +196,15 @@ class CommonScenario(Strict):
     """The fields of every scenario; :data:`ScenarioBase` adds each policy's section."""
 
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
-    description: str = ""
+    description: str = Field(default="", max_length=2000)
     method: Method = Method.paper
     algorithm: AlgorithmName = AlgorithmName["ecm"]
     seed: int = Field(default=0, ge=0, lt=2**63)
-    cycles: int = Field(ge=1, le=100_000)
-    initial_input: dict[str, float]
+    cycles: int = Field(ge=1, le=MAX_CYCLES)
+    initial_input: dict[str, float] = Field(max_length=20)
     noise: NoiseSettings
-    probe_step: float | dict[str, float] = Field(description="finite-difference step h per input")
+    probe_step: float | Annotated[dict[str, float], Field(max_length=20)] = Field(
+        description="finite-difference step h per input (in (0, half the input's range])")
     filters: FilterSettings
     covariance: CovarianceSettings
     belief: BeliefSettings = Field(default_factory=BeliefSettings)
@@ -213,6 +221,10 @@ class CommonScenario(Strict):
     alarms: AlarmSettings = Field(default_factory=AlarmSettings)
     shutdown: ShutdownSettings | None = None
     maintenance: MaintenanceSettings = Field(default_factory=MaintenanceSettings)
+    measurement_ranges: dict[str, tuple[float, float]] = Field(
+        default_factory=dict, max_length=100,
+        description="advisory input: {variable: [lower, upper]} of plausible measured inputs, outputs and "
+                    "disturbances; an observation outside is refused (the case's physical ranges always apply)")
 
     @field_validator("probe_step")
     @classmethod

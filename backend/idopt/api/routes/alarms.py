@@ -6,7 +6,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Path, Query
 
 from idopt.api.db import AlarmRow, AuditRow
-from idopt.api.deps import Alarms, Operator, Viewer
+from idopt.api.deps import Alarms, Operator, Viewer, actor
 from idopt.api.http_errors import RESPONSES
 from idopt.api.schemas import Acknowledge, AcknowledgeMany, AlarmOut, AuditOut, Shelve, Unshelve
 from idopt.api.services import alarms as rules
@@ -44,7 +44,7 @@ def audit(alarms: Alarms, _: Viewer, alarm_id: Annotated[int | None, Query(ge=1,
 @router.post("/acknowledge", response_model=list[AlarmOut], responses=RESPONSES,
              summary="Acknowledge the listed alarms (those the operator sees); returns the ones that changed")
 def acknowledge_many(body: AcknowledgeMany, alarms: Alarms, who: Operator) -> list[dict[str, Any]]:
-    changed = alarms.act_many(body.ids, rules.acknowledge, body.operator, who.name, body.comment)
+    changed = alarms.act_many(body.ids, rules.acknowledge, actor(who, body.operator), who.role.name, body.comment)
     return [AlarmOut.model_validate(a).model_dump() for a in changed]
 
 
@@ -57,18 +57,18 @@ def get_alarm(alarm_id: AlarmId, alarms: Alarms, _: Viewer) -> AlarmRow:
 
 
 @router.post("/{alarm_id}/acknowledge", response_model=AlarmOut, responses=RESPONSES,
-             summary="Acknowledge (operator name required, comment optional; acknowledging twice changes nothing)")
+             summary="Acknowledge (comment optional; acknowledging twice changes nothing)")
 def acknowledge(alarm_id: AlarmId, body: Acknowledge, alarms: Alarms, who: Operator) -> dict[str, Any]:
-    return _act(alarms, alarm_id, rules.acknowledge, body.operator, who.name, body.comment)
+    return _act(alarms, alarm_id, rules.acknowledge, actor(who, body.operator), who.role.name, body.comment)
 
 
 @router.post("/{alarm_id}/shelve", response_model=AlarmOut, responses=RESPONSES,
              summary="Shelve until an expiry; it annunciates again after it")
 def shelve(alarm_id: AlarmId, body: Shelve, alarms: Alarms, who: Operator) -> dict[str, Any]:
     until = datetime.now(UTC) + timedelta(minutes=body.minutes)
-    return _act(alarms, alarm_id, rules.shelve, body.operator, who.name, body.comment, until)
+    return _act(alarms, alarm_id, rules.shelve, actor(who, body.operator), who.role.name, body.comment, until)
 
 
 @router.post("/{alarm_id}/unshelve", response_model=AlarmOut, responses=RESPONSES)
 def unshelve(alarm_id: AlarmId, body: Unshelve, alarms: Alarms, who: Operator) -> dict[str, Any]:
-    return _act(alarms, alarm_id, rules.unshelve, body.operator, who.name, body.comment)
+    return _act(alarms, alarm_id, rules.unshelve, actor(who, body.operator), who.role.name, body.comment)

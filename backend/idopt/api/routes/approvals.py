@@ -6,7 +6,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query
 
 from idopt.api.db import ApprovalRow, SetpointAuditRow
-from idopt.api.deps import Approvals, Operator, Runs, Viewer
+from idopt.api.deps import Approvals, Operator, Runs, Viewer, actor
 from idopt.api.http_errors import RESPONSES
 from idopt.api.schemas import ApprovalOut, Approve, Reject, SetpointAuditOut
 from idopt.api.states import ApprovalStatus
@@ -40,10 +40,10 @@ def get_approval(approval_id: Id, approvals: Approvals, _: Viewer) -> ApprovalRo
 @router.post("/api/approvals/{approval_id}/approve", response_model=ApprovalOut, responses=RESPONSES,
              summary="Approve: the proposed setpoints (the recommendation within the limits) are written")
 def approve(approval_id: Id, body: Approve, approvals: Approvals, who: Operator) -> ApprovalRow:
-    return approvals.decide(approval_id, True, body.operator, who.name, body.comment)
+    return approvals.decide(approval_id, True, actor(who, body.operator), who.role.name, body.comment)
 
 
 @router.post("/api/approvals/{approval_id}/reject", response_model=ApprovalOut, responses=RESPONSES,
              summary="Reject (a comment is required): nothing is written, the setpoints are held")
 def reject(approval_id: Id, body: Reject, approvals: Approvals, who: Operator) -> ApprovalRow:
-    return approvals.decide(approval_id, False, body.operator, who.name, body.comment)
+    return approvals.decide(approval_id, False, actor(who, body.operator), who.role.name, body.comment)

@@ -30,7 +30,7 @@ from idopt.api.services import alarms as alarm_rules
 from idopt.api.services.approvals import ApprovalService
 from idopt.api.services.repository import RunRepository, append_message, locked_run
 from idopt.api.services.stream import Broadcaster
-from idopt.api.services.worker import CycleHost
+from idopt.api.services.worker import CommitAbandoned, CycleHost, CycleOutcome, build_engine
 from idopt.api.states import ApprovalStatus, Priority, RunStatus
 from idopt.engine import CycleRecord, Run
 from idopt.plant import PlantUnavailable
@@ -225,7 +225,7 @@ class PlantLinkWorker:
         run_id = self.run_id
         current_run.set(run_id)
         try:
-            engine = self.host.build_engine(run_id)
+            engine = build_engine(self.host.engine_spec(run_id))  # on this thread: the session lives here
         except Exception as exc:  # a broken scenario or connection: the run fails, the service stays
             log.exception("run %d could not start", run_id)
             self._end(RunStatus.failed, f"could not start: {exc}")
@@ -259,7 +259,11 @@ class PlantLinkWorker:
                     if exc.kind != "data":  # the plant's next cycle is read at once after a data fault
                         self._sleep(delay)
                     continue
-                self.host.commit_cycle(run_id, engine, record)
+                try:  # a storage fault holds the run here until storage takes the cycle
+                    self.host.commit_cycle(run_id, CycleOutcome.of(engine, record))
+                except CommitAbandoned:  # stopped meanwhile: the plant's next cycle is read on resume
+                    break
+                del engine.records[:-1]  # the database keeps them; settling needs only the last
                 self.links.cleared(run_id, record.cycle)
                 backoff.reset()
                 unpublished = None if self._publish(engine, plant, record) else record

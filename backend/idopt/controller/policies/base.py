@@ -22,9 +22,9 @@ from idopt.plant import Observation
 
 
 class Settings(BaseModel):
-    """Base of a policy's settings: its section of the scenario (no unknown fields)."""
+    """Base of a policy's settings: its section of the scenario (no unknown fields, every number finite)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class OnFailure(StrEnum):

@@ -56,9 +56,9 @@ class AlphaSettings(Settings):
     """
 
     rule: AlphaRule
-    values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
+    values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list, max_length=100)
     strata: int = Field(default=0, ge=0, le=100)
-    band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list)
+    band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list, max_length=100)
     draws: DataFile = Field(default=None, description="JSON {'draws': [[U_1..U_strata] per cycle]}: the "
                                                       "strata's uniform draws instead of the seeded stream")
 
@@ -84,8 +84,9 @@ class JsdrSettings(Settings):
     """The scenario section ``jsdr``: the joint NLP (``idopt.controller.jsdr_nlp``) and the alphas."""
 
     divergence: Divergence
-    divergence_weight: float = Field(gt=0, description="w in alpha E[phi] / cost_scale - w (1 - alpha) D")
-    cost_scale: float | Literal["case"] = Field(description="phi scale; 'case' = the case's nominal |phi|")
+    divergence_weight: float = Field(gt=0, le=1e6, description="w in alpha E[phi] / cost_scale - w (1 - alpha) D")
+    cost_scale: Annotated[float, Field(gt=0, le=1e12)] | Literal["case"] = Field(
+        description="phi scale; 'case' = the case's nominal |phi|")
     modifier_sign: Literal[1, -1]
     sensitivity_sign: Literal[1, -1]
     output_bounds: bool
