@@ -9,7 +9,7 @@ import re
 from idopt.api.services.lifecycle import TRANSITIONS
 from idopt.api.states import AlarmState, Priority, RunStatus
 
-from .conftest import CSTR_SHORT, upload, wait_for
+from .conftest import CSTR_SHORT, LocalClient, upload, wait_for
 
 
 def test_console_constants_come_from_the_enums(client):
@@ -40,13 +40,11 @@ def test_unknown_query_parameters_are_refused_with_their_name(client):
 
 
 def test_pace_null_is_as_fast_as_possible_and_left_out_is_the_default(tmp_path):
-    from fastapi.testclient import TestClient
-
     from idopt.api import create_app
     from idopt.api.config import ServiceSettings
 
     settings = ServiceSettings(data_dir=tmp_path / "data", log_json=False, default_pace=2.0)
-    with TestClient(create_app(settings)) as client:
+    with LocalClient(create_app(settings)) as client:
         upload(client, CSTR_SHORT)
         assert client.post("/api/runs", json={"scenario": "cstr_short"}).json()["pace"] == 2.0
         assert client.post("/api/runs", json={"scenario": "cstr_short", "pace": None}).json()["pace"] is None
