@@ -31,7 +31,7 @@ def test_cstr_study_report_has_every_metric_and_repeats(tmp_path):
     first = Study(SCENARIOS / "cstr_paper.yaml", ALGS, [1, 2, 3], tmp_path / "a")
     rows = first.run(workers=2)
     assert len(rows) == 9 and [r["seed"] for r in rows[:3]] == [1, 2, 3]
-    expected = {"fraction_correct", "fraction_correct_after_settle", "false_identifications", "held_from_cycle",
+    expected = {"fraction_correct", "fraction_correct_after_settle", "label_false_identifications", "held_from_cycle",
                 "mean_economic_gap", "solver_failures", "seconds_per_cycle"}
     assert all(expected <= set(r["metrics"]) for r in rows)
     again = Study(SCENARIOS / "cstr_paper.yaml", ALGS, [1, 2, 3], tmp_path / "b").run(workers=2)
@@ -88,9 +88,9 @@ def test_metrics_of_a_degrading_plant():
                        inputs=[], outputs=[], cycles=cycles, shutdown_model="D2", summary=summary)
     assert state_changes(cycles) == [("D1", 2)]
     m = run_metrics(result, settle=0)
-    assert m["delay_D1"] == 1 and m["false_identifications"] == 1
-    assert m["fraction_correct"] == pytest.approx(2 / 3) and m["held_from_cycle"] == 5
-    assert m["false_shutdown"] == 0.0 and math.isnan(m["shutdown_cycle"])
+    assert m["label_delay_D1"] == 1 and m["label_false_identifications"] == 1
+    assert m["label_fraction_correct"] == pytest.approx(2 / 3) and m["held_from_cycle"] == 5
+    assert m["label_false_shutdown"] == 0.0 and math.isnan(m["shutdown_cycle"])
 
 
 def test_mean_ci_ignores_absent_events():

@@ -157,13 +157,16 @@ class JsdrProblem:
 
     def solve(self, alpha: float, rho: np.ndarray, u_k: np.ndarray, thetas: np.ndarray,
               eps: np.ndarray, lam: np.ndarray, start: list[SteadyState],
-              x_start: np.ndarray | None = None) -> JsdrSolution:
+              x_start: np.ndarray | None = None,
+              u_bounds: tuple[np.ndarray, np.ndarray] | None = None) -> JsdrSolution:
         """Solve at one alpha from u_k and the models' steady states at u_k.
 
         Args:
             thetas: (M, n_theta).  eps: (M, n_y).  lam: (M, n_y, n_u).
             start: each model's steady state at u_k (its dx/du starts S, and its x starts x_m).
             x_start: (M, n_x) states to start x_m from instead (the as-coded plant state).
+            u_bounds: (lower, upper) of the input for this solve, each (n_u,), inside the case's
+                bounds (e.g. the inputs one filtered step can reach); None: the case's bounds.
         """
         # The constraints of the most probable model always hold.
         active = (rho >= self.settings.constraint_belief) | (np.arange(self.n_m) == np.argmax(rho))
@@ -175,6 +178,14 @@ class JsdrProblem:
             # S starts at the true sensitivity (also with the as-coded flipped constraint, as coded).
             w0 += [x0, u_k] if self.per_model else [x0]
             w0.append(start[i].dxdu.ravel(order="F"))
-        res = self.nlp.solve(np.concatenate(w0), np.concatenate([np.ravel(v) for v in p]))
+        w0v, pv = np.concatenate(w0), np.concatenate([np.ravel(v) for v in p])
+        if u_bounds is None:
+            res = self.nlp.solve(w0v, pv)
+        else:
+            lbx, ubx = self.nlp.bounds["lbx"].copy(), self.nlp.bounds["ubx"].copy()
+            block = self.n_x + self.n_u + self.n_x * self.n_u  # per model: x_m, u_m, S_m
+            for s0 in [i * block + self.n_x for i in range(self.n_m)] if self.per_model else [0]:
+                lbx[s0: s0 + self.n_u], ubx[s0: s0 + self.n_u] = u_bounds
+            res = self.nlp.solve(w0v, pv, {"lbx": lbx, "ubx": ubx})
         u = res.w[self.n_x: self.n_x + self.n_u] if self.per_model else res.w[: self.n_u]  # u_1, as coded
         return JsdrSolution(alpha=alpha, u=u, value=res.value, result=res)

@@ -59,11 +59,13 @@ class ParametricNlp:
         with SYMBOLIC_LOCK:
             return ca.nlpsol(self.name, "ipopt", self._problem, IPOPT_OPTIONS)
 
-    def solve(self, w0: np.ndarray, p: np.ndarray) -> NlpResult:
+    def solve(self, w0: np.ndarray, p: np.ndarray, bounds: dict[str, np.ndarray] | None = None) -> NlpResult:
+        """Solve from w0 at parameters p; ``bounds`` replaces some of lbx, ubx, lbg, ubg for this solve."""
         solver = self._build() if self.rebuild else self._solver
+        limits = self.bounds if bounds is None else {**self.bounds, **bounds}
         start = time.perf_counter()
         try:
-            sol = solver(x0=np.clip(w0, self.bounds["lbx"], self.bounds["ubx"]), p=p, **self.bounds)
+            sol = solver(x0=np.clip(w0, limits["lbx"], limits["ubx"]), p=p, **limits)
         except RuntimeError as exc:  # IPOPT aborted (e.g. an evaluation error it could not recover)
             seconds = time.perf_counter() - start
             log.warning("NLP %s raised: %s", self.name, exc)

@@ -60,6 +60,21 @@ class TruthRecord(Record):
     production: Number = None
 
 
+class InformationRecord(Record):
+    """What this cycle's measurement told about the models (nats): expected, from the models'
+    predictions at the applied input, and realised, by the belief update."""
+
+    entropy_prior: float = Field(description="H of the belief the measurement updated (after the Markov prediction)")
+    entropy: float = Field(description="H of the belief after the update")
+    gain: float = Field(description="entropy_prior - entropy: the information realised")
+    js: float = Field(description="JS of the predictions at the applied input under the prior belief: the "
+                                  "information expected (variational approximation, <= entropy_prior)")
+    saturation: Number = Field(default=None, description="js / entropy_prior: near 1, any input would settle "
+                                                         "the belief (null: prior entropy 0)")
+    pairwise_kl: dict[str, float] = Field(default_factory=dict, description="KL(N_m || N_n) = 1/2 |dz|^2_Sigma "
+                                          "of the predictions at the applied input, per pair 'm|n' (m before n)")
+
+
 class OptimumRecord(Record):
     """The true plant optimum at this cycle's plant parameters (a benchmark, never used for control)."""
 
@@ -105,6 +120,7 @@ class CycleRecord(Record):
     solver: SolverOutcome
     u_band: InputBand | None = Field(default=None, description="filtered range of the targets the policy weighed")
     policy: PolicyDetails | None = Field(default=None, description="the policy's own figures")
+    information: InformationRecord | None = Field(default=None, description="expected and realised information")
     truth: TruthRecord | None = Field(default=None, description="simulated plants only")
     optimum: OptimumRecord | None = Field(default=None, description="simulated plants only")
     economic_gap: Number = Field(default=None, description="truth.phi - optimum.phi")
@@ -125,7 +141,7 @@ class CycleRecord(Record):
 
 #: record fields left out of the live stream (large, and the page does not draw them)
 NOT_STREAMED: dict[str, Any] = {
-    "dydu_measured": True, "mahalanobis2": True,
+    "dydu_measured": True, "mahalanobis2": True, "information": {"pairwise_kl": True},
     "policy": {"alphas": True, "expected_cost": True, "total_modifier": True},
 }
 

@@ -10,6 +10,7 @@ from idopt.controller.policies import Decision
 from idopt.engine.record import (
     AlarmEvent,
     CycleRecord,
+    InformationRecord,
     InputBand,
     OptimumRecord,
     PlantState,
@@ -40,7 +41,7 @@ class Recorder:
 
     def operating(self, cycle: int, plant_cycle: int, reading: Reading, belief: dict[str, float],
                   belief_skipped: bool, decision: Decision, u_next: np.ndarray, mahalanobis2: np.ndarray,
-                  alarms: list[dict]) -> CycleRecord:
+                  alarms: list[dict], information: InformationRecord | None = None) -> CycleRecord:
         case, ins, outs = self.case, self.inputs, self.outputs
         obs, truth = reading.observation, reading.truth
         fields: dict = {}
@@ -63,6 +64,7 @@ class Recorder:
             production=case.production(obs.u, obs.y),
             solver=SolverOutcome(status=decision.status, seconds=decision.seconds),
             u_band=self._band(decision, obs.u), policy=decision.details, alarms=[AlarmEvent(**a) for a in alarms],
+            information=information,
             **fields,
         )
 

@@ -17,12 +17,13 @@ import time
 
 import numpy as np
 
+from idopt.controller.exploration import MeasurementInformation, entropy, measurement_information
 from idopt.controller.policies import CycleContext, Decision, NlpStart, Policy
 from idopt.engine.alarms import AlarmTracker
 from idopt.engine.assembly import RunError, assemble
 from idopt.engine.conditions import AlarmConditions
 from idopt.engine.operation import After, Operation
-from idopt.engine.record import ConstraintInfo, CycleRecord, RunResult
+from idopt.engine.record import ConstraintInfo, CycleRecord, InformationRecord, RunResult
 from idopt.engine.recorder import Recorder
 from idopt.engine.summary import summarize
 from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, Reading, RecordedCycle
@@ -138,20 +139,24 @@ class Run:
 
         residuals = np.array([np.concatenate([p.y, p.dydu.T.ravel()]) for p in predictions]) - obs.vector()
         mahalanobis2 = self.observation_model.mahalanobis2(residuals)
+        information = None
         if failed_models:
             decision = Decision(None, self.belief.map_estimate(), f"model_solve_failed:{','.join(failed_models)}")
         else:
             log_lik = self.observation_model.log_density(residuals)
             skip = self.belief.skip
             scaled = self.observation_model.log_density(residuals, skip.scale) if skip else None
+            expected = measurement_information(self.belief.predicted(),
+                                               self.observation_model.whiten(residuals))  # KL needs differences only
             self.belief.step(log_lik, scaled)
+            information = self._information(expected)
             self.modifiers.update(obs.y, obs.dydu, np.array([p.y for p in predictions]),
                                   np.array([p.dydu for p in predictions]))
             ctx = CycleContext(k, obs, self._decision_thetas(k, theta, thetas), predictions, self.modifiers,
-                               self.belief, starts)
+                               self.belief, starts, input_gain=self._input_filter(k, obs))
             decision = self.policy.decide(ctx)
 
-        k_u = self._input_filter(k, obs)
+        k_u = self._input_filter(k, obs) if decision.input_gain is None else decision.input_gain
         # On a failure the input is held: no move without a solver behind it.
         u_next = u_k.copy() if decision.u_target is None else u_k + k_u * (decision.u_target - u_k)
         if self.plant.applies_inputs:
@@ -162,7 +167,16 @@ class Run:
         alarms = self._alarms(solver_status=decision.status, identified=decision.identified, belief=belief,
                               mahalanobis2=mahalanobis2, u=obs.u, y=obs.y, margins=margins)
         return self.recorder.operating(k, self.plant_cycle, reading, belief, self.belief.last_skipped, decision,
-                                       u_next, mahalanobis2, alarms)
+                                       u_next, mahalanobis2, alarms, information)
+
+    def _information(self, expected: MeasurementInformation) -> InformationRecord:
+        """The cycle's information record: the expectation at u_k and the belief's realised change."""
+        after = entropy(self.belief.probabilities)
+        n = len(self.names)
+        kl = {f"{self.names[i]}|{self.names[j]}": float(expected.kl[i, j]) for i in range(n) for j in range(i + 1, n)}
+        return InformationRecord(entropy_prior=expected.entropy_prior, entropy=after,
+                                 gain=expected.entropy_prior - after, js=expected.js,
+                                 saturation=expected.saturation, pairwise_kl=kl)
 
     def _alarms(self, solver_status: str | None, identified: str | None = None, belief: dict | None = None,
                 mahalanobis2: np.ndarray | None = None, u: np.ndarray | None = None, y: np.ndarray | None = None,

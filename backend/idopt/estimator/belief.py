@@ -92,6 +92,10 @@ class Belief:
     def as_dict(self) -> dict[str, float]:
         return dict(zip(self.names, self.probabilities.tolist(), strict=True))
 
+    def predicted(self) -> np.ndarray:
+        """The belief the next update scores against: rho after the Markov prediction (if any), shape (M,)."""
+        return np.exp(self.log_p if self.transition is None else predict(self.log_p, self.transition))
+
     def reset(self) -> None:
         self.log_p = normalize_log(np.log(self.prior))
 

@@ -50,6 +50,8 @@ class CycleContext:
     #: the state x each model's NLP starts from, (M, n_x); None: the model's own steady state at u_k.
     #: The as-coded start (scenario field ``nlp_start: plant_state``) is the noise-free plant state.
     start_states: np.ndarray | None = None
+    #: the input filter gain the engine will apply to the target: u_{k+1} = u_k + gain (u* - u_k)
+    input_gain: float = 1.0
 
     @property
     def u_k(self) -> np.ndarray:
@@ -78,6 +80,8 @@ class Decision:
         details: the policy's own figures (its ``details`` record), or None.
         target_band: (lower, upper) of the targets the policy weighed, each shape (n_u,), or None
             (JSDR: the optima over its alphas; the engine records them filtered as ``u_band``).
+        input_gain: the filter gain to apply to this target instead of the engine's (1: the whole
+            move, an exploring JSDR target with ``input_filter: skip_exploring``); None: the engine's.
     """
 
     u_target: np.ndarray | None
@@ -86,6 +90,7 @@ class Decision:
     seconds: float = 0.0
     details: Record | None = None
     target_band: tuple[np.ndarray, np.ndarray] | None = None
+    input_gain: float | None = None
 
 
 class Policy(Protocol):

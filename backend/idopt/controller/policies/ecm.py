@@ -3,11 +3,13 @@ modified cost under every model; the identified model is the most probable (Eq. 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
+from idopt.controller.economic import EconomicSolution
 from idopt.controller.policies.base import Build, CycleContext, Decision, NlpOutcome, PolicySpec, nlp_outcome
 from idopt.controller.policies.ma import MaSteps
 from idopt.data import Named, Number, Record
@@ -23,6 +25,23 @@ class EcmDetails(Record):
     nlp: dict[str, NlpOutcome] = Field(default_factory=dict, description="each model's MA solve")
 
 
+@dataclass(frozen=True)
+class EcmEvaluation:
+    """ECM's figures at one cycle.
+
+    Attributes:
+        solutions: each model's MA optimum (the candidates), M of them.
+        values: V of each candidate, shape (M,) (inf: its solve failed).
+        costs: costs[i, j] = model j's modified cost at candidate i's input, shape (M, M) (NaN: not solved).
+        chosen: the candidate with the least V (None: none finite).
+    """
+
+    solutions: list[EconomicSolution]
+    values: np.ndarray
+    costs: np.ndarray
+    chosen: int | None
+
+
 class Ecm:
     """ECM; identification = argmax belief."""
 
@@ -33,29 +52,56 @@ class Ecm:
         self.names = [m.name for m in build.models]
         self.steps = MaSteps(build.case, build.models, build.rebuild)
 
-    def expected_cost(self, ctx: CycleContext, u: np.ndarray) -> float:
-        """V(u) = sum_m rho_m phi(u, y_ad,m(u)), each model's modified prediction at u."""
+    def model_costs(self, ctx: CycleContext, u: np.ndarray, also: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+        """V(u) = sum_m rho_m phi(u, y_ad,m(u)), and each model's phi(u, y_ad,m(u)), shape (M,).
+
+        A model of zero belief is not solved (its cost is NaN) unless ``also`` (bool, (M,)) asks
+        for it; V is inf if a solve of a model of nonzero belief fails.
+        """
         rho = ctx.belief.probabilities
         mods = ctx.modifiers
+        costs = np.full(len(self.models), np.nan)
         total = 0.0
         for j, model in enumerate(self.models):
-            if rho[j] == 0.0:  # exact: the term is zero
+            counted = rho[j] != 0.0  # exact: a zero term adds nothing
+            if not counted and (also is None or not also[j]):
                 continue
             ss = model.solve(u, ctx.thetas[j], ctx.start_state(j))
             if not ss.success:
-                return float("inf")
+                if counted:
+                    return float("inf"), costs
+                continue
             y_ad = ss.y + mods.epsilon[j] + mods.lam[j] @ (u - ctx.u_k)
-            total += rho[j] * self.case.phi(u, y_ad)
-        return total
+            costs[j] = self.case.phi(u, y_ad)
+            if counted:
+                total += rho[j] * costs[j]
+        return total, costs
+
+    def expected_cost(self, ctx: CycleContext, u: np.ndarray) -> float:
+        """V(u) = sum_m rho_m phi(u, y_ad,m(u)), each model's modified prediction at u."""
+        return self.model_costs(ctx, u)[0]
+
+    def evaluate(self, ctx: CycleContext, also: np.ndarray | None = None) -> EcmEvaluation:
+        """Every model's MA optimum and the cost of each under every model (of nonzero belief, and
+        those ``also`` names, bool (M,))."""
+        sols = [self.steps.solve(ctx, i) for i in range(len(self.models))]
+        costs = np.full((len(sols), len(self.models)), np.nan)
+        values = np.full(len(sols), np.inf)
+        for i, s in enumerate(sols):
+            if s.result.success:
+                values[i], costs[i] = self.model_costs(ctx, s.u, also)
+        finite = np.any(np.isfinite(values))
+        return EcmEvaluation(sols, values, costs, int(np.argmin(values)) if finite else None)
 
     def decide(self, ctx: CycleContext) -> Decision:
+        return self.decision(ctx, self.evaluate(ctx))
+
+    def decision(self, ctx: CycleContext, ev: EcmEvaluation) -> Decision:
+        """ECM's decision from its evaluation."""
         identified = ctx.belief.map_estimate()
-        sols = [self.steps.solve(ctx, i) for i in range(len(self.models))]
+        sols, values, i = ev.solutions, ev.values, ev.chosen
         seconds = sum(s.result.seconds for s in sols)
-        values = np.array([self.expected_cost(ctx, s.u) if s.result.success else np.inf for s in sols])
         inputs = self.case.input_names
-        finite = np.any(np.isfinite(values))
-        i = int(np.argmin(values)) if finite else None
         details = EcmDetails(
             candidates={n: dict(zip(inputs, s.u.tolist(), strict=True)) for n, s in zip(self.names, sols, strict=True)},
             expected_cost={n: (float(v) if np.isfinite(v) else None) for n, v in zip(self.names, values, strict=True)},
