@@ -180,7 +180,7 @@ def cmd_study(args) -> int:
     summary = write_outputs(study.out_dir, f"Study of {study.name}", command, rows)
     if sweep is not None:  # the same report for each value, beside the combined one
         for value in sweep.values:
-            subset = [r for r in rows if r["sweep_value"] == value]
+            subset = [r for r in rows if r["sweep_value"] == value or not study.swept(r["algorithm"])]
             write_outputs(study.out_dir / sweep_folder(sweep.path, value),
                           f"Study of {study.name}, {sweep.path} = {value}", command, subset)
     metrics = [m.strip() for m in args.metrics.split(",")] if args.metrics else None

@@ -16,29 +16,48 @@ import plotly.io as pio
 from plotly.subplots import make_subplots
 
 from idopt.engine.output import sanitize
-from idopt.study.metrics import aggregate
+from idopt.study.metrics import HOLD_CYCLES, aggregate
+from idopt.study.pareto import (
+    paired_against_reference,
+    paired_markdown,
+    pareto_points,
+    trade_off_figures,
+)
 
 COLORS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000", "#999999")
 DESCRIPTIONS = {
-    "fraction_correct": "fraction of cycles with the true model identified (pure states)",
+    "fraction_correct": "fraction of operating cycles identifying the plant's dominant model (largest true weight)",
     "fraction_correct_after_settle": "the same, after the settling cycles",
-    "false_identifications": "cycles identifying a model that is neither the true state nor a blend end",
-    "held_from_cycle": "cycle from which the final true state is identified to the end",
+    "held_from_cycle": "cycle from which the final dominant model is identified to the end",
+    "premature_shutdown": "shutdown while the plant's true weight of the shutdown model was below 0.5",
+    "shutdown_after_crossing": "cycles from the shutdown model becoming dominant to the shutdown (negative: before)",
     "shutdown_cycle": "cycle of the N-th consecutive shutdown-state identification",
-    "false_shutdown": "shutdown while the plant was not really in the shutdown state",
     "mean_economic_gap": "mean phi_true - phi* per operating cycle",
     "total_production": "total production (true, per SS period)",
+    "exploration_cycles": "JSDR cycles whose next input differs from ECM's at the same state by more than 1 % of "
+                          "an input's range",
+    "information_after_exploring": "entropy drop of the belief (nats) at the measurement after an exploring move",
+    "information_gain": "mean entropy drop of the belief per measurement (nats, realised)",
+    "expected_information": "mean JS of the predictions at the applied input (nats, expected)",
+    "saturation": "mean JS / H(rho) at the applied input (1: any input settles the belief)",
+    "neighbour_kl": "median KL between the plant's dominant model and its nearest rival at the applied input (nats)",
     "constraint_violation_cycles": "cycles with a true constraint violated by more than 1 % of its bound",
     "worst_constraint_violation": "largest true constraint violation",
     "solver_failures": "cycles whose solves failed (input held)",
-    "exploration_cycles": "JSDR cycles whose applied alpha is below 0.5 (exploring)",
+    "label_fraction_correct": "labels: fraction of purely-labelled cycles with that model identified",
+    "label_false_identifications": "labels: cycles identifying neither the label nor an end of its blend",
+    "label_false_shutdown": "labels: shutdown at a cycle not labelled with the shutdown model",
+    "alpha_exploring_cycles": "labels: JSDR cycles whose applied alpha is below 0.5 (the rule's label, not a move)",
     "seconds_per_cycle": "wall-clock seconds per cycle (not deterministic)",
 }
 
 
 def describe(metric: str) -> str:
-    if metric.startswith("delay_"):
-        return f"cycles from the onset of the change to {metric[6:]} to its first identification"
+    if metric.startswith("time_to_identify_"):
+        return (f"cycles from {metric[17:]} becoming the plant's dominant model to holding it "
+                f"({HOLD_CYCLES} identifications in a row)")
+    if metric.startswith("label_delay_"):
+        return f"labels: cycles from the onset of the labelled change to {metric[12:]} to its first identification"
     return DESCRIPTIONS.get(metric, metric)
 
 
@@ -53,9 +72,9 @@ def fmt(stat: dict, digits: int = 4) -> str:
 
 def metric_names(summary: dict) -> list[str]:
     names = sorted({k for g in summary.values() for k in g})
+    times = [k for k in names if k.startswith("time_to_identify_")]
     first = [k for k in DESCRIPTIONS if k in names]
-    return [k for k in names if k.startswith("delay_")] + [k for k in first if not k.startswith("delay_")] + \
-        [k for k in names if k not in DESCRIPTIONS and not k.startswith("delay_")]
+    return times + first + [k for k in names if k not in DESCRIPTIONS and k not in times]
 
 
 def markdown_table(summary: dict, metrics: list[str] | None = None) -> str:
@@ -135,16 +154,34 @@ def _box_figure(rows: list[dict], metrics: list[str], title: str, unit: str) -> 
     return fig
 
 
+def _interval(e: dict) -> str:
+    return "-" if math.isnan(e["low"]) else f"[{e['low']:.3g}, {e['high']:.3g}]"
+
+
+def _paired_html(paired: list[dict]) -> str:
+    if not paired:
+        return ""
+    body = "".join(
+        f"<tr><td>{html.escape(e['label'])}</td><td>{html.escape(e['metric'])}</td><td>{e['mean_diff']:.3g}</td>"
+        f"<td>{_interval(e)}</td><td>{e['higher']} / {e['lower']} / {e['ties']} (n={e['n']})</td></tr>"
+        for e in paired)
+    return ("<h2>Each group minus ECM, per seed (same noise)</h2><table><tr><th>group</th><th>metric</th>"
+            "<th>mean</th><th>95 % interval</th><th>seeds higher / lower / equal</th></tr>" + body + "</table>")
+
+
 def write_report(path: Path, title: str, command: str, rows: list[dict], summary: dict) -> None:
     metrics = metric_names(summary)
-    delays = [m for m in metrics if m.startswith("delay_")]
+    delays = [m for m in metrics if m.startswith("time_to_identify_")]
     figs = [_belief_figure(rows)]
     if delays:
-        figs.append(_box_figure(rows, delays, "Identification delays per seed", "cycles"))
+        figs.append(_box_figure(rows, delays, "Time to identification per seed", "cycles"))
     figs.append(_box_figure(rows, ["mean_economic_gap"], "Economic gap to the plant optimum per seed",
                             "phi_true - phi* per cycle"))
     if any("total_production" in r["metrics"] for r in rows):
         figs.append(_box_figure(rows, ["total_production"], "Total production per seed", "production"))
+    figs += trade_off_figures(rows)
+    paired = paired_against_reference(rows)
+    paired_html = _paired_html(paired)
     head = "".join(f"<th>{html.escape(g)}</th>" for g in summary)
     body = "".join(
         f"<tr><td title='{html.escape(describe(m))}'>{html.escape(m)}</td>"
@@ -157,7 +194,7 @@ def write_report(path: Path, title: str, command: str, rows: list[dict], summary
 td,th{{border:1px solid #999;padding:4px 8px;text-align:right}}td:first-child{{text-align:left}}</style></head>
 <body><h1>{html.escape(title)}</h1><p><code>{html.escape(command)}</code></p>
 <p>Mean ± 95 % confidence half-width over seeds; (n/N) when a metric is defined in n of N runs.</p>
-<table><tr><th>metric</th>{head}</tr>{body}</table><ul>{legend}</ul>{"".join(parts)}</body></html>
+<table><tr><th>metric</th>{head}</tr>{body}</table><ul>{legend}</ul>{paired_html}{"".join(parts)}</body></html>
 """)
 
 
@@ -169,4 +206,28 @@ def write_outputs(out_dir: Path, title: str, command: str, rows: list[dict]) -> 
     (out_dir / "summary.json").write_text(json.dumps(sanitize(summary), indent=1))
     (out_dir / "summary.md").write_text(markdown_table(summary))
     write_report(out_dir / "report.html", title, command, rows, summary)
+    paired = paired_against_reference(rows)
+    if paired:
+        (out_dir / "paired.md").write_text(paired_markdown(paired))
+        write_table(out_dir / "paired.csv", paired)
+    if len(summary) > 1:
+        write_table(out_dir / "pareto.csv", [pareto_row(p) for p in pareto_points(rows)])
     return summary
+
+
+def write_table(path: Path, entries: list[dict]) -> None:
+    """A CSV of flat dicts (the keys of the first)."""
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(entries[0]))
+        w.writeheader()
+        w.writerows(entries)
+
+
+def pareto_row(point: dict) -> dict:
+    """A Pareto point as a flat CSV row: value and spread (half-width, or runs that held) per metric."""
+    out = {"group": point["group"], "label": point["label"], "alpha": point["alpha"]}
+    for key, value in point.items():
+        if isinstance(value, tuple):
+            out[key], out[f"{key}_spread"] = value
+    out["seeds"] = len(point["seeds"])
+    return out

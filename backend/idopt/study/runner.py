@@ -21,6 +21,7 @@ from pathlib import Path
 import yaml
 
 from idopt import __version__
+from idopt.controller.policies import POLICIES
 from idopt.engine import Run, RunResult
 from idopt.engine.output import sanitize
 from idopt.scenario import parse_scenario
@@ -31,7 +32,7 @@ from idopt.scenario.loader import (
     resolve_scenario_path,
     set_path,
 )
-from idopt.study.metrics import run_metrics
+from idopt.study.metrics import neighbour_kl, run_metrics
 
 
 @dataclass(frozen=True)
@@ -43,14 +44,39 @@ class Sweep:
 
     @classmethod
     def parse(cls, text: str) -> Sweep:
-        """``path=v1,v2,...``; each value is YAML (``[0.1, 0.9]`` is a list; commas inside brackets stay)."""
+        """``path=v1,v2,...``; each value is YAML (``[0.1, 0.9]`` is a list, ``{rule: min_value}`` a
+        mapping; commas inside brackets and braces stay)."""
         if "=" not in text:
             raise ValueError(f"sweep {text!r}: expected PATH=V1,V2,...")
         path, raw = text.split("=", 1)
-        parts = [p for p in re.split(r",(?![^\[]*\])", raw) if p.strip()]
+        parts = [p for p in split_top_level(raw) if p.strip()]
         if not path.strip() or not parts:
             raise ValueError(f"sweep {text!r}: expected PATH=V1,V2,...")
-        return cls(path.strip(), tuple(yaml.safe_load(p) for p in parts))
+        try:
+            values = tuple(yaml.safe_load(p) for p in parts)
+        except yaml.YAMLError as exc:
+            raise ValueError(f"sweep {text!r}: a value is not YAML ({str(exc).splitlines()[0]})") from None
+        return cls(path.strip(), values)
+
+    @property
+    def section(self) -> str:
+        """The scenario section the swept field is in (``jsdr`` for ``jsdr.alpha``)."""
+        return self.path.split(".", 1)[0]
+
+
+def split_top_level(text: str) -> list[str]:
+    """``text`` split at the commas outside brackets and braces."""
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        if ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    parts.append(text[start:])
+    return parts
 
 
 def sweep_folder(path: str, value) -> str:
@@ -90,6 +116,12 @@ def compact_trajectory(result: RunResult) -> dict:
         "u_applied": {i: [c.u_applied[i] for c in cycles] for i in result.inputs},
         "economic_gap": [c.economic_gap for c in cycles],
         "production": [c.truth.production if c.truth is not None else c.production for c in cycles],
+        # information: JS / H(rho) (saturation), the realised entropy drop, and the KL between the
+        # plant's dominant model and its nearest rival at the applied input
+        "saturation": [c.information.saturation if c.information is not None else None for c in cycles],
+        "information_gain": [c.information.gain if c.information is not None else None for c in cycles],
+        "neighbour_kl": [neighbour_kl(c, result.models) for c in cycles],
+        "exploring": [getattr(c.policy, "exploring", None) for c in cycles],
     }
 
 
@@ -132,15 +164,24 @@ class Study:
         self.out_dir = Path(out_dir)
         self.name = parse_scenario(self.data, source, self.base_dir).name  # fail fast on a bad scenario
 
+    def swept(self, algorithm: str) -> bool:
+        """Whether the sweep changes this algorithm's runs: a field of another policy's own section
+        (``jsdr.alpha`` for ECM) does not, so such an algorithm runs once, as the reference."""
+        if self.sweep is None:
+            return False
+        section = self.sweep.section
+        return not (section in POLICIES and section != algorithm)
+
     def tasks(self) -> list[Task]:
-        variants = [(None, self.data)]
-        if self.sweep is not None:
-            variants = [(v, set_path(self.data, self.sweep.path, v)) for v in self.sweep.values]
         out = []
-        for value, data in variants:
-            parse_scenario(data, f"sweep {self.sweep.path}={value}" if self.sweep else "scenario", self.base_dir)
-            for alg in self.algorithms:
-                group = alg if self.sweep is None else f"{alg} {self.sweep.path}={json.dumps(value)}"
+        for alg in self.algorithms:
+            if not self.swept(alg):
+                out += [Task(self.data, self.base_dir, alg, s, alg, None, self.settle) for s in self.seeds]
+                continue
+            for value in self.sweep.values:
+                data = set_path(self.data, self.sweep.path, value)
+                parse_scenario(data, f"sweep {self.sweep.path}={value}", self.base_dir)
+                group = f"{alg} {self.sweep.path}={json.dumps(value)}"
                 out += [Task(data, self.base_dir, alg, s, group, value, self.settle) for s in self.seeds]
         return out
 
