@@ -46,7 +46,9 @@ def test_the_alpha_of_a_price_makes_the_nlp_objective_the_rule_objective(price, 
     """alpha E/s - w (1 - alpha) D is proportional (factor alpha/s > 0) to E - price D."""
     alpha = ex.alpha_for_price(price, scale, weight)
     assert 0 < alpha < 1
-    assert weight * scale * (1 - alpha) / alpha == pytest.approx(price, rel=1e-9)
+    # 1 - alpha cancels when the price is small against w s: allow that rounding, no more
+    rounding = 4 * np.finfo(float).eps * (1 + weight * scale / price)
+    assert weight * scale * (1 - alpha) / alpha == pytest.approx(price, rel=1e-9 + rounding)
     assert ex.alpha_for_price(0.0, scale, weight) == 1.0
 
 

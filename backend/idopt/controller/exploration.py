@@ -63,7 +63,7 @@ def js_variational(rho: np.ndarray, kl: np.ndarray) -> float:
     rho = np.asarray(rho, dtype=float)
     keep = rho > 0
     p, k = rho[keep], np.asarray(kl, dtype=float)[np.ix_(keep, keep)]
-    inner = logsumexp(-k, b=p[None, :], axis=1)
+    inner = logsumexp(np.log(p)[None, :] - k, axis=1)  # log sum_n rho_n exp(-KL_mn), in log space
     return float(max(0.0, -np.sum(p * inner)))
 
 
