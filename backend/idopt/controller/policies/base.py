@@ -27,6 +27,18 @@ class Settings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+class OnFailure(StrEnum):
+    """What a run does when the policy's solve fails (IPOPT reports no success)."""
+
+    #: hold the previous input and raise an alarm (the paper method: no move without a solver behind it)
+    hold = "hold"
+    #: baseline and ECM use the point IPOPT returned anyway (the original CSTR code never checked);
+    #: JSDR stops, as its original did
+    apply_returned = "apply_returned"
+    #: the run stops with the solver's error (the original subsea code, and every original JSDR)
+    stop = "stop"
+
+
 class NlpStart(StrEnum):
     """Where every model's steady-state solve and NLP (MA, ECM, JSDR) starts at cycle k."""
 
@@ -82,6 +94,7 @@ class Decision:
             (JSDR: the optima over its alphas; the engine records them filtered as ``u_band``).
         input_gain: the filter gain to apply to this target instead of the engine's (1: the whole
             move, an exploring JSDR target with ``input_filter: skip_exploring``); None: the engine's.
+        stop: the run must stop (``on_solver_failure: stop``, or JSDR under ``apply_returned``).
     """
 
     u_target: np.ndarray | None
@@ -91,6 +104,7 @@ class Decision:
     details: Record | None = None
     target_band: tuple[np.ndarray, np.ndarray] | None = None
     input_gain: float | None = None
+    stop: bool = False
 
 
 class Policy(Protocol):
@@ -123,6 +137,7 @@ class Build:
         seed: the run's seed (a policy's own random stream).
         horizon: the run's number of cycles.
         rebuild: rebuild every NLP at every solve (only to measure what building once saves).
+        on_failure: what a failed solve leads to (the scenario's ``on_solver_failure``).
     """
 
     case: CaseStudy
@@ -132,6 +147,7 @@ class Build:
     seed: int
     horizon: int
     rebuild: bool = False
+    on_failure: OnFailure = OnFailure.hold
 
 
 @dataclass(frozen=True)

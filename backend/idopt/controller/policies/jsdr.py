@@ -14,7 +14,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from idopt.controller import exploration
 from idopt.controller.jsdr_nlp import Divergence, JsdrInputs, JsdrProblem, JsdrSolution
-from idopt.controller.policies.base import Build, CycleContext, Decision, PolicySpec, Settings
+from idopt.controller.policies.base import Build, CycleContext, Decision, OnFailure, PolicySpec, Settings
 from idopt.controller.policies.ecm import Ecm, EcmEvaluation
 from idopt.data import Named, Number, Record
 from idopt.files import DataFile, resolve_data_file
@@ -218,6 +218,8 @@ class Jsdr:
         self.ecm = Ecm(build) if s.ecm_reference else None
         self.filter = s.input_filter
         self.u_range = case.u_ub - case.u_lb
+        # the original JSDR code stopped the run when any alpha's solve failed
+        self.stop_on_failure = build.on_failure is not OnFailure.hold
 
     def alphas(self, cycle: int) -> tuple[list[float], list[float]]:
         """(candidate alphas for the choice, alphas solved only for the band)."""
@@ -271,9 +273,10 @@ class Jsdr:
         seconds = sum(s.result.seconds for s, _ in solved)
         alphas = [_alpha_solve(s, c) for s, c in solved]
         ok = [s for s, c in solved if c and s.result.success]
-        if not ok:
-            failed = next((s.result.status for s, _ in solved if not s.result.success), "no_candidate")
-            return Decision(None, identified, failed, seconds, JsdrDetails(alphas=alphas))
+        failed = next((s.result.status for s, _ in solved if not s.result.success), None)
+        if not ok or (failed is not None and self.stop_on_failure):
+            return Decision(None, identified, failed or "no_candidate", seconds, JsdrDetails(alphas=alphas),
+                            stop=failed is not None and self.stop_on_failure)
         pick = min if self.alpha.rule is AlphaRule.min_value else max
         best = pick(ok, key=lambda s: s.value)
         good = np.array([s.u for s, _ in solved if s.result.success])
