@@ -3,6 +3,7 @@ non-dominated front and the report's figures, on hand-made study rows."""
 
 from __future__ import annotations
 
+import csv
 import math
 
 import pytest
@@ -102,3 +103,25 @@ def test_the_report_draws_the_trade_off_and_writes_the_pairing(tmp_path):
     csv_lines = (tmp_path / "pareto.csv").read_text().splitlines()
     assert len(csv_lines) == 5 and csv_lines[0].startswith("group,label,alpha,mean_economic_gap")
     assert "Each group minus ECM" in (tmp_path / "report.html").read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_the_documented_trade_off_pipeline_runs_end_to_end(tmp_path):
+    """docs/scripts/tradeoff.py, the command behind docs/results.md, on one seed and a few cycles."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "scripts" / "tradeoff.py"
+    spec = importlib.util.spec_from_file_location("tradeoff", path)
+    tradeoff = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tradeoff)
+    assert tradeoff.main(["--seeds", "1", "--alphas", "0.5", "--set", "cycles=3", "--out", str(tmp_path)]) == 0
+    for case in ("cstr", "subsea"):
+        folder = tmp_path / f"{case}_tradeoff"
+        with (folder / "pareto.csv").open() as fh:
+            labels = [r["label"] for r in csv.DictReader(fh)]
+        assert sorted(labels) == sorted(["baseline", "ecm", "alpha=0.5", "min_value", "value_of_information",
+                                         "value_of_information (horizon=200)"])
+        assert "| alpha=0.5 |" in (folder / "paired.md").read_text()
+        assert "Identification against economic loss" in (folder / "report.html").read_text()
