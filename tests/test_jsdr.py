@@ -81,3 +81,13 @@ def test_the_paper_rule_keeps_the_filter_outside_and_still_records_ecm():
         departure = float(np.max(np.abs(vec(c.u_next) - vec(c.policy.ecm_u_next)) / span))
         assert c.policy.departure == pytest.approx(departure, rel=1e-9, abs=1e-15)
         assert c.policy.exploring == (departure > 0.01)
+
+
+def test_the_filter_default_follows_the_rule_and_a_rule_without_ecm_is_refused():
+    def resolved(jsdr: dict):
+        return parse_scenario({**CSTR, "jsdr": jsdr}).jsdr.input_filter.value
+    assert resolved({}) == "outside"  # the paper's rule: the engine filters, as the paper's code
+    assert resolved({"alpha": {"rule": "value_of_information"}}) == "decision"
+    assert resolved({"alpha": {"rule": "value_of_information"}, "input_filter": "skip_exploring"}) == "skip_exploring"
+    with pytest.raises(ValueError, match="ecm_reference"):
+        parse_scenario({**CSTR, "jsdr": {"alpha": {"rule": "value_of_information"}, "ecm_reference": False}})
