@@ -11,7 +11,7 @@ named vectors are ``{name: value}`` mappings in the case's order.
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Annotated, Any, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
 from pydantic import Field
 
@@ -36,10 +36,11 @@ class SolverOutcome(Record):
 
 
 class AlarmEvent(Record):
-    """An alarm condition raised or cleared at this cycle (the service drives the ISA-18.2 life cycle)."""
+    """An alarm raised, updated (its model or priority changed) or cleared at this cycle (the service
+    drives the ISA-18.2 life cycle)."""
 
-    id: int = Field(description="engine alarm id, stable between 'raised' and its 'cleared'")
-    event: Literal["raised", "cleared"]
+    id: int = Field(description="engine alarm id: one per condition and run, kept when it re-activates")
+    event: Literal["raised", "updated", "cleared"]
     cycle: int
     kind: str = Field(description="degraded_state, shutdown, solver_failure, constraint_violation, outside_model_set")
     source: str = Field(description="tells apart conditions of one kind (the model, the constraint)")
@@ -91,8 +92,11 @@ class InputBand(Record):
 
 
 #: the per-cycle figures of the policy that ran, told apart by ``kind`` (each policy's ``details``)
-PolicyDetails = Annotated[Union[tuple(spec.details for spec in POLICIES.values())],  # noqa: UP007
-                          Field(discriminator="kind")]
+if TYPE_CHECKING:  # the union is built from the registry at run time
+    PolicyDetails = Record
+else:
+    PolicyDetails = Annotated[Union[tuple(spec.details for spec in POLICIES.values())],  # noqa: UP007
+                              Field(discriminator="kind")]
 
 
 class CycleRecord(Record):
@@ -142,7 +146,7 @@ class CycleRecord(Record):
 #: record fields left out of the live stream (large, and the page does not draw them)
 NOT_STREAMED: dict[str, Any] = {
     "dydu_measured": True, "mahalanobis2": True, "information": {"pairwise_kl": True},
-    "policy": {"alphas": True, "expected_cost": True, "total_modifier": True},
+    "policy": {"alphas": True, "expected_cost": True},
 }
 
 

@@ -21,14 +21,14 @@ from idopt.controller.exploration import MeasurementInformation, entropy, measur
 from idopt.controller.policies import CycleContext, Decision, NlpStart, Policy
 from idopt.engine.alarms import AlarmTracker
 from idopt.engine.assembly import RunError, assemble
-from idopt.engine.conditions import AlarmConditions
+from idopt.engine.conditions import AlarmConditions, identifies_by_belief
 from idopt.engine.operation import After, Operation
 from idopt.engine.record import ConstraintInfo, CycleRecord, InformationRecord, RunResult
 from idopt.engine.recorder import Recorder
 from idopt.engine.summary import summarize
 from idopt.errors import SolverFailure
 from idopt.model import numerics
-from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, Reading, RecordedCycle
+from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, PlantUnavailable, Reading, RecordedCycle
 from idopt.scenario.schema import AlgorithmName
 
 log = logging.getLogger(__name__)
@@ -66,9 +66,10 @@ class Run:
         self.observation_model = parts.observation_model
         self.belief, self.modifiers, self.estimator = parts.belief, parts.modifiers, parts.estimator
         self.operation = Operation(sc.shutdown, sc.maintenance, self.horizon, can_repair=self.plant.applies_inputs)
-        self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown)
+        self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown,
+                                          uses_belief=identifies_by_belief(self.algorithm))
         self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u)
-        self.alarms = AlarmTracker()
+        self.alarms = AlarmTracker(self.conditions.rules())
         self.cycle = 0
         self.u = self.u0.copy()
         self._model_x = [self.case.initial_state_guess(self.u0) for _ in self.models]
@@ -89,7 +90,8 @@ class Run:
         """Run cycle ``self.cycle + 1`` and return its record.
 
         ``observation`` (and its true-state ``label``, if known) is required for an external
-        plant (advisory mode) and ignored otherwise.
+        plant (advisory mode) and ignored otherwise. :class:`~idopt.plant.PlantUnavailable` (a
+        plant that cannot be reached) leaves the run at its last cycle, so the step can be retried.
         """
         if self.finished:
             raise RunError("the run is finished")
@@ -104,7 +106,11 @@ class Run:
             alarms = self._alarms(solver_status=None)
             record = self.recorder.shut_down(k, self.plant_cycle, alarms)
         else:
-            record = self._operating_cycle(k)
+            try:
+                record = self._operating_cycle(k)
+            except PlantUnavailable:
+                self.cycle -= 1  # the plant was not reached: nothing of cycle k happened
+                raise
         record = record.model_copy(update={"seconds": time.perf_counter() - started})
         self.records.append(record)
         after = self.operation.after(k)
@@ -171,7 +177,8 @@ class Run:
         margins = self.case.constraint_margins(obs.u, obs.y)
         alarms = self._alarms(solver_status=decision.status, identified=decision.identified, belief=belief,
                               mahalanobis2=mahalanobis2, u=obs.u, y=obs.y, margins=margins,
-                              held=decision.u_target is None)
+                              held=decision.u_target is None,
+                              total_modifier=getattr(decision.details, "total_modifier", None))
         return self.recorder.operating(k, self.plant_cycle, reading, belief, self.belief.last_skipped, decision,
                                        u_next, mahalanobis2, alarms, information)
 
@@ -186,11 +193,12 @@ class Run:
 
     def _alarms(self, solver_status: str | None, identified: str | None = None, belief: dict | None = None,
                 mahalanobis2: np.ndarray | None = None, u: np.ndarray | None = None, y: np.ndarray | None = None,
-                margins: dict | None = None, held: bool = True) -> list[dict]:
+                margins: dict | None = None, held: bool = True,
+                total_modifier: dict | None = None) -> list[dict]:
         conditions = self.conditions.evaluate(
             solver_status=solver_status, input_held=held, shut_down_at=self.operation.state.shutdown_cycle,
-            identified=identified, belief=belief,
-            mahalanobis2=mahalanobis2, u=u, y=y, margins=margins or {})
+            identified=identified, belief=belief, mahalanobis2=mahalanobis2, u=u, y=y, margins=margins or {},
+            total_modifier=total_modifier, active=frozenset(self.alarms.active_keys()))
         return self.alarms.evaluate(self.cycle, conditions)
 
     def _upcoming_disturbance(self, k: int) -> np.ndarray:
