@@ -162,8 +162,8 @@ def information_metrics(result: RunResult) -> dict:
         m["expected_information"] = float(np.mean([i.js for i in info]))
         sat = [i.saturation for i in info if i.saturation is not None and i.entropy_prior > 1e-3]
         m["saturation"] = float(np.mean(sat)) if sat else math.nan
-        near = [neighbour_kl(c, result.models) for c in running if c.information is not None]
-        near = [v for v in near if v is not None]
+        kls = [neighbour_kl(c, result.models) for c in running if c.information is not None]
+        near = [v for v in kls if v is not None]
         m["neighbour_kl"] = float(np.median(near)) if near else math.nan
     if result.algorithm == "ecm":
         m["exploration_cycles"] = 0

@@ -62,7 +62,7 @@ def median_not_reached(values: Sequence[float | None]) -> float:
     """Median with undefined values (the event never happened) counted as larger than any: the
     Kaplan-Meier median when every censored run is followed past every event. NaN if half or more
     never reach it."""
-    v = [float(x) if _finite(x) else math.inf for x in values]
+    v = [math.inf if x is None or not _finite(x) else float(x) for x in values]
     if not v:
         return math.nan
     med = float(np.median(v)) if np.sum(np.isinf(v)) * 2 < len(v) else math.inf
@@ -227,7 +227,7 @@ def paired_pareto_figure(rows: list[dict], reference: str = REFERENCE) -> go.Fig
             continue
         dx, dy = paired(ref, grows, ECONOMICS), paired(ref, grows, IDENTIFICATION[0])
         pts.append((fixed_alpha(grows), group_label(grows[0]), dx, dy, COLORS[i % len(COLORS)]))
-    alpha_pts = sorted([p for p in pts if p[0] is not None], key=lambda p: p[0])
+    alpha_pts = sorted([p for p in pts if p[0] is not None], key=lambda p: float(p[0] or 0.0))
     if alpha_pts:
         fig.add_trace(go.Scatter(x=[p[2]["mean_diff"] for p in alpha_pts], y=[p[3]["mean_diff"] for p in alpha_pts],
                                  mode="lines+markers+text", text=[f"{p[0]:g}" for p in alpha_pts],

@@ -181,14 +181,15 @@ class Study:
 
     def tasks(self) -> list[Task]:
         out = []
+        sweep = self.sweep
         for alg in self.algorithms:
-            if not self.swept(alg):
+            if sweep is None or not self.swept(alg):
                 out += [Task(self.data, self.base_dir, alg, s, alg, None, self.settle) for s in self.seeds]
                 continue
-            for value in self.sweep.values:
-                data = set_path(self.data, self.sweep.path, value)
-                parse_scenario(data, f"sweep {self.sweep.path}={value}", self.base_dir)
-                group = f"{alg} {self.sweep.path}={json.dumps(value)}"
+            for value in sweep.values:
+                data = set_path(self.data, sweep.path, value)
+                parse_scenario(data, f"sweep {sweep.path}={value}", self.base_dir)
+                group = f"{alg} {sweep.path}={json.dumps(value)}"
                 out += [Task(data, self.base_dir, alg, s, group, value, self.settle) for s in self.seeds]
         return out
 

@@ -7,7 +7,7 @@ import json
 import math
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
@@ -296,7 +296,7 @@ class Jsdr:
         rho = ctx.belief.predicted()
         price = exploration.price_of_information(rho, ev.costs, ev.chosen, a.horizon, a.identification_value)
         u_ecm = ev.solutions[ev.chosen].u
-        record = dict(regret=price.regret, misidentification=price.misidentification,
+        record: dict[str, Any] = dict(regret=price.regret, misidentification=price.misidentification,
                       uncertainty_cost=price.cost, entropy=price.entropy, price=price.price)
         if price.price <= 0:  # nothing to learn that is worth anything: ECM
             voi = ValueOfInformation(**record)
