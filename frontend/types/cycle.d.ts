@@ -53,6 +53,26 @@ export type DyduMeasured = {
 export type EconomicGap = number | null;
 export type Identified = string | null;
 /**
+ * H of the belief after the update
+ */
+export type Entropy = number;
+/**
+ * H of the belief the measurement updated (after the Markov prediction)
+ */
+export type EntropyPrior = number;
+/**
+ * entropy_prior - entropy: the information realised
+ */
+export type Gain = number;
+/**
+ * JS of the predictions at the applied input under the prior belief: the information expected (variational approximation, <= entropy_prior)
+ */
+export type Js = number;
+/**
+ * js / entropy_prior: near 1, any input would settle the belief (null: prior entropy 0)
+ */
+export type Saturation = number | null;
+/**
  * r^T Sigma^-1 r of each model's residual
  */
 export type Mahalanobis2 = {
@@ -89,7 +109,7 @@ export type Status = string;
 export type AppliedCandidate1 = string | null;
 export type Kind2 = "ecm";
 /**
- * the applied alpha (null: no eligible solve succeeded)
+ * the applied alpha (null: no eligible solve succeeded; value_of_information: 1 when ECM's input is applied)
  */
 export type Alpha = number | null;
 export type Alpha1 = number;
@@ -114,7 +134,79 @@ export type U1 = number[];
  */
 export type Value = number | null;
 export type Alphas = AlphaSolve[];
+/**
+ * max over inputs of |u_next - ecm_u_next| / input range
+ */
+export type Departure = number | null;
+/**
+ * ECM's target at this state (null: not computed)
+ */
+export type EcmTarget = {
+  [k: string]: number;
+} | null;
+/**
+ * the input ECM would apply next at this state
+ */
+export type EcmUNext = {
+  [k: string]: number;
+} | null;
+/**
+ * the target departs from ECM's by more than the tolerance
+ */
+export type Exploring = boolean;
+/**
+ * the engine applied the target whole (input_filter decision: the NLP's optimum is the filtered input; skip_exploring: an exploring target)
+ */
+export type FilterSkipped = boolean;
 export type Kind3 = "jsdr";
+/**
+ * the alpha of that price (null: price 0, nothing solved)
+ */
+export type Alpha2 = number | null;
+/**
+ * H(rho), nats
+ */
+export type Entropy1 = number;
+/**
+ * E_rho[phi] at the NLP's alpha = 1 optimum as applied (the exploiting input of the same set)
+ */
+export type ExploitExpectedCost = number | null;
+/**
+ * JS at the alpha = 1 optimum as applied, nats
+ */
+export type ExploitInformation = number | null;
+/**
+ * the rule chose the exploring input
+ */
+export type Explore = boolean;
+/**
+ * E_rho[phi] at the exploring input as applied
+ */
+export type ExploreExpectedCost = number | null;
+/**
+ * JS at the exploring input as applied, nats
+ */
+export type ExploreInformation = number | null;
+/**
+ * price (JS gain) - max(cost loss, 0); explores when > 0
+ */
+export type Margin = number | null;
+/**
+ * identification_value (1 - max rho)
+ */
+export type Misidentification = number;
+/**
+ * lambda = T U / H: the worth of a nat
+ */
+export type Price = number;
+/**
+ * expected regret of ECM's input under the belief
+ */
+export type Regret = number;
+/**
+ * U = regret + misidentification, per cycle
+ */
+export type UncertaintyCost = number;
 /**
  * production rate with the measured outputs
  */
@@ -171,6 +263,10 @@ export interface CycleRecord {
   dydu_measured?: DyduMeasured;
   economic_gap?: EconomicGap;
   identified?: Identified;
+  /**
+   * expected and realised information
+   */
+  information?: InformationRecord | null;
   mahalanobis2?: Mahalanobis2;
   /**
    * simulated plants only
@@ -228,6 +324,27 @@ export interface ConstraintMargins {
  * known disturbances of the cycle
  */
 export interface Disturbance {
+  [k: string]: number;
+}
+/**
+ * What this cycle's measurement told about the models (nats): expected, from the models'
+ * predictions at the applied input, and realised, by the belief update.
+ *
+ * This interface was referenced by `CycleRecord`'s JSON-Schema
+ * via the `definition` "InformationRecord".
+ */
+export interface InformationRecord {
+  entropy: Entropy;
+  entropy_prior: EntropyPrior;
+  gain: Gain;
+  js: Js;
+  pairwise_kl?: PairwiseKl;
+  saturation?: Saturation;
+}
+/**
+ * KL(N_m || N_n) = 1/2 |dz|^2_Sigma of the predictions at the applied input, per pair 'm|n' (m before n)
+ */
+export interface PairwiseKl {
   [k: string]: number;
 }
 /**
@@ -317,7 +434,7 @@ export interface Nlp1 {
   [k: string]: NlpOutcome;
 }
 /**
- * JSDR: the joint NLP at each alpha and the applied alpha.
+ * JSDR: the joint NLP at each alpha, the applied alpha, and ECM's input at the same state.
  *
  * This interface was referenced by `CycleRecord`'s JSON-Schema
  * via the `definition` "JsdrDetails".
@@ -325,7 +442,13 @@ export interface Nlp1 {
 export interface JsdrDetails {
   alpha?: Alpha;
   alphas: Alphas;
+  departure?: Departure;
+  ecm_target?: EcmTarget;
+  ecm_u_next?: EcmUNext;
+  exploring?: Exploring;
+  filter_skipped?: FilterSkipped;
   kind?: Kind3;
+  value_of_information?: ValueOfInformation | null;
 }
 /**
  * One solve of the joint JSDR NLP at a weight alpha.
@@ -340,6 +463,26 @@ export interface AlphaSolve {
   status: Status1;
   u: U1;
   value: Value;
+}
+/**
+ * The value-of-information rule at one cycle (phi units unless stated).
+ *
+ * This interface was referenced by `CycleRecord`'s JSON-Schema
+ * via the `definition` "ValueOfInformation".
+ */
+export interface ValueOfInformation {
+  alpha?: Alpha2;
+  entropy: Entropy1;
+  exploit_expected_cost?: ExploitExpectedCost;
+  exploit_information?: ExploitInformation;
+  explore?: Explore;
+  explore_expected_cost?: ExploreExpectedCost;
+  explore_information?: ExploreInformation;
+  margin?: Margin;
+  misidentification: Misidentification;
+  price: Price;
+  regret: Regret;
+  uncertainty_cost: UncertaintyCost;
 }
 /**
  * How the cycle's optimization went.
