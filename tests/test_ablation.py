@@ -83,15 +83,15 @@ def test_premature_shutdown_is_judged_by_the_plant(reference):
     m = run_metrics(result)
     assert m["shutdown_cycle"] == 160
     assert m["shutdown_plant_weight"] == pytest.approx(2.033333 + (3.666667 - 2.033333) * 9 / 49, rel=1e-4)
-    assert m["premature_shutdown_plant"] == 0.0 and m["false_shutdown"] == 1.0  # the label-based one says false
+    assert m["premature_shutdown_plant"] == 0.0 and m["label_false_shutdown"] == 1.0  # the label-based one says false
     assert m["last_operating_cycle"] == 160 and m["followup_D2"] == 160 - 151
-    assert not math.isnan(m["delay_D2"])
+    assert not math.isnan(m["label_delay_D2"])
 
 
 def _recorded(alg: str, group: str, setting: str, stream: str, shutdown: float) -> dict:
     return {"group": group, "algorithm": alg, "seed": 1,
             "sweep_value": {"key": group.split(" | ")[1], "setting": setting, "stream": stream},
-            "metrics": {"shutdown_cycle": shutdown, "delay_D1": 20.0, "delay_D2": 50.0}}
+            "metrics": {"shutdown_cycle": shutdown, "label_delay_D1": 20.0, "label_delay_D2": 50.0}}
 
 
 def test_an_ablation_on_the_recorded_streams_only_has_no_seeded_columns():

@@ -235,10 +235,10 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch)
         return [strip(v, leave) for v in record] if isinstance(record, list) else record
 
     assert len(cycles) == len(uninterrupted)
-    # the cycles 58fcff7 stored hold what it wrote (no blend weights, no IPOPT outcomes) ...
+    # the cycles 58fcff7 stored hold what it wrote (no blend weights, IPOPT outcomes or information) ...
     # (alarm events aside: 58fcff7's alarm tracker had no delays; its stored state resumes into today's
     # rules, which an uninterrupted run applies from cycle 1)
-    not_then = ("seconds", "health", "nlp", "iterations", "alarms")
+    not_then = ("seconds", "health", "nlp", "iterations", "information", "alarms")
     assert [strip(c, not_then) for c in cycles[:3]] == [strip(u, not_then) for u in uninterrupted[:3]]
     # ... and the run went on exactly as if uninterrupted
     assert [strip(c, ("seconds", "alarms")) for c in cycles[3:]] == [strip(c, ("seconds", "alarms"))

@@ -168,22 +168,25 @@ class ParametricNlp:
     def compiled(self) -> bool:
         return self._solver is not None and self._solver.compiled
 
-    def solve(self, w0: np.ndarray, p: np.ndarray) -> NlpResult:
+    def solve(self, w0: np.ndarray, p: np.ndarray, bounds: dict[str, np.ndarray] | None = None) -> NlpResult:
+        """Solve from w0 at parameters p; ``bounds`` replaces some of lbx, ubx, lbg, ubg for this solve."""
+        limits = self.bounds if bounds is None else {**self.bounds, **bounds}
         if self.rebuild:
             with SYMBOLIC_LOCK:
                 solver = ca.nlpsol(self.name, "ipopt", self._problem, self.options)
-            return self._solve_with(solver, w0, p, False)
+            return self._solve_with(solver, w0, p, False, limits)
         shared = self._solver
         assert shared is not None  # built in __init__ unless rebuild
         shared.switch_if_ready()
         is_compiled = shared.compiled
         with shared.pool.lend() as solver:  # stats() belong to this instance's last call
-            return self._solve_with(solver, w0, p, is_compiled)
+            return self._solve_with(solver, w0, p, is_compiled, limits)
 
-    def _solve_with(self, solver: ca.Function, w0: np.ndarray, p: np.ndarray, is_compiled: bool) -> NlpResult:
+    def _solve_with(self, solver: ca.Function, w0: np.ndarray, p: np.ndarray, is_compiled: bool,
+                    limits: dict[str, np.ndarray]) -> NlpResult:
         start = time.perf_counter()
         try:
-            sol = solver(x0=np.clip(w0, self.bounds["lbx"], self.bounds["ubx"]), p=p, **self.bounds)
+            sol = solver(x0=np.clip(w0, limits["lbx"], limits["ubx"]), p=p, **limits)
         except RuntimeError as exc:  # IPOPT aborted (e.g. an evaluation error it could not recover)
             seconds = time.perf_counter() - start
             log.warning("NLP %s raised: %s", self.name, exc)

@@ -13,7 +13,7 @@ from idopt.study.statistics import compare, fmt_interval, fmt_p, survival_of
 
 #: metrics of the table per case: (metric, heading); times to an event get a KM median
 TABLE_METRICS = {
-    "subsea": (("shutdown_cycle", "shutdown"), ("delay_D1", "D1 delay"), ("delay_D2", "D2 delay"),
+    "subsea": (("shutdown_cycle", "shutdown"), ("label_delay_D1", "D1 delay"), ("label_delay_D2", "D2 delay"),
                ("premature_shutdown_plant", "premature"), ("mean_economic_gap", "gap")),
     "cstr": (("held_from_cycle", "M13 held from"), ("fraction_correct_after_settle", "correct after 20"),
              ("mean_economic_gap", "gap")),
@@ -39,7 +39,7 @@ def recorded_cell(row: dict | None, case: str) -> str:
     m = row["metrics"]
     if case == "subsea":
         parts = [f"shutdown {_num(m.get('shutdown_cycle'))}" if _finite(m.get("shutdown_cycle")) else "no shutdown",
-                 f"D1 +{_num(m.get('delay_D1'))}", f"D2 +{_num(m.get('delay_D2'))}"]
+                 f"D1 +{_num(m.get('label_delay_D1'))}", f"D2 +{_num(m.get('label_delay_D2'))}"]
         if _finite(m.get("shutdown_plant_weight")):
             parts.append(f"D2 weight {m['shutdown_plant_weight']:.2f}")
         return ", ".join(parts)
@@ -49,7 +49,7 @@ def recorded_cell(row: dict | None, case: str) -> str:
 def seeded_cell(rows: list[dict], metric: str) -> str:
     if not rows:
         return "-"
-    if metric in ("shutdown_cycle", "held_from_cycle") or metric.startswith("delay_"):
+    if metric in ("shutdown_cycle", "held_from_cycle") or metric.startswith("label_delay_"):
         km = survival_of(rows, metric)
         if km.n == 0:
             return "-"

@@ -267,11 +267,11 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
     head = jobs.get("subsea_headline")
     if head is not None:
         base, ecm, jsdr = _rows(head, "baseline"), _rows(head, "ecm"), _rows(head, "jsdr")
-        c = compare(base, ecm, "false_identifications")
+        c = compare(base, ecm, "label_false_identifications")
         out.append(Claim("6.2.2", "ECM is superior to the baseline on D1: no chattering between H and D1",
                          better(c, lower_is_better=True), f"false identifications, ECM − baseline: {_paired_text(c)}",
                          fig.get("km_subsea_headline", "")))
-        d1 = compare(base, ecm, "delay_D1")
+        d1 = compare(base, ecm, "label_delay_D1")
         out.append(Claim("6.2.2", "ECM identifies D1 sooner than the baseline", better(d1, lower_is_better=True),
                          f"delay to D1, ECM − baseline: {_paired_text(d1)}", fig.get("km_subsea_headline", "")))
         prem = {a: [r["metrics"].get("premature_shutdown_plant") for r in _rows(head, a)] for a in
@@ -287,7 +287,7 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
                          "mean plant D2 weight then: " + ", ".join(
                              f"{a} {_num(shut[a].median)} at {weights[a]:.2f}" for a in prem),
                          fig.get("km_subsea_headline", "")))
-        d2 = compare(ecm, jsdr, "delay_D2")
+        d2 = compare(ecm, jsdr, "label_delay_D2")
         out.append(Claim("6.2.2", "JSDR identifies D2 less conservatively than ECM", better(d2, lower_is_better=True),
                          f"delay to D2, JSDR − ECM: {_paired_text(d2)}", fig.get("km_subsea_headline", "")))
         g = compare(base, ecm, "mean_economic_gap")
@@ -325,7 +325,7 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
     if mp is not None:
         values = []
         for g in dict.fromkeys(r["group"] for r in mp.rows):
-            km = survival_of(_rows(mp, g), "delay_D2")
+            km = survival_of(_rows(mp, g), "label_delay_D2")
             values.append(f"{g.split('=')[-1]}: D2 in {km.events}/{km.n}")
         out.append(Claim("5, Eq. 10", "the belief update of Eq. 10 identifies the degraded states",
                          "depends on the transition probability p", "; ".join(values),
@@ -353,8 +353,8 @@ def _km(km) -> str:
 # -- sensitivity tables -----------------------------------------------------------------------
 
 SENSITIVITY_METRICS = {
-    "subsea": (("delay_D1", "D1 delay"), ("delay_D2", "D2 delay"), ("shutdown_cycle", "shutdown"),
-               ("premature_shutdown_plant", "premature"), ("false_identifications", "false ids"),
+    "subsea": (("label_delay_D1", "D1 delay"), ("label_delay_D2", "D2 delay"), ("shutdown_cycle", "shutdown"),
+               ("premature_shutdown_plant", "premature"), ("label_false_identifications", "false ids"),
                ("mean_economic_gap", "gap")),
     "cstr": (("held_from_cycle", "M13 held from"), ("fraction_correct_after_settle", "correct after 20"),
              ("mean_economic_gap", "gap")),
@@ -366,7 +366,7 @@ def sensitivity_markdown(job: Job) -> str:
     metrics = SENSITIVITY_METRICS[case]
     groups = list(dict.fromkeys(r["group"] for r in job.rows))
     summary = aggregate(job.rows)
-    effect = metrics[0][0] if case == "cstr" else "delay_D2"
+    effect = metrics[0][0] if case == "cstr" else "label_delay_D2"
     header = ["value", *[h for _, h in metrics], f"Δ {effect} vs {groups[0].split(' ', 1)[-1]}",
               "Δ gap vs the same"]
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
@@ -557,8 +557,8 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
 
 
 #: the metrics the document's paired tables show
-KEY_METRICS = ("fraction_correct_after_settle", "held_from_cycle", "false_identifications", "delay_D1", "delay_D2",
-               "shutdown_cycle", "premature_shutdown_plant", "mean_economic_gap", "total_production")
+KEY_METRICS = ("fraction_correct_after_settle", "held_from_cycle", "label_false_identifications", "label_delay_D1",
+               "label_delay_D2", "shutdown_cycle", "premature_shutdown_plant", "mean_economic_gap", "total_production")
 
 
 def _key_pairs(rows: list[dict]) -> list[dict]:

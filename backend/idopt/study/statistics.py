@@ -210,8 +210,8 @@ def fmt_median(s: Survival) -> str:
 #: metrics that are times to an event, and the metric holding each one's censoring time
 def censoring_metric(metric: str) -> str | None:
     """The follow-up metric of a time-to-event metric (None: not a time to an event)."""
-    if metric.startswith("delay_"):
-        return "followup_" + metric[len("delay_"):]
+    if metric.startswith("label_delay_"):
+        return "followup_" + metric[len("label_delay_"):]
     if metric in ("held_from_cycle", "shutdown_cycle"):
         return "last_operating_cycle"
     return None
@@ -231,7 +231,7 @@ def event_times(rows: list[dict], metric: str) -> tuple[list[float], list[bool],
         m = r["metrics"]
         value = m.get(metric)
         if metric == "shutdown_cycle":
-            if "false_shutdown" not in m and "premature_shutdown_plant" not in m:
+            if "label_false_shutdown" not in m and "premature_shutdown_plant" not in m:
                 continue  # the case has no shutdown rule
         elif metric not in m:
             continue

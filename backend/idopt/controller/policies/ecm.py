@@ -3,11 +3,13 @@ modified cost under every model; the identified model is the most probable (Eq. 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
+from idopt.controller.economic import EconomicSolution
 from idopt.controller.policies.base import (
     Build,
     CycleContext,
@@ -31,6 +33,23 @@ class EcmDetails(Record):
     nlp: dict[str, NlpOutcome] = Field(default_factory=dict, description="each model's MA solve")
 
 
+@dataclass(frozen=True)
+class EcmEvaluation:
+    """ECM's figures at one cycle.
+
+    Attributes:
+        solutions: each model's MA optimum (the candidates), M of them.
+        values: V of each candidate, shape (M,) (inf: its solve failed).
+        costs: costs[i, j] = model j's modified cost at candidate i's input, shape (M, M) (NaN: not solved).
+        chosen: the candidate with the least V (None: none finite).
+    """
+
+    solutions: list[EconomicSolution]
+    values: np.ndarray
+    costs: np.ndarray
+    chosen: int | None
+
+
 class Ecm:
     """ECM; identification = argmax belief."""
 
@@ -42,32 +61,59 @@ class Ecm:
         self.steps = MaSteps(build.case, build.models, build.rebuild)
         self.on_failure = build.on_failure
 
-    def expected_cost(self, ctx: CycleContext, u: np.ndarray) -> float:
-        """V(u) = sum_m rho_m phi(u, y_ad,m(u)), each model's modified prediction at u."""
+    def model_costs(self, ctx: CycleContext, u: np.ndarray, also: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+        """V(u) = sum_m rho_m phi(u, y_ad,m(u)), and each model's phi(u, y_ad,m(u)), shape (M,).
+
+        A model of zero belief is not solved (its cost is NaN) unless ``also`` (bool, (M,)) asks
+        for it; V is inf if a solve of a model of nonzero belief fails.
+        """
         rho = ctx.belief.probabilities
         mods = ctx.modifiers
+        costs = np.full(len(self.models), np.nan)
         total = 0.0
         for j, model in enumerate(self.models):
-            if rho[j] == 0.0:  # exact: the term is zero
+            counted = rho[j] != 0.0  # exact: a zero term adds nothing
+            if not counted and (also is None or not also[j]):
                 continue
             ss = model.solve(u, ctx.thetas[j], ctx.start_state(j))
             if not ss.success:
-                return float("inf")
+                if counted:
+                    return float("inf"), costs
+                continue
             y_ad = ss.y + mods.epsilon[j] + mods.lam[j] @ (u - ctx.u_k)
-            total += rho[j] * self.case.phi(u, y_ad)
-        return total
+            costs[j] = self.case.phi(u, y_ad)
+            if counted:
+                total += rho[j] * costs[j]
+        return total, costs
 
-    def decide(self, ctx: CycleContext) -> Decision:
-        identified = ctx.belief.map_estimate()
+    def expected_cost(self, ctx: CycleContext, u: np.ndarray) -> float:
+        """V(u) = sum_m rho_m phi(u, y_ad,m(u)), each model's modified prediction at u."""
+        return self.model_costs(ctx, u)[0]
+
+    def evaluate(self, ctx: CycleContext, also: np.ndarray | None = None) -> EcmEvaluation:
+        """Every model's MA optimum and the cost of each under every model (of nonzero belief, and
+        those ``also`` names, bool (M,))."""
         sols = [self.steps.solve(ctx, i) for i in range(len(self.models))]
-        seconds = sum(s.result.seconds for s in sols)
+        costs = np.full((len(sols), len(self.models)), np.nan)
+        values = np.full(len(sols), np.inf)
         # as the original CSTR code, a failed solve's returned point is scored like the others
         scored = [s.result.success or (self.on_failure is OnFailure.apply_returned and np.all(np.isfinite(s.u)))
                   for s in sols]
-        values = np.array([self.expected_cost(ctx, s.u) if ok else np.inf for s, ok in zip(sols, scored, strict=True)])
-        inputs = self.case.input_names
+        for i, (s, ok) in enumerate(zip(sols, scored, strict=True)):
+            if ok:
+                values[i], costs[i] = self.model_costs(ctx, s.u, also)
         finite = np.any(np.isfinite(values))
-        i = int(np.argmin(values)) if finite else None
+        return EcmEvaluation(sols, values, costs, int(np.argmin(values)) if finite else None)
+
+    def decide(self, ctx: CycleContext) -> Decision:
+        return self.decision(ctx, self.evaluate(ctx))
+
+    def decision(self, ctx: CycleContext, ev: EcmEvaluation) -> Decision:
+        """ECM's decision from its evaluation."""
+        identified = ctx.belief.map_estimate()
+        sols, values, i = ev.solutions, ev.values, ev.chosen
+        seconds = sum(s.result.seconds for s in sols)
+        inputs = self.case.input_names
         details = EcmDetails(
             candidates={n: dict(zip(inputs, s.u.tolist(), strict=True)) for n, s in zip(self.names, sols, strict=True)},
             expected_cost={n: (float(v) if np.isfinite(v) else None) for n, v in zip(self.names, values, strict=True)},
