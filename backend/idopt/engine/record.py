@@ -65,6 +65,7 @@ class OptimumRecord(Record):
 
     u: Named
     phi: float
+    production: Number = Field(default=None, description="production rate at the optimum (cases with a production)")
 
 
 class InputBand(Record):
@@ -95,6 +96,10 @@ class CycleRecord(Record):
         default=None, description="gradient estimate, {output: {input: value}}")
     belief: Named | None = Field(default=None, description="posterior over the models after this cycle")
     belief_skipped: bool = Field(default=False, description="the as-coded skip rule left the belief unchanged")
+    belief_used: bool = Field(
+        default=True, description="the policy identified and decided by this belief; false for a policy that "
+        "identifies otherwise (the baseline: least total modifier), whose belief is a monitor only, not its "
+        "identification (see identified)")
     identified: str | None = None
     u_target: Named | None = Field(default=None, description="the policy's target u* before the input filter")
     u_next: Named = Field(description="input for the next cycle (held at a failure)")
@@ -107,7 +112,9 @@ class CycleRecord(Record):
     policy: PolicyDetails | None = Field(default=None, description="the policy's own figures")
     truth: TruthRecord | None = Field(default=None, description="simulated plants only")
     optimum: OptimumRecord | None = Field(default=None, description="simulated plants only")
-    economic_gap: Number = Field(default=None, description="truth.phi - optimum.phi")
+    economic_gap: Number = Field(
+        default=None, description="truth.phi - optimum.phi; at a shut-down cycle 0 - optimum.phi (a stopped "
+        "plant produces nothing: the optimum's whole value is lost)")
     alarms: list[AlarmEvent] = Field(default_factory=list)
     seconds: Number = Field(default=None, description="wall-clock seconds of the cycle (null with --no-timings)")
     phi_vs_baseline: Number = Field(

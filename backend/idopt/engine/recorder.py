@@ -32,10 +32,13 @@ class Recorder:
         models: the candidate model names, in belief order.
         optimum: the true plant optimum (simulated plants), or None.
         k_u: the input filter gain (the JSDR band is drawn at the filtered inputs).
+        belief_used: whether the policy identifies by the belief (``PolicySpec.identifies_by_belief``).
     """
 
-    def __init__(self, case: CaseStudy, models: list[str], optimum: PlantOptimum | None, k_u: float):
+    def __init__(self, case: CaseStudy, models: list[str], optimum: PlantOptimum | None, k_u: float,
+                 belief_used: bool = True):
         self.case, self.models, self.optimum, self.k_u = case, models, optimum, k_u
+        self.belief_used = belief_used
         self.inputs, self.outputs = case.input_names, case.output_names
 
     def operating(self, cycle: int, plant_cycle: int, reading: Reading, belief: dict[str, float],
@@ -48,15 +51,15 @@ class Recorder:
             fields["truth"] = TruthRecord(
                 state=truth.label, health=truth.health, y=named(outs, truth.y), phi=case.phi(obs.u, truth.y),
                 constraint_margins=case.constraint_margins(obs.u, truth.y), production=case.production(obs.u, truth.y))
-            opt = self.optimum.solve(case.plant_theta(plant_cycle, obs.disturbance)) if self.optimum else None
-            if opt is not None and opt.result.success:
-                fields["optimum"] = OptimumRecord(u=named(ins, opt.u), phi=opt.phi)
-                fields["economic_gap"] = fields["truth"].phi - opt.phi
+            optimum = self._optimum(plant_cycle, obs.disturbance)
+            if optimum is not None:
+                fields["optimum"] = optimum
+                fields["economic_gap"] = fields["truth"].phi - optimum.phi
         return CycleRecord(
             cycle=cycle, plant_cycle=plant_cycle, plant_state=PlantState.running, true_state=reading.label,
             disturbance=named(case.disturbance_names, obs.disturbance), u_applied=named(ins, obs.u),
             y_measured=named(outs, obs.y), dydu_measured={o: named(ins, obs.dydu[i]) for i, o in enumerate(outs)},
-            belief=belief, belief_skipped=belief_skipped, identified=decision.identified,
+            belief=belief, belief_skipped=belief_skipped, belief_used=self.belief_used, identified=decision.identified,
             u_target=None if decision.u_target is None else named(ins, decision.u_target),
             u_next=named(ins, u_next), mahalanobis2=named(self.models, mahalanobis2),
             phi=case.phi(obs.u, obs.y), constraint_margins=case.constraint_margins(obs.u, obs.y),
@@ -65,6 +68,14 @@ class Recorder:
             u_band=self._band(decision, obs.u), policy=decision.details, alarms=[AlarmEvent(**a) for a in alarms],
             **fields,
         )
+
+    def _optimum(self, plant_cycle: int, disturbance: np.ndarray) -> OptimumRecord | None:
+        """The true plant optimum at the plant's age and the cycle's disturbance (None if unsolved)."""
+        opt = self.optimum.solve(self.case.plant_theta(plant_cycle, disturbance)) if self.optimum else None
+        if opt is None or not opt.result.success:
+            return None
+        y = self.optimum.model.output_matrix @ np.asarray(opt.x).ravel()
+        return OptimumRecord(u=named(self.inputs, opt.u), phi=opt.phi, production=self.case.production(opt.u, y))
 
     def _band(self, decision: Decision, u_k: np.ndarray) -> InputBand | None:
         """The policy's range of targets at the inputs the filter makes of them."""
@@ -78,13 +89,19 @@ class Recorder:
         u_named = named(self.inputs, u)
         return CycleRecord(
             cycle=cycle, plant_cycle=plant_cycle, plant_state=PlantState.running, u_applied=u_named, u_next=u_named,
-            belief=belief, identified=identified,
+            belief=belief, belief_used=self.belief_used, identified=identified,
             solver=SolverOutcome(status="plant_solve_failed", seconds=0.0, message=message),
             alarms=[AlarmEvent(**a) for a in alarms])
 
     def shut_down(self, cycle: int, plant_cycle: int, alarms: list[dict]) -> CycleRecord:
+        """A cycle of a shut-down plant. With a simulated plant it records the optimum it forgoes: the economic
+        gap is 0 - phi* (a stopped plant produces nothing, so its cost is 0)."""
         zero = named(self.inputs, np.zeros(len(self.inputs)))
+        fields: dict = {}
+        optimum = self._optimum(plant_cycle, self.case.disturbance_at(cycle))
+        if optimum is not None:
+            fields.update(optimum=optimum, economic_gap=0.0 - optimum.phi)
         return CycleRecord(
             cycle=cycle, plant_cycle=plant_cycle, plant_state=PlantState.shutdown, u_applied=zero, u_next=zero,
-            production=0.0 if self.case.production_unit else None,
+            production=0.0 if self.case.production_unit else None, belief_used=self.belief_used, **fields,
             solver=SolverOutcome(status="plant_shut_down", seconds=0.0), alarms=[AlarmEvent(**a) for a in alarms])

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from idopt.controller.policies import CycleContext, Decision, NlpStart, Policy
+from idopt.controller.policies import POLICIES, CycleContext, Decision, NlpStart, Policy
 from idopt.engine.alarms import AlarmTracker
 from idopt.engine.assembly import RunError, assemble
 from idopt.engine.conditions import AlarmConditions
@@ -66,7 +66,8 @@ class Run:
         self.belief, self.modifiers, self.estimator = parts.belief, parts.modifiers, parts.estimator
         self.operation = Operation(sc.shutdown, sc.maintenance, self.horizon, can_repair=self.plant.applies_inputs)
         self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown)
-        self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u)
+        self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u,
+                                 belief_used=POLICIES[self.algorithm.value].identifies_by_belief)
         self.alarms = AlarmTracker()
         self.cycle = 0
         self.u = self.u0.copy()

@@ -85,6 +85,13 @@ def run_metrics(result: RunResult, settle: int = 20) -> dict:
         m["false_shutdown"] = float(shutdown is not None and label != result.shutdown_model)
     gaps = [c.economic_gap for c in running if c.economic_gap is not None]
     m["mean_economic_gap"] = float(np.mean(gaps)) if gaps else math.nan
+    # The whole horizon: a shut-down cycle's gap is the optimum's whole value (a stopped plant's cost is 0).
+    horizon = [c.economic_gap for c in cycles if c.economic_gap is not None]
+    m["horizon_mean_economic_gap"] = float(np.mean(horizon)) if horizon else math.nan
+    lost = [c.optimum.production for c in cycles if not c.running and c.optimum is not None
+            and c.optimum.production is not None]
+    if result.shutdown_cycle is not None or lost:
+        m["lost_production"] = float(np.sum(lost))
     production = [c.truth.production for c in cycles if c.truth is not None and c.truth.production is not None]
     if production:
         m["total_production"] = float(np.sum(production))
@@ -103,6 +110,31 @@ def run_metrics(result: RunResult, settle: int = 20) -> dict:
     seconds = [c.seconds for c in cycles if c.seconds is not None]
     m["seconds_per_cycle"] = float(np.mean(seconds)) if seconds else math.nan
     return m
+
+
+def with_common_window(rows: list[dict]) -> list[dict]:
+    """The rows with ``common_window_economic_gap`` and ``common_window_cycles`` added: the mean
+    economic gap over the cycles where every run of the same seed (every compared algorithm and
+    sweep value) was operating, so runs that shut down at different cycles are compared over the
+    same window. Needs each row's compact ``trajectory`` (``running``, ``economic_gap``)."""
+    by_seed: dict[int, list[dict]] = {}
+    for row in rows:
+        by_seed.setdefault(row["seed"], []).append(row)
+    out = []
+    for row in rows:
+        window = set.intersection(*(_operating_cycles(r["trajectory"]) for r in by_seed[row["seed"]]))
+        traj = row["trajectory"]
+        gaps = [g for k, g in zip(traj["cycle"], traj["economic_gap"], strict=True) if k in window and g is not None]
+        metrics = {**row["metrics"], "common_window_cycles": len(window),
+                   "common_window_economic_gap": float(np.mean(gaps)) if gaps else math.nan}
+        out.append({**row, "metrics": metrics})
+    return out
+
+
+def _operating_cycles(trajectory: dict) -> set[int]:
+    # rows stored before ``running`` was recorded: a shut-down cycle then had no economic gap
+    running = trajectory.get("running") or [g is not None for g in trajectory["economic_gap"]]
+    return {k for k, r in zip(trajectory["cycle"], running, strict=True) if r}
 
 
 def mean_ci(values: list[float]) -> dict:

@@ -26,8 +26,15 @@ DESCRIPTIONS = {
     "held_from_cycle": "cycle from which the final true state is identified to the end",
     "shutdown_cycle": "cycle of the N-th consecutive shutdown-state identification",
     "false_shutdown": "shutdown while the plant was not really in the shutdown state",
-    "mean_economic_gap": "mean phi_true - phi* per operating cycle",
-    "total_production": "total production (true, per SS period)",
+    "mean_economic_gap": "mean phi_true - phi* over the run's own operating cycles (runs that shut down "
+                         "at different cycles are averaged over different windows: compare the next two)",
+    "common_window_economic_gap": "mean phi_true - phi* over the cycles where every compared run of the seed "
+                                  "operated (the common window)",
+    "common_window_cycles": "cycles in the common window of the seed",
+    "horizon_mean_economic_gap": "mean phi_true - phi* over the whole horizon, a shut-down cycle counting "
+                                 "0 - phi* (its whole optimum value lost)",
+    "total_production": "total production over the horizon (true, per SS period; 0 while shut down)",
+    "lost_production": "production the plant optimum would have made in the shut-down cycles",
     "constraint_violation_cycles": "cycles with a true constraint violated by more than 1 % of its bound",
     "worst_constraint_violation": "largest true constraint violation",
     "solver_failures": "cycles whose solves failed (input held)",
@@ -91,7 +98,10 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 def _belief_figure(rows: list[dict]) -> go.Figure:
     groups = list(dict.fromkeys(r["group"] for r in rows))
-    fig = make_subplots(rows=len(groups), cols=1, shared_xaxes=True, subplot_titles=groups,
+    # a policy that does not identify by its belief (the baseline) says so on its panel
+    monitor = {r["group"] for r in rows if not r["trajectory"].get("belief_used", True)}
+    titles = [f"{g} (belief monitored only; not its identification)" if g in monitor else g for g in groups]
+    fig = make_subplots(rows=len(groups), cols=1, shared_xaxes=True, subplot_titles=titles,
                         vertical_spacing=0.08 if len(groups) < 6 else 0.03)
     models = rows[0]["models"]
     for gi, group in enumerate(groups, start=1):
@@ -141,8 +151,9 @@ def write_report(path: Path, title: str, command: str, rows: list[dict], summary
     figs = [_belief_figure(rows)]
     if delays:
         figs.append(_box_figure(rows, delays, "Identification delays per seed", "cycles"))
-    figs.append(_box_figure(rows, ["mean_economic_gap"], "Economic gap to the plant optimum per seed",
-                            "phi_true - phi* per cycle"))
+    gaps = [m for m in ("mean_economic_gap", "common_window_economic_gap", "horizon_mean_economic_gap")
+            if m in metrics]
+    figs.append(_box_figure(rows, gaps, "Economic gap to the plant optimum per seed", "phi_true - phi* per cycle"))
     if any("total_production" in r["metrics"] for r in rows):
         figs.append(_box_figure(rows, ["total_production"], "Total production per seed", "production"))
     head = "".join(f"<th>{html.escape(g)}</th>" for g in summary)

@@ -32,7 +32,7 @@ from idopt.scenario.loader import (
     resolve_scenario_path,
     set_path,
 )
-from idopt.study.metrics import run_metrics
+from idopt.study.metrics import run_metrics, with_common_window
 
 
 @dataclass(frozen=True)
@@ -84,12 +84,23 @@ class Task:
 def compact_trajectory(result: RunResult) -> dict:
     """The per-cycle series the report draws (belief, identification, inputs, economics)."""
     cycles = result.cycles
+
+    def band(side: str) -> dict:
+        return {i: [getattr(c.u_band, side)[i] if c.u_band else None for c in cycles] for i in result.inputs}
+
     return {
         "cycle": [c.cycle for c in cycles],
+        "running": [c.running for c in cycles],
         "true_state": [c.true_state for c in cycles],
         "identified": [c.identified for c in cycles],
+        # the baseline's belief is a monitor, not its identification (CycleRecord.belief_used)
+        "belief_used": all(c.belief_used for c in cycles),
         "belief": {m: [c.belief.get(m) if c.belief else None for c in cycles] for m in result.models},
         "u_applied": {i: [c.u_applied[i] for c in cycles] for i in result.inputs},
+        "alpha": [c.alpha for c in cycles],
+        "u_band_lower": band("lower"),
+        "u_band_upper": band("upper"),
+        "true_phi": [c.truth.phi if c.truth is not None else None for c in cycles],
         "economic_gap": [c.economic_gap for c in cycles],
         "production": [c.truth.production if c.truth is not None else c.production for c in cycles],
     }
@@ -171,7 +182,8 @@ class Study:
 
     def run(self, workers: int = 1, scheduler: str | None = None,
             progress: Callable[[dict, bool], None] | None = None) -> list[dict]:
-        """Execute the missing tasks; return every row sorted by (group, seed).
+        """Execute the missing tasks; return every row sorted by (group, seed), with the
+        common-window metrics of the study's runs (:func:`~idopt.study.metrics.with_common_window`).
 
         ``progress(row, reused)`` is called once per task.
         """
@@ -203,7 +215,8 @@ class Study:
                 for fut in as_completed(futures):
                     done(futures[fut], fut.result())
         order = {t.key: i for i, t in enumerate(tasks)}
-        return sorted(rows.values(), key=lambda r: order[r["key"]])
+        # the stored rows keep their own metrics; the cross-run comparison is of this study's runs
+        return with_common_window(sorted(rows.values(), key=lambda r: order[r["key"]]))
 
     @staticmethod
     def _run_dask(todo: list[Task], scheduler, done) -> None:

@@ -156,6 +156,9 @@ class PolicySpec:
         details: the record of its per-cycle figures (a :class:`idopt.data.Record` with a
             ``kind`` field equal to ``name``).
         description: one line for users.
+        identifies_by_belief: whether the policy's identification is the belief's most probable
+            model; a policy that identifies otherwise (the baseline) still reports a belief, as a
+            monitor only (``CycleRecord.belief_used``).
     """
 
     name: str
@@ -163,3 +166,4 @@ class PolicySpec:
     details: type[Record]
     settings: type[Settings] | None = None
     description: str = ""
+    identifies_by_belief: bool = True

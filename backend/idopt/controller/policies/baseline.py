@@ -81,4 +81,5 @@ class Baseline:
 
 
 SPEC = PolicySpec("baseline", Baseline, BaselineDetails, BaselineSettings,
-                  "Alg. 1: the model with the least total modifier, then its MA step")
+                  "Alg. 1: the model with the least total modifier, then its MA step",
+                  identifies_by_belief=False)
