@@ -224,6 +224,37 @@ def cmd_score(args) -> int:
     return 0
 
 
+def cmd_claims(args) -> int:
+    """Every claim of the paper checked on both methods; writes the claims document."""
+    import shlex
+
+    from idopt.study.claims_run import run_suite, studies
+
+    try:
+        seeds = _seeds(args.seeds)
+    except ValueError as exc:
+        raise RunError(f"--seeds: {exc}") from None
+    out, doc = Path(args.out), Path(args.doc)
+    total = sum(len(s.tasks()) for _, _, s in studies(seeds, out))
+    command = "idopt claims " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["claims"] \
+        else f"idopt claims --seeds {args.seeds}"
+    with _progress(total) as bar:
+        job = bar.add_task("claims", total=total, state="")
+
+        def tick(row: dict, reused: bool) -> None:
+            bar.update(job, advance=1, state=f"{row['scenario']} {row['group']} seed {row['seed']}"
+                                              f"{' (stored)' if reused else ''}")
+
+        findings = run_suite(seeds, out, doc, command, workers=args.workers, progress=tick)
+    table = Table(title=f"The paper's claims ({doc})")
+    for col in ("claim", "verdict"):
+        table.add_column(col)
+    for f in findings:
+        table.add_row(f.claim.key, f.verdict)
+    Console().print(table)
+    return 0
+
+
 def cmd_serve(args) -> int:
     from idopt.api.main import serve
 
@@ -288,6 +319,13 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--metrics", help="comma-separated metrics for the printed table (default: all)")
     st.add_argument("--per-seed", action="store_true", help="also print every run's metrics")
     st.set_defaults(func=cmd_study)
+
+    cl = sub.add_parser("claims", help="check every claim of the paper on both methods; write the claims document")
+    cl.add_argument("--seeds", default="10", help="N (seeds 1..N), A-B, or a comma list")
+    cl.add_argument("--out", default="out/claims", help="runs folder (resumes what is stored there)")
+    cl.add_argument("--doc", default="docs/claims.md", help="the document to write")
+    cl.add_argument("--workers", type=int, default=1, help="local processes")
+    cl.set_defaults(func=cmd_claims)
 
     s = sub.add_parser("serve", help="start the operator service")
     s.add_argument("--host", default=None)

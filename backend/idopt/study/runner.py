@@ -23,6 +23,7 @@ import yaml
 from idopt import __version__
 from idopt.engine import Run, RunResult
 from idopt.engine.output import sanitize
+from idopt.errors import SolverFailure
 from idopt.model import numerics
 from idopt.scenario import parse_scenario
 from idopt.scenario.loader import (
@@ -101,21 +102,32 @@ def compact_trajectory(result: RunResult) -> dict:
         "u_band_lower": band("lower"),
         "u_band_upper": band("upper"),
         "true_phi": [c.truth.phi if c.truth is not None else None for c in cycles],
+        "health": {m: [c.truth.health.get(m) if c.truth is not None else None for c in cycles]
+                   for m in result.models},
+        "true_margins": {k.name: [c.truth.constraint_margins.get(k.name) if c.truth is not None else None
+                                  for c in cycles] for k in result.constraints},
+        "optimum_u": {i: [c.optimum.u[i] if c.optimum is not None else None for c in cycles] for i in result.inputs},
         "economic_gap": [c.economic_gap for c in cycles],
         "production": [c.truth.production if c.truth is not None else c.production for c in cycles],
     }
 
 
 def execute(task: Task) -> dict:
-    """Run one task (in a worker) and return its row: identity, metrics and trajectory.
+    """Run one task (in a worker) and return its row: identity, metrics and trajectory
+    (``stopped``: the solver failure that ended a run under ``on_solver_failure: stop``, else None).
 
     A worker process builds each problem's solvers once and reuses them, its steady states and
     its plant optima for every later run (:mod:`idopt.model.shared`)."""
     scenario = parse_scenario(task.scenario, f"study task {task.key}", task.base_dir)
-    result = Run(scenario, algorithm=task.algorithm, seed=task.seed).run()
+    run = Run(scenario, algorithm=task.algorithm, seed=task.seed)
+    stopped = None
+    try:
+        result = run.run()
+    except SolverFailure as exc:  # on_solver_failure: stop (as coded) ends this run, not the study
+        result, stopped = run.result(), str(exc)
     return sanitize({
         "key": task.key, "fingerprint": task.fingerprint, "group": task.group, "algorithm": task.algorithm,
-        "seed": task.seed, "sweep_value": task.sweep_value, "scenario": scenario.name,
+        "seed": task.seed, "sweep_value": task.sweep_value, "scenario": scenario.name, "stopped": stopped,
         "metrics": run_metrics(result, task.settle), "trajectory": compact_trajectory(result),
         "models": result.models,
     })
