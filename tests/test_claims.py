@@ -116,7 +116,7 @@ def test_the_suite_runs_on_two_seeds_and_writes_the_document(tmp_path, reference
     from idopt.cli import main
 
     doc = tmp_path / "claims.md"
-    assert main(["claims", "--seeds", "2", "--out", str(tmp_path / "runs"), "--doc", str(doc)]) == 0
+    assert main(["claims", "--seeds", "2", "--workers", "2", "--out", str(tmp_path / "runs"), "--doc", str(doc)]) == 0
     text = doc.read_text()
     assert text.startswith("# The paper's claims, checked")
     for claim in CLAIMS:

@@ -247,12 +247,17 @@ def cstr_baseline_chatters_in_family_1(ev: Evidence) -> dict[str, Outcome]:
 
 
 def cstr_baseline_converges_to_optimum(ev: Evidence) -> dict[str, Outcome]:
-    """Baseline: median |F1 - F1*| over the last 20 cycles (L/min, F1* the true plant optimum);
-    holds for a run below 0.5 L/min (about 10 % of F1* = 4.72)."""
+    """Baseline: median |F1 - F1*| over the last 20 cycles (L/min, F1* the true plant optimum)
+    below 0.5 L/min (about 10 % of F1* = 4.72), while a model other than M13 is identified in
+    some of those cycles (80 % of the seeds each)."""
     def dist(r):
         u, opt = _at(r, ("u_applied", "F1"), 31), _at(r, ("optimum_u", "F1"), 31)
         return float(np.median([abs(a - b) for a, b in zip(u, opt, strict=True) if b is not None]))
-    return per_run(ev, "cstr", "baseline", dist, lambda v: v < 0.5, " L/min")
+
+    def wrong(r):
+        return _mean([i != PLANT_MODEL for i in _at(r, "identified", 31)])
+    return combine(per_run(ev, "cstr", "baseline", dist, lambda v: v < 0.5, " L/min"),
+                   per_run(ev, "cstr", "baseline", wrong, lambda v: v > 0, " of cycles on a wrong model"))
 
 
 def cstr_ecm_identifies_best_model(ev: Evidence) -> dict[str, Outcome]:
