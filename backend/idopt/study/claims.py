@@ -6,7 +6,8 @@ sources:
 
 * ``as_coded_recorded``: the original code's recorded noise realisation (one run per algorithm;
   subsea JSDR: the recorded fixed α = 0.95 run with its own noise file);
-* ``as_coded_seeded``: the as-coded method on seeded noise, seeds 1..N;
+* ``as_coded_seeded``: the as-coded method on seeded noise, seeds 1..N (subsea JSDR with the
+  recorded run's fixed α = 0.95);
 * ``paper``: the paper method, seeds 1..N (common random numbers across the algorithms).
 
 A per-run claim holds under a seeded source when it holds in at least :data:`HOLD_FRACTION` of
@@ -34,11 +35,22 @@ SOURCES = ("as_coded_recorded", "as_coded_seeded", "paper")
 HOLD_FRACTION = 0.8
 #: significance level of the paired comparisons
 ALPHA_LEVEL = 0.05
-#: the recorded realisation of each as-coded case, per algorithm: scenario overrides
-RECORDED = {
-    "cstr": {alg: () for alg in ALGORITHMS},
-    "subsea": {"baseline": (), "ecm": (),
-               "jsdr": (("jsdr.alpha", 0.95), ("noise.recorded", "reference:noise/subsea_jsdr_recorded.json"))},
+#: the as-coded method on seeded noise: the recorded noise file left out
+SEEDED = (("noise.recorded", None),)
+#: the subsea JSDR as the recorded JSDR run had it: a fixed alpha = 0.95 (the as-coded rule's ten
+#: random strata cost four times the NLPs per cycle)
+SUBSEA_JSDR = (("jsdr.alpha", 0.95),)
+#: scenario overrides of each as-coded source, per case study and algorithm
+AS_CODED = {
+    "as_coded_recorded": {
+        "cstr": {alg: () for alg in ALGORITHMS},
+        "subsea": {"baseline": (), "ecm": (),
+                   "jsdr": (*SUBSEA_JSDR, ("noise.recorded", "reference:noise/subsea_jsdr_recorded.json"))},
+    },
+    "as_coded_seeded": {
+        "cstr": {alg: SEEDED for alg in ALGORITHMS},
+        "subsea": {"baseline": SEEDED, "ecm": SEEDED, "jsdr": (*SEEDED, *SUBSEA_JSDR)},
+    },
 }
 
 Rows = dict[str, list[dict]]  # algorithm -> rows sorted by seed

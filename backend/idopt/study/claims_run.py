@@ -10,45 +10,43 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from idopt.study.claims import ALGORITHMS, CLAIMS, RECORDED, SOURCES, Evidence, Finding, evaluate
+from idopt.study.claims import ALGORITHMS, AS_CODED, CLAIMS, SOURCES, Evidence, Finding, evaluate
+from idopt.study.metrics import with_common_window
 from idopt.study.runner import Study
 
-SCENARIOS = {"paper": "{case}_paper", "as_coded_seeded": "{case}_as_coded", "as_coded_recorded": "{case}_as_coded"}
 CASES = ("cstr", "subsea")
-#: the as-coded method on seeded noise: the recorded noise file left out
-SEEDED = (("noise.recorded", None),)
 
 
 def studies(seeds: Sequence[int], out_dir: Path, cases: Sequence[str] = CASES) -> list[tuple[str, str, Study]]:
-    """(case, source, study) of every study the suite needs."""
+    """(case, source, study) of every study the suite needs: one per distinct set of overrides."""
     out = []
     for case in cases:
         out.append((case, "paper", Study(f"{case}_paper", ALGORITHMS, seeds, out_dir / f"{case}_paper")))
-        out.append((case, "as_coded_seeded", Study(f"{case}_as_coded", ALGORITHMS, seeds,
-                                                   out_dir / f"{case}_as_coded_seeded", overrides=SEEDED)))
-        by_override: dict[tuple, list[str]] = {}
-        for alg, overrides in RECORDED[case].items():
-            by_override.setdefault(overrides, []).append(alg)
-        for i, (overrides, algs) in enumerate(by_override.items()):
-            out.append((case, "as_coded_recorded", Study(f"{case}_as_coded", algs, [0],
-                                                         out_dir / f"{case}_as_coded_recorded_{i}",
-                                                         overrides=overrides)))
+        for source, cases_overrides in AS_CODED.items():
+            by_override: dict[tuple, list[str]] = {}
+            for alg, overrides in cases_overrides[case].items():
+                by_override.setdefault(overrides, []).append(alg)
+            source_seeds = [0] if source == "as_coded_recorded" else seeds  # the recorded noise has no seed
+            for i, (overrides, algs) in enumerate(by_override.items()):
+                out.append((case, source, Study(f"{case}_as_coded", algs, source_seeds,
+                                                out_dir / f"{case}_{source}_{i}", overrides=overrides)))
     return out
 
 
 def collect(seeds: Sequence[int], out_dir: Path, workers: int = 1,
             progress: Callable[[dict, bool], None] | None = None, cases: Sequence[str] = CASES) -> Evidence:
-    """Run (or reuse) every study; the rows per case, source and algorithm, sorted by seed."""
-    ev = Evidence()
+    """Run (or reuse) every study; the rows per case, source and algorithm, sorted by seed, with the
+    common window of every run of a case, source and seed."""
+    gathered: dict[tuple[str, str], list[dict]] = {}
     for case, source, study in studies(seeds, out_dir, cases):
-        rows = study.run(workers=workers, progress=progress)
+        gathered.setdefault((case, source), []).extend(study.run(workers=workers, progress=progress))
+    ev = Evidence()
+    for (case, source), rows in gathered.items():
         by_alg = ev.rows.setdefault(case, {}).setdefault(source, {})
-        for row in rows:
+        for row in with_common_window(rows):
             by_alg.setdefault(row["algorithm"], []).append(row)
-    for sources in ev.rows.values():
-        for by_alg in sources.values():
-            for rows in by_alg.values():
-                rows.sort(key=lambda r: r["seed"])
+        for alg_rows in by_alg.values():
+            alg_rows.sort(key=lambda r: r["seed"])
     return ev
 
 
@@ -66,7 +64,9 @@ def markdown(findings: list[Finding], command: str, seconds: float, seeds: Seque
         "Each claim of the paper's results (Matias et al., §6) is one function of "
         "`backend/idopt/study/claims.py`. Sources: **as_coded, recorded** is the original code's recorded noise "
         "realisation (one run per algorithm; subsea JSDR: the recorded fixed α = 0.95 run); **as_coded, seeded** "
-        "and **paper** are the two methods on seeded noise (common random numbers across algorithms). A per-run "
+        "and **paper** are the two methods on seeded noise (common random numbers across algorithms; the as-coded "
+        "subsea JSDR with the recorded run's fixed α = 0.95, since the as-coded rule's ten random α strata cost "
+        "four times the NLPs). A per-run "
         "claim holds under a seeded source in at least 80 % of the seeds; a comparison holds when the paired "
         "difference has the claimed sign and the two-sided Wilcoxon signed-rank p < 0.05 (a claim of no "
         "difference: p ≥ 0.05 and the difference within the stated tolerance). A premature shutdown is one while "
