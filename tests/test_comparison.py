@@ -80,7 +80,7 @@ def test_shut_down_cycles_record_the_forgone_optimum_and_the_baseline_belief_is_
     for c in stopped:
         assert c.optimum is not None and c.optimum.phi < 0 and c.optimum.production > 0
         assert c.economic_gap == pytest.approx(-c.optimum.phi)
-    assert not any(c.belief_used for c in result.cycles)
+    assert all(c.belief_monitor_only for c in result.cycles)
     m = run_metrics(result)
     assert m["lost_production"] == pytest.approx(sum(c.optimum.production for c in stopped))
     assert m["horizon_mean_economic_gap"] > m["mean_economic_gap"]

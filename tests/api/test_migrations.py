@@ -187,8 +187,9 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch)
         return [strip(v, leave) for v in record] if isinstance(record, list) else record
 
     assert len(cycles) == len(uninterrupted)
-    # the cycles 58fcff7 stored hold what it wrote (no blend weights, no IPOPT outcomes) ...
-    not_then = ("seconds", "health", "nlp", "iterations")
+    # the cycles 58fcff7 stored hold what it wrote (no blend weights, no IPOPT outcomes, no
+    # monitor-only flag of the baseline's belief, no production at the optimum) ...
+    not_then = ("seconds", "health", "nlp", "iterations", "belief_monitor_only", "production")
     assert [strip(c, not_then) for c in cycles[:3]] == [strip(u, not_then) for u in uninterrupted[:3]]
     # ... and the run went on exactly as if uninterrupted
     assert [strip(c) for c in cycles[3:]] == [strip(c) for c in uninterrupted[3:]]

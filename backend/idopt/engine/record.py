@@ -96,10 +96,9 @@ class CycleRecord(Record):
         default=None, description="gradient estimate, {output: {input: value}}")
     belief: Named | None = Field(default=None, description="posterior over the models after this cycle")
     belief_skipped: bool = Field(default=False, description="the as-coded skip rule left the belief unchanged")
-    belief_used: bool = Field(
-        default=True, description="the policy identified and decided by this belief; false for a policy that "
-        "identifies otherwise (the baseline: least total modifier), whose belief is a monitor only, not its "
-        "identification (see identified)")
+    belief_monitor_only: bool = Field(
+        default=False, description="true when the policy does not identify or decide by this belief (the "
+        "baseline: least total modifier); the belief is then a monitor, not its identification (see identified)")
     identified: str | None = None
     u_target: Named | None = Field(default=None, description="the policy's target u* before the input filter")
     u_next: Named = Field(description="input for the next cycle (held at a failure)")

@@ -32,13 +32,13 @@ class Recorder:
         models: the candidate model names, in belief order.
         optimum: the true plant optimum (simulated plants), or None.
         k_u: the input filter gain (the JSDR band is drawn at the filtered inputs).
-        belief_used: whether the policy identifies by the belief (``PolicySpec.identifies_by_belief``).
+        belief_monitor_only: the policy does not identify by the belief (``PolicySpec.identifies_by_belief``).
     """
 
     def __init__(self, case: CaseStudy, models: list[str], optimum: PlantOptimum | None, k_u: float,
-                 belief_used: bool = True):
+                 belief_monitor_only: bool = False):
         self.case, self.models, self.optimum, self.k_u = case, models, optimum, k_u
-        self.belief_used = belief_used
+        self.belief_monitor_only = belief_monitor_only
         self.inputs, self.outputs = case.input_names, case.output_names
 
     def operating(self, cycle: int, plant_cycle: int, reading: Reading, belief: dict[str, float],
@@ -59,7 +59,8 @@ class Recorder:
             cycle=cycle, plant_cycle=plant_cycle, plant_state=PlantState.running, true_state=reading.label,
             disturbance=named(case.disturbance_names, obs.disturbance), u_applied=named(ins, obs.u),
             y_measured=named(outs, obs.y), dydu_measured={o: named(ins, obs.dydu[i]) for i, o in enumerate(outs)},
-            belief=belief, belief_skipped=belief_skipped, belief_used=self.belief_used, identified=decision.identified,
+            belief=belief, belief_skipped=belief_skipped, belief_monitor_only=self.belief_monitor_only,
+            identified=decision.identified,
             u_target=None if decision.u_target is None else named(ins, decision.u_target),
             u_next=named(ins, u_next), mahalanobis2=named(self.models, mahalanobis2),
             phi=case.phi(obs.u, obs.y), constraint_margins=case.constraint_margins(obs.u, obs.y),
@@ -89,7 +90,7 @@ class Recorder:
         u_named = named(self.inputs, u)
         return CycleRecord(
             cycle=cycle, plant_cycle=plant_cycle, plant_state=PlantState.running, u_applied=u_named, u_next=u_named,
-            belief=belief, belief_used=self.belief_used, identified=identified,
+            belief=belief, belief_monitor_only=self.belief_monitor_only, identified=identified,
             solver=SolverOutcome(status="plant_solve_failed", seconds=0.0, message=message),
             alarms=[AlarmEvent(**a) for a in alarms])
 
@@ -103,5 +104,6 @@ class Recorder:
             fields.update(optimum=optimum, economic_gap=0.0 - optimum.phi)
         return CycleRecord(
             cycle=cycle, plant_cycle=plant_cycle, plant_state=PlantState.shutdown, u_applied=zero, u_next=zero,
-            production=0.0 if self.case.production_unit else None, belief_used=self.belief_used, **fields,
+            production=0.0 if self.case.production_unit else None, belief_monitor_only=self.belief_monitor_only,
+            **fields,
             solver=SolverOutcome(status="plant_shut_down", seconds=0.0), alarms=[AlarmEvent(**a) for a in alarms])

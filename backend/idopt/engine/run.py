@@ -67,7 +67,7 @@ class Run:
         self.operation = Operation(sc.shutdown, sc.maintenance, self.horizon, can_repair=self.plant.applies_inputs)
         self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown)
         self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u,
-                                 belief_used=POLICIES[self.algorithm.value].identifies_by_belief)
+                                 belief_monitor_only=not POLICIES[self.algorithm.value].identifies_by_belief)
         self.alarms = AlarmTracker()
         self.cycle = 0
         self.u = self.u0.copy()

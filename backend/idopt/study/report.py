@@ -99,7 +99,7 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 def _belief_figure(rows: list[dict]) -> go.Figure:
     groups = list(dict.fromkeys(r["group"] for r in rows))
     # a policy that does not identify by its belief (the baseline) says so on its panel
-    monitor = {r["group"] for r in rows if not r["trajectory"].get("belief_used", True)}
+    monitor = {r["group"] for r in rows if r["trajectory"].get("belief_monitor_only")}
     titles = [f"{g} (belief monitored only; not its identification)" if g in monitor else g for g in groups]
     fig = make_subplots(rows=len(groups), cols=1, shared_xaxes=True, subplot_titles=titles,
                         vertical_spacing=0.08 if len(groups) < 6 else 0.03)

@@ -94,8 +94,8 @@ def compact_trajectory(result: RunResult) -> dict:
         "running": [c.running for c in cycles],
         "true_state": [c.true_state for c in cycles],
         "identified": [c.identified for c in cycles],
-        # the baseline's belief is a monitor, not its identification (CycleRecord.belief_used)
-        "belief_used": all(c.belief_used for c in cycles),
+        # the baseline's belief is a monitor, not its identification (CycleRecord.belief_monitor_only)
+        "belief_monitor_only": any(c.belief_monitor_only for c in cycles),
         "belief": {m: [c.belief.get(m) if c.belief else None for c in cycles] for m in result.models},
         "u_applied": {i: [c.u_applied[i] for c in cycles] for i in result.inputs},
         "alpha": [c.alpha for c in cycles],

@@ -158,7 +158,7 @@ class PolicySpec:
         description: one line for users.
         identifies_by_belief: whether the policy's identification is the belief's most probable
             model; a policy that identifies otherwise (the baseline) still reports a belief, as a
-            monitor only (``CycleRecord.belief_used``).
+            monitor only (``CycleRecord.belief_monitor_only``).
     """
 
     name: str
