@@ -82,6 +82,9 @@ def test_paired_comparisons_need_the_sign_and_significance():
     same = paired(ev([0.1, -0.2, 0.1, -0.1]), "cstr", "a", "b", stat, 0, tolerance=0.5)["paper"]
     assert same.holds
     assert not paired(ev([0.1, -0.2, 0.1, -0.1]), "cstr", "a", "b", stat, 0, tolerance=0.01)["paper"].holds
+    # equivalence is practical: a consistent negligible difference is significant and still "the same"
+    tiny = paired(ev([1e-9, 2e-9, 3e-9, 4e-9, 5e-9, 6e-9]), "cstr", "a", "b", stat, 0, tolerance=1e-6)["paper"]
+    assert tiny.holds and tiny.p < 0.05
 
 
 def test_premature_shutdown_is_judged_by_the_plants_d2_weight():

@@ -12,8 +12,9 @@ sources:
 
 A per-run claim holds under a seeded source when it holds in at least :data:`HOLD_FRACTION` of
 the seeds. A comparison holds when the paired difference over the seeds has the claimed sign
-and the two-sided Wilcoxon signed-rank p is below :data:`ALPHA_LEVEL` (a claim of *no*
-difference: p at least that and the mean difference within a stated tolerance). The recorded
+and the two-sided Wilcoxon signed-rank p is below :data:`ALPHA_LEVEL`; a claim of *no*
+difference ("nearly identical", "does not deviate significantly") holds when the mean difference
+is within a stated tolerance, whatever p (shown) says. The recorded
 realisation is a single run: its result is shown and enters the verdict only when neither
 seeded source supports the claim.
 """
@@ -156,8 +157,9 @@ def per_run(ev: Evidence, case: str, algorithm: str, stat: Callable[[dict], floa
 
 def paired(ev: Evidence, case: str, a: str, b: str, stat: Callable[[dict], float], sign: int,
            tolerance: float | None = None, unit: str = "") -> dict[str, Outcome]:
-    """A comparison of algorithm ``a`` with ``b`` on ``stat``: ``sign`` -1 claims a < b, +1 a > b,
-    0 no difference (p >= ALPHA_LEVEL and |mean difference| <= ``tolerance``)."""
+    """A comparison of algorithm ``a`` with ``b`` on ``stat``: ``sign`` -1 claims a < b, +1 a > b
+    (each with p < ALPHA_LEVEL), 0 a practical equivalence: |mean difference| <= ``tolerance``
+    (p is shown; a consistent but negligible difference can be significant)."""
     out = {}
     for source in SOURCES:
         ra, rb = ev.runs(case, source, a), ev.runs(case, source, b)
@@ -174,7 +176,7 @@ def paired(ev: Evidence, case: str, a: str, b: str, stat: Callable[[dict], float
             out[source] = Outcome(f"{a} - {b} = {_num(mean)}{unit}", holds)
             continue
         p = wilcoxon_p(sa, sb)
-        holds = (p >= ALPHA_LEVEL and abs(mean) <= tolerance) if sign == 0 else (mean * sign > 0 and p < ALPHA_LEVEL)
+        holds = abs(mean) <= tolerance if sign == 0 else (mean * sign > 0 and p < ALPHA_LEVEL)
         out[source] = Outcome(f"{a} - {b}: mean {_num(mean)}{unit} over {len(diffs)} seeds, p = {_num(p, 2)}",
                               holds, p)
     return out
@@ -285,8 +287,8 @@ def cstr_ecm_alternates_early(ev: Evidence) -> dict[str, Outcome]:
 
 
 def cstr_ecm_f1_like_baseline(ev: Evidence) -> dict[str, Outcome]:
-    """Mean F1 of ECM against the baseline's per seed (cycles 11-50): no significant difference
-    and a mean difference within 0.25 L/min."""
+    """Mean F1 of ECM against the baseline's per seed (cycles 11-50): the mean difference within
+    0.25 L/min."""
     return paired(ev, "cstr", "ecm", "baseline", lambda r: _mean(_at(r, ("u_applied", "F1"), 11)), 0, 0.25, " L/min")
 
 
@@ -322,8 +324,9 @@ def cstr_aggressive_moves_improve_tracking(ev: Evidence) -> dict[str, Outcome]:
 
 def cstr_ecm_jsdr_improve_selection(ev: Evidence) -> dict[str, Outcome]:
     """ECM and JSDR each against the baseline: fraction of cycles with M13 identified after cycle
-    20 significantly higher; mean economic gap not significantly different (within 20 % of the
-    baseline's mean); at most 2 identification changes after cycle 20 in 80 % of the seeds."""
+    20 significantly higher; mean economic gap within 20 % of the paper baseline's mean gap (one
+    tolerance for every source); at most 2 identification changes after cycle 20 in 80 % of the
+    seeds."""
     parts = []
     for alg in ("ecm", "jsdr"):
         base_gap = [r["metrics"]["mean_economic_gap"] for r in ev.runs("cstr", "paper", "baseline")]
@@ -438,7 +441,7 @@ def subsea_ecm_underperforms_early(ev: Evidence) -> dict[str, Outcome]:
 
 def subsea_ecm_economics_close(ev: Evidence) -> dict[str, Outcome]:
     """ECM against the baseline: the economic gap over the common window (cycles both operated);
-    no significant difference and a mean difference within 20 % of the baseline's mean."""
+    the mean difference within 20 % of the paper baseline's mean (one tolerance for every source)."""
     base = [r["metrics"].get("common_window_economic_gap") for r in ev.runs("subsea", "paper", "baseline")]
     tol = 0.2 * abs(_mean(base)) if base else 0.0
     return paired(ev, "subsea", "ecm", "baseline", lambda r: r["metrics"].get("common_window_economic_gap"), 0, tol)

@@ -75,8 +75,9 @@ def markdown(findings: list[Finding], command: str, seconds: float, seeds: Seque
         "subsea JSDR with the recorded run's fixed α = 0.95, since the as-coded rule's ten random α strata cost "
         "four times the NLPs). A per-run "
         "claim holds under a seeded source in at least 80 % of the seeds; a comparison holds when the paired "
-        "difference has the claimed sign and the two-sided Wilcoxon signed-rank p < 0.05 (a claim of no "
-        "difference: p ≥ 0.05 and the difference within the stated tolerance). A premature shutdown is one while "
+        "difference has the claimed sign and the two-sided Wilcoxon signed-rank p < 0.05; a claim of no "
+        "difference holds when the mean difference is within the stated tolerance (p shown: a consistent but "
+        "negligible difference can be significant). A premature shutdown is one while "
         "the plant's D2 weight (its truth) is below 0.5.",
         "",
     ]
