@@ -126,11 +126,46 @@ class BeliefSettings(Strict):
         return v
 
 
+#: on- and off-delay (cycles) of each alarm kind by default: a degraded state must be identified
+#: 3 cycles in a row to alarm and be gone 5; a solver failure or a shutdown alarms at once
+DEFAULT_ALARM_DELAYS = {"degraded_state": (3, 5), "constraint_violation": (2, 3), "outside_model_set": (2, 3),
+                        "solver_failure": (1, 2), "shutdown": (1, 1)}
+
+
+class AlarmDelay(Strict):
+    on_delay: int = Field(default=1, ge=1, le=10_000, description="cycles a condition must hold before it alarms")
+    off_delay: int = Field(default=1, ge=1, le=10_000, description="cycles it must be absent to return to normal")
+
+
 class AlarmSettings(Strict):
     outside_model_set_p_value: float = Field(default=1e-3, gt=0, lt=1,
                                              description="chi-square level below which no model explains f")
     constraint_deadband_sigmas: float = Field(default=3.0, ge=0,
                                               description="violation only beyond this many noise sigmas")
+    constraint_clear_sigmas: float = Field(default=1.0, ge=0, description="an active violation returns to normal "
+                                           "only within this many sigmas of the limit (deadband)")
+    degraded_belief: float = Field(default=0.5, ge=0, le=1, description="a belief policy's degraded-state alarm "
+                                   "needs at least this belief in the identified model")
+    degraded_belief_deadband: float = Field(default=0.2, ge=0, le=1, description="an active degraded-state alarm "
+                                            "holds down to degraded_belief minus this")
+    delays: dict[str, AlarmDelay] = Field(
+        default_factory=lambda: {k: AlarmDelay(on_delay=on, off_delay=off)
+                                 for k, (on, off) in DEFAULT_ALARM_DELAYS.items()},
+        description="on- and off-delay in cycles per alarm kind (a kind left out keeps its default)")
+    chatter_activations: int = Field(default=3, ge=2, description="activations within chatter_window that make "
+                                     "an alarm chattering (latched)")
+    chatter_window: int = Field(default=50, ge=1, description="cycles over which activations are counted")
+    chatter_off_delay: int = Field(default=20, ge=1, description="cycles without its condition a chattering "
+                                   "alarm needs to return to normal")
+
+    @field_validator("delays")
+    @classmethod
+    def _known_kinds(cls, v: dict[str, AlarmDelay]) -> dict[str, AlarmDelay]:
+        unknown = sorted(set(v) - set(DEFAULT_ALARM_DELAYS))
+        if unknown:
+            raise ValueError(f"unknown alarm kinds {unknown}; known: {sorted(DEFAULT_ALARM_DELAYS)}")
+        defaults = {k: AlarmDelay(on_delay=on, off_delay=off) for k, (on, off) in DEFAULT_ALARM_DELAYS.items()}
+        return {**defaults, **v}  # a kind left out keeps its default
 
 
 class ShutdownSettings(Strict):
@@ -153,7 +188,7 @@ class CommonScenario(Strict):
     name: str = Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$")
     description: str = ""
     method: Method = Method.paper
-    algorithm: AlgorithmName = AlgorithmName.ecm
+    algorithm: AlgorithmName = AlgorithmName["ecm"]
     seed: int = Field(default=0, ge=0, lt=2**63)
     cycles: int = Field(ge=1, le=100_000)
     initial_input: dict[str, float]
@@ -186,7 +221,7 @@ class CommonScenario(Strict):
 
 
 #: the common fields and one section per policy of the registry that has settings (``baseline``, ``jsdr``)
-ScenarioBase: type[CommonScenario] = create_model(
+ScenarioBase: type[CommonScenario] = create_model(  # type: ignore[call-overload]  # fields from the registry
     "ScenarioBase", __base__=CommonScenario,
     **{name: (spec.settings, ...) for name, spec in POLICIES.items() if spec.settings is not None})
 
@@ -195,12 +230,12 @@ def _has_defaults(model: type[BaseModel]) -> bool:
     return all(not f.is_required() for f in model.model_fields.values())
 
 
-def case_scenario(case: type[CaseStudy]) -> type[ScenarioBase]:
+def case_scenario(case: type[CaseStudy]) -> type[CommonScenario]:
     """The scenario model of one case study: the common fields, ``case`` and its ``plant`` section."""
     params = case.parameters_model
     plant = (params, Field(default_factory=params)) if _has_defaults(params) else (params, ...)
     return create_model(f"{case.name.capitalize()}Scenario", __base__=ScenarioBase,
-                        case=(Literal[case.name], ...), plant=plant)
+                        case=(Literal[case.name], ...), plant=plant)  # type: ignore[arg-type]
 
 
 #: a scenario of any registered case study, told apart by its ``case`` field
