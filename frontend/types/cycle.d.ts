@@ -32,6 +32,10 @@ export type Belief = {
   [k: string]: number;
 } | null;
 /**
+ * true when the policy does not identify or decide by this belief (the baseline: least total modifier); the belief is then a monitor, not its identification (see identified)
+ */
+export type BeliefMonitorOnly = boolean;
+/**
  * the as-coded skip rule left the belief unchanged
  */
 export type BeliefSkipped = boolean;
@@ -48,7 +52,7 @@ export type DyduMeasured = {
   };
 } | null;
 /**
- * truth.phi - optimum.phi
+ * truth.phi - optimum.phi; at a shut-down cycle 0 - optimum.phi (a stopped plant produces nothing: the optimum's whole value is lost)
  */
 export type EconomicGap = number | null;
 export type Identified = string | null;
@@ -79,6 +83,10 @@ export type Mahalanobis2 = {
   [k: string]: number;
 } | null;
 export type Phi = number;
+/**
+ * production rate at the optimum (cases with a production)
+ */
+export type Production = number | null;
 /**
  * economic cost with the measured outputs
  */
@@ -210,7 +218,7 @@ export type UncertaintyCost = number;
 /**
  * production rate with the measured outputs
  */
-export type Production = number | null;
+export type Production1 = number | null;
 /**
  * wall-clock seconds of the cycle (null with --no-timings)
  */
@@ -235,7 +243,7 @@ export type TrueState = string | null;
  * economic cost at the applied input with the noise-free outputs
  */
 export type Phi2 = number;
-export type Production1 = number | null;
+export type Production2 = number | null;
 /**
  * the plant's true state at its age: a model name, or 'A->B' while it blends
  */
@@ -256,6 +264,7 @@ export type YMeasured = {
 export interface CycleRecord {
   alarms?: Alarms;
   belief?: Belief;
+  belief_monitor_only?: BeliefMonitorOnly;
   belief_skipped?: BeliefSkipped;
   constraint_margins?: ConstraintMargins;
   cycle: Cycle1;
@@ -277,7 +286,7 @@ export interface CycleRecord {
   plant_cycle: PlantCycle;
   plant_state: PlantState;
   policy?: Policy;
-  production?: Production;
+  production?: Production1;
   seconds?: Seconds;
   solver: SolverOutcome;
   true_state?: TrueState;
@@ -355,6 +364,7 @@ export interface PairwiseKl {
  */
 export interface OptimumRecord {
   phi: Phi;
+  production?: Production;
   u: U;
 }
 export interface U {
@@ -505,7 +515,7 @@ export interface TruthRecord {
   constraint_margins?: ConstraintMargins1;
   health?: Health;
   phi: Phi2;
-  production?: Production1;
+  production?: Production2;
   state: State;
   y: Y;
 }

@@ -68,7 +68,8 @@ class Run:
         self.operation = Operation(sc.shutdown, sc.maintenance, self.horizon, can_repair=self.plant.applies_inputs)
         self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown,
                                           uses_belief=identifies_by_belief(self.algorithm))
-        self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u)
+        self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u,
+                                 belief_monitor_only=not identifies_by_belief(self.algorithm))
         self.alarms = AlarmTracker(self.conditions.rules())
         self.cycle = 0
         self.u = self.u0.copy()

@@ -24,6 +24,7 @@ from idopt import __version__
 from idopt.controller.policies import POLICIES
 from idopt.engine import Run, RunResult
 from idopt.engine.output import sanitize
+from idopt.errors import SolverFailure
 from idopt.model import numerics
 from idopt.scenario import parse_scenario
 from idopt.scenario.loader import (
@@ -33,7 +34,7 @@ from idopt.scenario.loader import (
     resolve_scenario_path,
     set_path,
 )
-from idopt.study.metrics import neighbour_kl, run_metrics
+from idopt.study.metrics import neighbour_kl, run_metrics, with_common_window
 
 
 @dataclass(frozen=True)
@@ -110,12 +111,28 @@ class Task:
 def compact_trajectory(result: RunResult) -> dict:
     """The per-cycle series the report draws (belief, identification, inputs, economics)."""
     cycles = result.cycles
+
+    def band(side: str) -> dict:
+        return {i: [getattr(c.u_band, side)[i] if c.u_band else None for c in cycles] for i in result.inputs}
+
     return {
         "cycle": [c.cycle for c in cycles],
+        "running": [c.running for c in cycles],
         "true_state": [c.true_state for c in cycles],
         "identified": [c.identified for c in cycles],
+        # the baseline's belief is a monitor, not its identification (CycleRecord.belief_monitor_only)
+        "belief_monitor_only": any(c.belief_monitor_only for c in cycles),
         "belief": {m: [c.belief.get(m) if c.belief else None for c in cycles] for m in result.models},
         "u_applied": {i: [c.u_applied[i] for c in cycles] for i in result.inputs},
+        "alpha": [c.alpha for c in cycles],
+        "u_band_lower": band("lower"),
+        "u_band_upper": band("upper"),
+        "true_phi": [c.truth.phi if c.truth is not None else None for c in cycles],
+        "health": {m: [c.truth.health.get(m) if c.truth is not None else None for c in cycles]
+                   for m in result.models},
+        "true_margins": {k.name: [c.truth.constraint_margins.get(k.name) if c.truth is not None else None
+                                  for c in cycles] for k in result.constraints},
+        "optimum_u": {i: [c.optimum.u[i] if c.optimum is not None else None for c in cycles] for i in result.inputs},
         "economic_gap": [c.economic_gap for c in cycles],
         "production": [c.truth.production if c.truth is not None else c.production for c in cycles],
         # information: JS / H(rho) (saturation), the realised entropy drop, and the KL between the
@@ -128,15 +145,21 @@ def compact_trajectory(result: RunResult) -> dict:
 
 
 def execute(task: Task) -> dict:
-    """Run one task (in a worker) and return its row: identity, metrics and trajectory.
+    """Run one task (in a worker) and return its row: identity, metrics and trajectory
+    (``stopped``: the solver failure that ended a run under ``on_solver_failure: stop``, else None).
 
     A worker process builds each problem's solvers once and reuses them, its steady states and
     its plant optima for every later run (:mod:`idopt.model.shared`)."""
     scenario = parse_scenario(task.scenario, f"study task {task.key}", task.base_dir)
-    result = Run(scenario, algorithm=task.algorithm, seed=task.seed).run()
+    run = Run(scenario, algorithm=task.algorithm, seed=task.seed)
+    stopped = None
+    try:
+        result = run.run()
+    except SolverFailure as exc:  # on_solver_failure: stop (as coded) ends this run, not the study
+        result, stopped = run.result(), str(exc)
     return sanitize({
         "key": task.key, "fingerprint": task.fingerprint, "group": task.group, "algorithm": task.algorithm,
-        "seed": task.seed, "sweep_value": task.sweep_value, "scenario": scenario.name,
+        "seed": task.seed, "sweep_value": task.sweep_value, "scenario": scenario.name, "stopped": stopped,
         "metrics": run_metrics(result, task.settle), "trajectory": compact_trajectory(result),
         "models": result.models,
     })
@@ -215,7 +238,8 @@ class Study:
 
     def run(self, workers: int = 1, scheduler: str | None = None,
             progress: Callable[[dict, bool], None] | None = None) -> list[dict]:
-        """Execute the missing tasks; return every row sorted by (group, seed).
+        """Execute the missing tasks; return every row sorted by (group, seed), with the
+        common-window metrics of the study's runs (:func:`~idopt.study.metrics.with_common_window`).
 
         ``progress(row, reused)`` is called once per task.
         """
@@ -247,7 +271,8 @@ class Study:
                 for fut in as_completed(futures):
                     done(futures[fut], fut.result())
         order = {t.key: i for i, t in enumerate(tasks)}
-        return sorted(rows.values(), key=lambda r: order[r["key"]])
+        # the stored rows keep their own metrics; the cross-run comparison is of this study's runs
+        return with_common_window(sorted(rows.values(), key=lambda r: order[r["key"]]))
 
     @staticmethod
     def _run_dask(todo: list[Task], scheduler, done) -> None:
