@@ -14,6 +14,8 @@ from asyncua import Client, ua
 
 from idopt import Run, parse_scenario
 from idopt.api import create_app
+from idopt.cases import get_case_class
+from idopt.plant.opcua.config import standard_node_map
 
 from ..opcua_helpers import TEST_TIMING, TcpRelay, assert_same_records, endpoint, free_port, plant_server, run_client
 from .conftest import CSTR_SHORT, LocalClient, make_settings, receive_json, wait_for
@@ -34,6 +36,9 @@ def client(tmp_path) -> Iterator[LocalClient]:
         r = c.post("/api/scenarios", content=CSTR_SHORT, headers={"content-type": "application/yaml", **AS["engineer"]})
         assert r.status_code == 201, r.text
         yield c
+
+#: the case of cstr_short's plant (its node names)
+CSTR_CASE = get_case_class("cstr").from_parameters(parse_scenario(yaml.safe_load(CSTR_SHORT)).plant)
 
 
 def plant(ep: str, mode: str, **changes: Any) -> dict[str, Any]:
@@ -271,7 +276,13 @@ def test_a_server_that_is_down_or_misconfigured_is_an_alarm_not_a_failure(client
                    "username": "rto", "password_env": "IDOPT_NOT_SET_ANYWHERE"}}, 422,
      "the environment variable IDOPT_NOT_SET_ANYWHERE is not set"),
     ({"security": {"certificate": "c.der", "private_key": "k.pem", "server_certificate": "s.der"}}, 422,
-     '"loc":["body","plant","opcua","security","certificate"],"msg":"file not found: c.der"'),
+     '"loc":["body","plant","opcua","security","certificate"],"msg":"must lie inside the service\'s certificate '
+     'folder'),
+    ({"security": {"certificate": "/etc/passwd", "private_key": "k.pem", "server_certificate": "s.der"}}, 422,
+     '"loc":["body","plant","opcua","security","certificate"],"msg":"must lie inside'),
+    ({"nodes": {**standard_node_map(CSTR_CASE).model_dump(), "gradient": None,
+                "probes": {"F1": {"plus": {"Cb": "i=1"}, "minus": {"Cb": "i=2"}, "step": 50.0}}}}, 422,
+     '"loc":["body","plant","opcua","nodes","probes","F1","step"],"msg":"at most half the input\'s range'),
 ])
 def test_a_bad_plant_connection_is_refused_by_field(client, change, status, text):
     r = client.post("/api/runs", headers=AS["engineer"],

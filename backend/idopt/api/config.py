@@ -46,6 +46,9 @@ def cores() -> int:
 
 class ServiceSettings(Settings):
     data_dir: Path = Field(default=Path("data"), description="folder of the embedded SQLite database")
+    certificate_dir: Path | None = Field(
+        default=None, description="the only folder whose files a run's OPC UA security may name (certificates, "
+                                  "keys); default: <data_dir>/pki")
     database_url: str | None = Field(default=None, description="SQLAlchemy URL; default SQLite in data_dir")
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=1, le=65535)
@@ -129,6 +132,11 @@ class ServiceSettings(Settings):
         if any("*" in origin for origin in v):
             raise ValueError("wildcard CORS origins are not allowed; list the origins")
         return v
+
+    @property
+    def pki_dir(self) -> Path:
+        """Where a run's OPC UA certificates and keys must lie."""
+        return self.certificate_dir if self.certificate_dir is not None else self.data_dir / "pki"
 
     @property
     def url(self) -> str:

@@ -16,6 +16,7 @@ the outage is recorded as an alarm once it can be; nothing is lost or stepped tw
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -194,15 +195,21 @@ class RunService:
             return self.control(row.id, RunAction.start, who)
         return row
 
-    @staticmethod
-    def _plant_is_simulated(plant: PlantConnection, sc: Scenario) -> bool:
+    def _plant_is_simulated(self, plant: PlantConnection, sc: Scenario) -> bool:
         """Check a plant connection against the scenario's case (InvalidInput naming every bad
         field); True when its plant is simulated (the server publishes a simulation's truth)."""
         case = get_case_class(sc.case).from_parameters(sc.plant)
         conn = plant.opcua
         problems = [(("body", "plant", "opcua", *loc), msg) for loc, msg in conn.problems(case)]
+        inputs = {v.name: v for v in case.inputs}
+        for name, probe in (conn.node_map(case).probes or {}).items():
+            v = inputs.get(name)
+            if v is not None and math.isfinite(v.upper - v.lower) and probe.step > (v.upper - v.lower) / 2:
+                problems.append((("body", "plant", "opcua", "nodes", "probes", name, "step"),
+                                 f"at most half the input's range [{v.lower}, {v.upper}] {v.unit}"))
         if conn.security is not None:
-            problems += [(("body", "plant", "opcua", *loc), msg) for loc, msg in conn.security.file_problems()]
+            problems += [(("body", "plant", "opcua", *loc), msg)
+                         for loc, msg in conn.security.file_problems(self.settings.pki_dir)]
             try:
                 conn.security.password()
             except InvalidInput as exc:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 from enum import StrEnum
+from pathlib import Path
 from typing import Annotated, Literal
 
 from asyncua import ua
@@ -154,11 +155,19 @@ class Security(Strict):
             raise ValueError("give 'username' and 'password_env' together")
         return self
 
-    def file_problems(self) -> list[tuple[Loc, str]]:
-        """The security files that are not there (checked where the client runs)."""
-        return [(("security", name), f"file not found: {path}") for name in ("certificate", "private_key",
-                                                                             "server_certificate")
-                if not os.path.isfile(path := getattr(self, name))]
+    def file_problems(self, folder: Path | None = None) -> list[tuple[Loc, str]]:
+        """The security files that are not there (checked where the client runs); with ``folder``
+        (the service's certificate folder), also those outside it, symbolic links followed (a
+        request must not make the service open any file it names)."""
+        out: list[tuple[Loc, str]] = []
+        for name in ("certificate", "private_key", "server_certificate"):
+            path = getattr(self, name)
+            if folder is not None and not Path(path).resolve().is_relative_to(folder.resolve()):
+                out.append((("security", name), f"must lie inside the service's certificate folder {folder} "
+                                                f"(IDOPT_CERTIFICATE_DIR)"))
+            elif not os.path.isfile(path):
+                out.append((("security", name), f"file not found: {path}"))
+        return out
 
     def password(self) -> str | None:
         """The user's password from its environment variable; InvalidInput when it is not set."""
