@@ -35,8 +35,10 @@ def main() -> None:
     ap.add_argument("--algorithms", default="baseline,ecm,jsdr")
     ap.add_argument("--seeds", default="1,2,3")
     args = ap.parse_args()
-    print("| scenario | algorithm | seed | cycles | max abs(u_fast - u_reference) | identified differs | "
-          "shutdown (fast / reference) | solver failures (fast / reference) |")
+    print(
+        "| scenario | algorithm | seed | cycles | max abs(u_fast - u_reference) | identified differs | "
+        "shutdown (fast / reference) | solver failures (fast / reference) |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     worst = 0.0
     for name in args.scenarios.split(","):
@@ -48,8 +50,11 @@ def main() -> None:
                 du = float(np.max(np.abs(u_fast[:n] - u_ref[:n]))) if len(u_ref) == len(u_fast) else float("inf")
                 worst = max(worst, du)
                 differs = sum(a != b for a, b in zip(id_fast, id_ref, strict=False))
-                print(f"| {name} | {algorithm} | {seed} | {len(u_fast)} | {du:.1e} | {differs} | {stop_fast} / "
-                      f"{stop_ref} | {fail_fast} / {fail_ref} |", flush=True)
+                print(
+                    f"| {name} | {algorithm} | {seed} | {len(u_fast)} | {du:.1e} | {differs} | {stop_fast} / "
+                    f"{stop_ref} | {fail_fast} / {fail_ref} |",
+                    flush=True,
+                )
     print(f"\nlargest input difference: {worst:.1e}")
 
 

@@ -50,15 +50,21 @@ def measure(scenario, algorithm: str, seed: int, cycles: int, publishing: float,
             (trusted / "client.der").write_bytes(client_cert.read_bytes())
             security = ServerSecurity(server_cert, server_key, (trusted,), {"rto": "bench"})
             os.environ["IDOPT_BENCH_OPCUA_PASSWORD"] = "bench"
-            client_security = {"certificate": str(client_cert), "private_key": str(client_key),
-                               "server_certificate": str(server_cert), "username": "rto",
-                               "password_env": "IDOPT_BENCH_OPCUA_PASSWORD"}
-        server = PlantServerThread(PlantServer.from_scenario(scenario, seed=seed, endpoint=ep, settle=0.0,
-                                                             security=security)).start()
+            client_security = {
+                "certificate": str(client_cert),
+                "private_key": str(client_key),
+                "server_certificate": str(server_cert),
+                "username": "rto",
+                "password_env": "IDOPT_BENCH_OPCUA_PASSWORD",
+            }
+        server = PlantServerThread(
+            PlantServer.from_scenario(scenario, seed=seed, endpoint=ep, settle=0.0, security=security)
+        ).start()
         try:
             case = get_case_class(scenario.case).from_parameters(scenario.plant)
-            conn = OpcUaConnection.model_validate({"endpoint": ep, "security": client_security,
-                                                   "timing": {"publishing_interval": publishing}})
+            conn = OpcUaConnection.model_validate(
+                {"endpoint": ep, "security": client_security, "timing": {"publishing_interval": publishing}}
+            )
             plant = OpcUaPlant(conn, case, applies_inputs=True)
             try:
                 remote = Run(scenario, algorithm=algorithm, seed=seed, cycles=cycles, plant=plant)
@@ -89,15 +95,19 @@ def main() -> None:
     p.add_argument("--cycles", type=int, default=40)
     args = p.parse_args()
     scenario = load_scenario(args.scenario)
-    print(f"{args.scenario} {args.algorithm}, {args.cycles} cycles; added wall-clock seconds per cycle "
-          "(OPC UA closed loop minus in-process, paired by cycle)")
+    print(
+        f"{args.scenario} {args.algorithm}, {args.cycles} cycles; added wall-clock seconds per cycle "
+        "(OPC UA closed loop minus in-process, paired by cycle)"
+    )
     print("| publishing interval | security | median | p95 | mean |")
     print("|---|---|---|---|---|")
     for publishing, secure in ((0.05, False), (0.01, False), (0.01, True)):
         added = measure(scenario, args.algorithm, args.seed, args.cycles, publishing, secure)
         ms = added * 1000
-        print(f"| {publishing * 1000:g} ms | {'Basic256Sha256 SignAndEncrypt' if secure else 'none'} | "
-              f"{statistics.median(ms):.1f} ms | {np.percentile(ms, 95):.1f} ms | {ms.mean():.1f} ms |")
+        print(
+            f"| {publishing * 1000:g} ms | {'Basic256Sha256 SignAndEncrypt' if secure else 'none'} | "
+            f"{statistics.median(ms):.1f} ms | {np.percentile(ms, 95):.1f} ms | {ms.mean():.1f} ms |"
+        )
 
 
 if __name__ == "__main__":

@@ -78,8 +78,9 @@ def main() -> int:
         srv = Server(Path(tmp) / "data").start()
         try:
             with httpx.Client(base_url=srv.url, timeout=60) as client, sync_playwright() as pw:
-                run = client.post("/api/runs", json={"scenario": args.scenario, "algorithm": args.algorithm,
-                                                     "pace": args.pace}).json()
+                run = client.post(
+                    "/api/runs", json={"scenario": args.scenario, "algorithm": args.algorithm, "pace": args.pace}
+                ).json()
                 horizon = args.cycles or run["horizon"]
                 browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS, headless=True)
                 page = browser.new_page(viewport={"width": args.width, "height": args.height})
@@ -97,8 +98,10 @@ def main() -> int:
                 assert client.post(f"/api/runs/{run['id']}/start").status_code == 200
                 page.wait_for_function(
                     "(n) => { const s = window.idoptPage.state(); return s.runs[0].records >= n"
-                    " && s.beliefPoints[s.runs[0].id] >= n; }", arg=horizon,
-                    timeout=(horizon / args.pace * 4 + 120) * 1000)
+                    " && s.beliefPoints[s.runs[0].id] >= n; }",
+                    arg=horizon,
+                    timeout=(horizon / args.pace * 4 + 120) * 1000,
+                )
                 wall = time.monotonic() - started
                 # a process that ended during the run takes its CPU time with it: counted as 0
                 browser_cpu = sum(max(0.0, own_cpu_seconds(p) - cpu0[0][p.pid]) for p in browsers)
@@ -113,20 +116,38 @@ def main() -> int:
         finally:
             srv.stop()
     durations = sorted(t["duration"] for t in tasks)
-    print(f"{args.scenario} {args.algorithm}: {horizon} cycles at {args.pace} cycles/s requested, "
-          f"{horizon / wall:.2f} cycles/s reached, {wall:.1f} s, page {args.width}x{args.height}")
-    print(f"long tasks (> 50 ms): {len(durations)}, total {sum(durations):.0f} ms, "
-          f"max {max(durations, default=0):.0f} ms, durations {[round(d) for d in durations][-10:]}")
+    print(
+        f"{args.scenario} {args.algorithm}: {horizon} cycles at {args.pace} cycles/s requested, "
+        f"{horizon / wall:.2f} cycles/s reached, {wall:.1f} s, page {args.width}x{args.height}"
+    )
+    print(
+        f"long tasks (> 50 ms): {len(durations)}, total {sum(durations):.0f} ms, "
+        f"max {max(durations, default=0):.0f} ms, durations {[round(d) for d in durations][-10:]}"
+    )
     c2s = timings["commitToScreen"]
-    print(f"commit-to-screen over {timings['n']} cycles: p50 {c2s['p50']:.1f} ms, p95 {c2s['p95']:.1f} ms, "
-          f"max {c2s['max']:.1f} ms (commit-to-receipt p50 {timings['commitToReceipt']['p50']:.1f} ms)")
-    print(f"belief chart: {state['beliefPoints']} records drawn as {state['beliefPlotted']} points; "
-          f"{state['renders']} frames drawn")
-    print(f"CPU: Chromium {browser_cpu:.1f} s ({1000 * browser_cpu / horizon:.1f} ms a cycle, "
-          f"{100 * browser_cpu / wall:.0f} % of one core), service {server_cpu:.1f} s; "
-          f"load average {load0:.1f} at the start, {load1:.1f} at the end ({psutil.cpu_count()} cores)")
-    print(json.dumps({"long_tasks": len(durations), "long_task_max_ms": max(durations, default=0),
-                      "commit_to_screen_p95_ms": c2s["p95"], "js_errors": errors}))
+    print(
+        f"commit-to-screen over {timings['n']} cycles: p50 {c2s['p50']:.1f} ms, p95 {c2s['p95']:.1f} ms, "
+        f"max {c2s['max']:.1f} ms (commit-to-receipt p50 {timings['commitToReceipt']['p50']:.1f} ms)"
+    )
+    print(
+        f"belief chart: {state['beliefPoints']} records drawn as {state['beliefPlotted']} points; "
+        f"{state['renders']} frames drawn"
+    )
+    print(
+        f"CPU: Chromium {browser_cpu:.1f} s ({1000 * browser_cpu / horizon:.1f} ms a cycle, "
+        f"{100 * browser_cpu / wall:.0f} % of one core), service {server_cpu:.1f} s; "
+        f"load average {load0:.1f} at the start, {load1:.1f} at the end ({psutil.cpu_count()} cores)"
+    )
+    print(
+        json.dumps(
+            {
+                "long_tasks": len(durations),
+                "long_task_max_ms": max(durations, default=0),
+                "commit_to_screen_p95_ms": c2s["p95"],
+                "js_errors": errors,
+            }
+        )
+    )
     return 1 if errors else 0
 
 

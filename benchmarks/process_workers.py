@@ -56,8 +56,9 @@ async def throughput(api: httpx.AsyncClient, run_ids: list[int], seconds: float,
 
 
 async def create(api: httpx.AsyncClient, args, seed: int) -> int:
-    r = await api.post("/api/runs", json={"scenario": "bench", "algorithm": args.algorithm, "seed": seed,
-                                          "as_fast_as_possible": True})
+    r = await api.post(
+        "/api/runs", json={"scenario": "bench", "algorithm": args.algorithm, "seed": seed, "as_fast_as_possible": True}
+    )
     r.raise_for_status()
     return r.json()["id"]
 
@@ -83,15 +84,19 @@ async def probe(url: str, stop: asyncio.Event, latencies: list[float]) -> None:
 
 async def main_async(args) -> None:
     scenario_text = (Path(__file__).resolve().parents[1] / "scenarios" / f"{args.scenario}.yaml").read_text()
-    scenario_text = "\n".join(line for line in scenario_text.splitlines()
-                              if not line.startswith(("name:", "cycles:", "maintenance:")))
+    scenario_text = "\n".join(
+        line for line in scenario_text.splitlines() if not line.startswith(("name:", "cycles:", "maintenance:"))
+    )
     scenario_text = f"name: bench\ncycles: {LONG}\n{scenario_text}\n"
     with tempfile.TemporaryDirectory() as tmp:
         server = Server(Path(tmp) / "data", env={"IDOPT_WORKERS": args.workers, "IDOPT_LOG_JSON": "false"}).start()
         try:
             async with httpx.AsyncClient(base_url=server.url, timeout=60) as api:
-                (await api.post("/api/scenarios", content=scenario_text,
-                                headers={"content-type": "application/yaml"})).raise_for_status()
+                (
+                    await api.post(
+                        "/api/scenarios", content=scenario_text, headers={"content-type": "application/yaml"}
+                    )
+                ).raise_for_status()
                 alone = await create(api, args, 1)
                 await api.post(f"/api/runs/{alone}/start")
                 one = await throughput(api, [alone], args.seconds)
@@ -100,9 +105,12 @@ async def main_async(args) -> None:
                 run_ids = [await create(api, args, seed) for seed in range(1, args.runs + 1)]
                 stop = asyncio.Event()
                 counts = [0] * args.clients
-                watchers = [asyncio.create_task(watcher(f"ws://127.0.0.1:{server.port}/ws/runs/"
-                                                        f"{run_ids[i % len(run_ids)]}", counts, i, stop))
-                            for i in range(args.clients)]
+                watchers = [
+                    asyncio.create_task(
+                        watcher(f"ws://127.0.0.1:{server.port}/ws/runs/{run_ids[i % len(run_ids)]}", counts, i, stop)
+                    )
+                    for i in range(args.clients)
+                ]
                 for rid in run_ids:
                     await api.post(f"/api/runs/{rid}/start")
                 latencies: list[float] = []
@@ -118,12 +126,18 @@ async def main_async(args) -> None:
     lat = np.array(latencies) * 1000
     print(f"workers: {args.workers}; scenario {args.scenario}, {args.algorithm}; window {args.seconds:g} s")
     print(f"one run alone:                 {one:.1f} cycles/s")
-    print(f"{args.runs} runs + {args.clients} websockets:   {total:.1f} cycles/s in total "
-          f"({total / one:.2f}x one run's; target >= 1.6x)")
-    print(f"/healthz meanwhile ({len(lat)} requests): p50 {np.percentile(lat, 50):.1f} ms, "
-          f"p95 {np.percentile(lat, 95):.1f} ms, max {lat.max():.1f} ms (target p95 < 50 ms)")
-    print(f"websocket messages received: {sum(counts)} (min per client {min(counts)}, "
-          f"median {statistics.median(counts):.0f})")
+    print(
+        f"{args.runs} runs + {args.clients} websockets:   {total:.1f} cycles/s in total "
+        f"({total / one:.2f}x one run's; target >= 1.6x)"
+    )
+    print(
+        f"/healthz meanwhile ({len(lat)} requests): p50 {np.percentile(lat, 50):.1f} ms, "
+        f"p95 {np.percentile(lat, 95):.1f} ms, max {lat.max():.1f} ms (target p95 < 50 ms)"
+    )
+    print(
+        f"websocket messages received: {sum(counts)} (min per client {min(counts)}, "
+        f"median {statistics.median(counts):.0f})"
+    )
 
 
 def main() -> None:

@@ -51,8 +51,15 @@ class Meter:
                 total, compiled = result.seconds, False
             else:
                 total, evals, compiled = result.seconds, {}, False
-            meter.add(solves=1, iterations=result.iterations, solve_seconds=result.seconds, nlp_total=total,
-                      hess=evals.get("hess_l", 0.0), evals=sum(evals.values()), compiled=float(compiled))
+            meter.add(
+                solves=1,
+                iterations=result.iterations,
+                solve_seconds=result.seconds,
+                nlp_total=total,
+                hess=evals.get("hess_l", 0.0),
+                evals=sum(evals.values()),
+                compiled=float(compiled),
+            )
             return result
 
         def steady(self, *args, **kwargs):
@@ -86,11 +93,20 @@ def profile(name: str, algorithm: str, cycles: int) -> dict:
     s, n = meter.sums, len(run.records)
     in_solves = s["solve_seconds"]
     return {
-        "scenario": name, "algorithm": algorithm, "cycles": n, "setup": setup, "per_cycle": stepping / n,
-        "solves": s["solves"] / n, "iterations": s["iterations"] / max(s["solves"], 1),
-        "ipopt": (s["nlp_total"] - s["evals"]) / n, "hess": s["hess"] / n, "other_evals": (s["evals"] - s["hess"]) / n,
-        "call": (in_solves - s["nlp_total"]) / n, "steady": s["steady_seconds"] / n,
-        "steady_calls": s["steady"] / n, "rest": (stepping - in_solves - s["steady_seconds"]) / n,
+        "scenario": name,
+        "algorithm": algorithm,
+        "cycles": n,
+        "setup": setup,
+        "per_cycle": stepping / n,
+        "solves": s["solves"] / n,
+        "iterations": s["iterations"] / max(s["solves"], 1),
+        "ipopt": (s["nlp_total"] - s["evals"]) / n,
+        "hess": s["hess"] / n,
+        "other_evals": (s["evals"] - s["hess"]) / n,
+        "call": (in_solves - s["nlp_total"]) / n,
+        "steady": s["steady_seconds"] / n,
+        "steady_calls": s["steady"] / n,
+        "rest": (stepping - in_solves - s["steady_seconds"]) / n,
         "compiled": s["compiled"] / max(s["solves"], 1),
     }
 
@@ -106,19 +122,26 @@ def main() -> None:
     ap.add_argument("--cycles", type=int, default=None, help="default: 50 (CSTR), 100 (subsea)")
     args = ap.parse_args()
     profile_name = os.environ.get("IDOPT_NUMERICS", "fast")
-    print(f"python {platform.python_version()}, numerics {profile_name}, IDOPT_COMPILE="
-          f"{os.environ.get('IDOPT_COMPILE', 'background')}; milliseconds per cycle (seed 1)\n")
-    print("| scenario | algorithm | cycles | ms/cycle | NLP solves/cycle | iterations/solve | IPOPT own | "
-          "Hessian evals | other evals | CasADi call | steady-state solves | rest (Python) | compiled | set-up s |")
+    print(
+        f"python {platform.python_version()}, numerics {profile_name}, IDOPT_COMPILE="
+        f"{os.environ.get('IDOPT_COMPILE', 'background')}; milliseconds per cycle (seed 1)\n"
+    )
+    print(
+        "| scenario | algorithm | cycles | ms/cycle | NLP solves/cycle | iterations/solve | IPOPT own | "
+        "Hessian evals | other evals | CasADi call | steady-state solves | rest (Python) | compiled | set-up s |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.scenarios.split(","):
         cycles = args.cycles or (50 if name.startswith("cstr") else 100)
         for algorithm in args.algorithms.split(","):
             r = profile(name, algorithm, cycles)
-            print(f"| {name} | {algorithm} | {r['cycles']} | {ms(r['per_cycle'])} | {r['solves']:.2f} | "
-                  f"{r['iterations']:.1f} | {ms(r['ipopt'])} | {ms(r['hess'])} | {ms(r['other_evals'])} | "
-                  f"{ms(r['call'])} | {ms(r['steady'])} ({r['steady_calls']:.1f}) | {ms(r['rest'])} | "
-                  f"{r['compiled']:.0%} | {r['setup']:.2f} |", flush=True)
+            print(
+                f"| {name} | {algorithm} | {r['cycles']} | {ms(r['per_cycle'])} | {r['solves']:.2f} | "
+                f"{r['iterations']:.1f} | {ms(r['ipopt'])} | {ms(r['hess'])} | {ms(r['other_evals'])} | "
+                f"{ms(r['call'])} | {ms(r['steady'])} ({r['steady_calls']:.1f}) | {ms(r['rest'])} | "
+                f"{r['compiled']:.0%} | {r['setup']:.2f} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

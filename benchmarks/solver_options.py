@@ -28,15 +28,21 @@ from idopt import Run, load_scenario
 from idopt._lazy import casadi as ca
 from idopt.model.numerics import BASE_IPOPT_OPTIONS
 
-WARM = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
-        "ipopt.warm_start_mult_bound_push": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9}
+WARM = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-9,
+    "ipopt.warm_start_mult_bound_push": 1e-9,
+    "ipopt.warm_start_slack_bound_push": 1e-9,
+}
 VARIANTS = {
     "reference (mu_init 0.1)": ({}, "u_k"),
     "mu_init 1e-4": ({"ipopt.mu_init": 1e-4}, "u_k"),
     "mu_init 1e-6 (fast)": ({"ipopt.mu_init": 1e-6}, "u_k"),
     "mu_strategy adaptive": ({"ipopt.mu_strategy": "adaptive"}, "u_k"),
-    "limited-memory Hessian, mu_init 1e-6": ({"ipopt.mu_init": 1e-6, "ipopt.hessian_approximation": "limited-memory"},
-                                             "u_k"),
+    "limited-memory Hessian, mu_init 1e-6": (
+        {"ipopt.mu_init": 1e-6, "ipopt.hessian_approximation": "limited-memory"},
+        "u_k",
+    ),
     "SPRAL, mu_init 1e-6": ({"ipopt.mu_init": 1e-6, "ipopt.linear_solver": "spral"}, "u_k"),
     "previous optimum": ({}, "previous"),
     "previous optimum, warm start, mu_init 1e-5": ({**WARM, "ipopt.mu_init": 1e-5}, "previous"),
@@ -66,8 +72,8 @@ def resolved_start(run, problem, w0: np.ndarray, p: np.ndarray, u: np.ndarray) -
     offset, block = 2 * n_m + 1 + n_u, n_y + n_y * n_u + n_th
     parts = [u]
     for i, model in enumerate(run.models):
-        theta = p[offset + (i + 1) * block - n_th: offset + (i + 1) * block]
-        x_guess = w0[n_u + i * (n_x + n_x * n_u): n_u + i * (n_x + n_x * n_u) + n_x]
+        theta = p[offset + (i + 1) * block - n_th : offset + (i + 1) * block]
+        x_guess = w0[n_u + i * (n_x + n_x * n_u) : n_u + i * (n_x + n_x * n_u) + n_x]
         ss = model.solve(u, theta, x_guess)
         if not ss.success:
             return w0
@@ -109,9 +115,10 @@ def main() -> None:
     args = ap.parse_args()
     for name in args.scenarios.split(","):
         run, problem, solves = record(name, args.cycles)
-        solvers = {label: ca.nlpsol(label.replace(" ", "_"), "ipopt", problem.nlp._problem,
-                                    {**BASE_IPOPT_OPTIONS, **options})
-                   for label, (options, _) in VARIANTS.items()}
+        solvers = {
+            label: ca.nlpsol(label.replace(" ", "_"), "ipopt", problem.nlp._problem, {**BASE_IPOPT_OPTIONS, **options})
+            for label, (options, _) in VARIANTS.items()
+        }
         figures: dict[str, list] = {label: [] for label in VARIANTS}
         for _ in range(args.rounds):
             for label, (_, start) in VARIANTS.items():

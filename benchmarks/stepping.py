@@ -30,8 +30,11 @@ def main() -> None:
     run.run()
     done, cpu = time.perf_counter(), time.process_time() - cpu
     n = len(run.records)
-    print(f"import {imported - start:.3f} setup {built - imported:.3f} stepping {done - built:.3f} cycles {n} "
-          f"s/cycle {(done - built) / n:.5f} stepping_cpu {cpu:.3f}", flush=True)
+    print(
+        f"import {imported - start:.3f} setup {built - imported:.3f} stepping {done - built:.3f} cycles {n} "
+        f"s/cycle {(done - built) / n:.5f} stepping_cpu {cpu:.3f}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

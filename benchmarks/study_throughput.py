@@ -22,16 +22,19 @@ import numpy as np
 from idopt.study import Study
 
 
-def timed_study(scenario: str, algorithms: list[str], seeds: int, workers: int = 1,
-                dask: bool = False) -> tuple[float, int]:
+def timed_study(
+    scenario: str, algorithms: list[str], seeds: int, workers: int = 1, dask: bool = False
+) -> tuple[float, int]:
     with tempfile.TemporaryDirectory() as out:
         study = Study(scenario, algorithms, range(1, seeds + 1), out)
         start = time.perf_counter()
         if dask:
             from distributed import Client, LocalCluster
 
-            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-                    Client(cluster) as client:
+            with (
+                LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+                Client(cluster) as client,
+            ):
                 rows = study.run(scheduler=client)
         else:
             rows = study.run(workers=workers)
@@ -47,12 +50,17 @@ def main() -> None:
     ap.add_argument("--only", choices=("throughput", "growth"), default=None)
     args = ap.parse_args()
     algorithms = args.algorithms.split(",")
-    print(f"{args.scenario}, algorithms {args.algorithms}, numerics {os.environ.get('IDOPT_NUMERICS', 'fast')}, "
-          f"{os.cpu_count()} CPUs")
+    print(
+        f"{args.scenario}, algorithms {args.algorithms}, numerics {os.environ.get('IDOPT_NUMERICS', 'fast')}, "
+        f"{os.cpu_count()} CPUs"
+    )
     if args.only != "growth":
         print("\n| workers | runs | seconds | runs/s |\n|---|---|---|---|")
-        for label, kwargs in (("1 process", {"workers": 1}), ("2 processes", {"workers": 2}),
-                              ("Dask LocalCluster, 2 processes", {"dask": True})):
+        for label, kwargs in (
+            ("1 process", {"workers": 1}),
+            ("2 processes", {"workers": 2}),
+            ("Dask LocalCluster, 2 processes", {"dask": True}),
+        ):
             seconds, runs = timed_study(args.scenario, algorithms, args.seeds, **kwargs)
             print(f"| {label} | {runs} | {seconds:.1f} | {runs / seconds:.2f} |", flush=True)
     if args.only != "throughput":
@@ -64,8 +72,10 @@ def main() -> None:
             print(f"| {seeds} | {runs} | {seconds:.1f} |", flush=True)
         runs, seconds = np.array(points, dtype=float).T
         b, a = np.polyfit(runs, seconds, 1)
-        print(f"\nfit: seconds = {a:.1f} + {b:.2f} * runs (residuals up to "
-              f"{np.max(np.abs(seconds - (a + b * runs))):.1f} s)")
+        print(
+            f"\nfit: seconds = {a:.1f} + {b:.2f} * runs (residuals up to "
+            f"{np.max(np.abs(seconds - (a + b * runs))):.1f} s)"
+        )
 
 
 if __name__ == "__main__":

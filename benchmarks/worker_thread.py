@@ -23,8 +23,10 @@ def main() -> None:
         time.sleep(0.001)
         lags.append(time.perf_counter() - start)
     ms = np.array(lags) * 1000
-    print(f"main thread, 1 ms sleeps while 20 JSDR cycles step in a thread: p50 {np.percentile(ms, 50):.1f} ms, "
-          f"p95 {np.percentile(ms, 95):.1f} ms, max {ms.max():.1f} ms ({len(ms)} sleeps)")
+    print(
+        f"main thread, 1 ms sleeps while 20 JSDR cycles step in a thread: p50 {np.percentile(ms, 50):.1f} ms, "
+        f"p95 {np.percentile(ms, 95):.1f} ms, max {ms.max():.1f} ms ({len(ms)} sleeps)"
+    )
 
 
 if __name__ == "__main__":

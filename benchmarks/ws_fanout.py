@@ -47,8 +47,9 @@ async def main_async(args) -> None:
         server = Server(Path(tmp) / "data").start()
         try:
             async with httpx.AsyncClient(base_url=server.url, timeout=60) as api:
-                group = (await api.post("/api/groups", json={"scenario": args.scenario, "seed": 1,
-                                                             "pace": args.pace})).json()
+                group = (
+                    await api.post("/api/groups", json={"scenario": args.scenario, "seed": 1, "pace": args.pace})
+                ).json()
                 run_ids = [r["id"] for r in group["runs"]]
                 received: dict = defaultdict(list)
                 done = asyncio.Event()
@@ -57,8 +58,11 @@ async def main_async(args) -> None:
                     for rid in run_ids:
                         ev = asyncio.Event()
                         readies.append(ev)
-                        tasks.append(asyncio.create_task(client(f"ws://127.0.0.1:{server.port}/ws/runs/{rid}",
-                                                                received, ev, done)))
+                        tasks.append(
+                            asyncio.create_task(
+                                client(f"ws://127.0.0.1:{server.port}/ws/runs/{rid}", received, ev, done)
+                            )
+                        )
                 await asyncio.wait_for(asyncio.gather(*(e.wait() for e in readies)), timeout=120)
                 started = time.perf_counter()
                 await api.post(f"/api/groups/{group['id']}/start")
@@ -77,11 +81,15 @@ async def main_async(args) -> None:
     complete = {k: v for k, v in received.items() if len(v) == args.clients}
     last = np.array([max(v) for v in complete.values()]) * 1000
     every = np.array([x for v in complete.values() for x in v]) * 1000
-    print(f"{args.clients} clients x {len(run_ids)} runs = {connections} websockets; scenario {args.scenario}, "
-          f"pace {args.pace} cycles/s per run; {elapsed:.1f} s")
+    print(
+        f"{args.clients} clients x {len(run_ids)} runs = {connections} websockets; scenario {args.scenario}, "
+        f"pace {args.pace} cycles/s per run; {elapsed:.1f} s"
+    )
     print(f"cycle messages: {len(received)} ({len(complete)} received by all {args.clients} watching clients)")
-    print(f"fan-out latency, commit to last client: p50 {np.percentile(last, 50):.1f} ms, "
-          f"p95 {np.percentile(last, 95):.1f} ms, max {last.max():.1f} ms (target p95 < 100 ms)")
+    print(
+        f"fan-out latency, commit to last client: p50 {np.percentile(last, 50):.1f} ms, "
+        f"p95 {np.percentile(last, 95):.1f} ms, max {last.max():.1f} ms (target p95 < 100 ms)"
+    )
     print(f"per delivery: p50 {np.percentile(every, 50):.1f} ms, p95 {np.percentile(every, 95):.1f} ms")
 
 

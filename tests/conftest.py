@@ -25,8 +25,10 @@ def require_reference() -> Path:
     """The reference folder; skip (fail where IDOPT_REQUIRE_REFERENCE=1, as in CI) when absent."""
     path = reference_dir()
     if not (path / "runs").is_dir():
-        reason = (f"reference runs not found at {path}: set IDOPT_REFERENCE_DIR to the folder "
-                  f"holding runs/, noise/ and covariance_*.json")
+        reason = (
+            f"reference runs not found at {path}: set IDOPT_REFERENCE_DIR to the folder "
+            f"holding runs/, noise/ and covariance_*.json"
+        )
         if os.environ.get("IDOPT_REQUIRE_REFERENCE") == "1":
             pytest.fail(reason)
         pytest.skip(reason)

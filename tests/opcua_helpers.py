@@ -17,15 +17,23 @@ from idopt.plant.opcua.certificates import make_certificate
 from idopt.plant.opcua.loop import start_loop, stop_loop
 
 #: quick bounds for tests on a loaded machine: short back-off, generous request timeouts
-TEST_TIMING = {"publishing_interval": 0.01, "request_timeout": 10.0, "cycle_timeout": 60.0, "freshness": 20.0,
-               "reconnect_initial": 0.05, "reconnect_max": 0.5}
+TEST_TIMING = {
+    "publishing_interval": 0.01,
+    "request_timeout": 10.0,
+    "cycle_timeout": 60.0,
+    "freshness": 20.0,
+    "reconnect_initial": 0.05,
+    "reconnect_max": 0.5,
+}
 
 
 def run_client(session: Callable[[], Awaitable[Any]], timeout: float = 30) -> Any:
     """Run an OPC UA client session to its end (at most ``timeout`` s) on a loop of its own thread,
     so it works whether or not the calling thread already runs a loop (playwright's sync API does)."""
+
     async def bounded() -> Any:
         return await asyncio.wait_for(session(), timeout)
+
     with ThreadPoolExecutor(1) as pool:
         return pool.submit(asyncio.run, bounded()).result(timeout + 10)
 
@@ -81,6 +89,7 @@ class TcpRelay:
     def restore(self) -> None:
         async def listen() -> None:
             self._server = await asyncio.start_server(self._accept, "127.0.0.1", self.port)
+
         self._run(listen())
 
     def cut(self) -> None:
@@ -92,6 +101,7 @@ class TcpRelay:
             for w in list(self._writers):
                 w.transport.abort()
             self._writers.clear()
+
         self._run(drop())
 
     async def _accept(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
@@ -123,19 +133,30 @@ def security_files(folder: Path) -> dict[str, Path]:
     trusted = folder / "trusted"
     trusted.mkdir()
     (trusted / "client.der").write_bytes(client_cert.read_bytes())
-    return {"server_cert": server_cert, "server_key": server_key, "client_cert": client_cert,
-            "client_key": client_key, "trusted": trusted}
+    return {
+        "server_cert": server_cert,
+        "server_key": server_key,
+        "client_cert": client_cert,
+        "client_key": client_key,
+        "trusted": trusted,
+    }
 
 
 def server_security(files: dict[str, Path], users: dict[str, str]) -> ServerSecurity:
     return ServerSecurity(files["server_cert"], files["server_key"], (files["trusted"],), users)
 
 
-def client_security(files: dict[str, Path], username: str = "rto", password_env: str = "IDOPT_TEST_OPCUA_PASSWORD",
-                    **changes: Any) -> dict[str, Any]:
-    return {"certificate": str(files["client_cert"]), "private_key": str(files["client_key"]),
-            "server_certificate": str(files["server_cert"]), "username": username, "password_env": password_env,
-            **changes}
+def client_security(
+    files: dict[str, Path], username: str = "rto", password_env: str = "IDOPT_TEST_OPCUA_PASSWORD", **changes: Any
+) -> dict[str, Any]:
+    return {
+        "certificate": str(files["client_cert"]),
+        "private_key": str(files["client_key"]),
+        "server_certificate": str(files["server_cert"]),
+        "username": username,
+        "password_env": password_env,
+        **changes,
+    }
 
 
 #: record fields that differ between two runs by wall-clock time only

@@ -37,9 +37,11 @@ def test_the_ablation_runs_each_step_for_the_algorithms_it_can_change(reference,
         assert f"{alg} | ecm_run_settings | recorded subsea_recorded" in groups
         assert f"{alg} | ecm_run_settings | recorded subsea_jsdr_recorded" in groups
     # under the JSDR runs' settings (= the as-coded start) only the streams the walk does not run
-    assert {"baseline | jsdr_run_settings | recorded subsea_jsdr_recorded",
-            "ecm | jsdr_run_settings | recorded subsea_jsdr_recorded",
-            "jsdr | jsdr_run_settings | recorded subsea_recorded"} == {g for g in groups if "jsdr_run_settings" in g}
+    assert {
+        "baseline | jsdr_run_settings | recorded subsea_jsdr_recorded",
+        "ecm | jsdr_run_settings | recorded subsea_jsdr_recorded",
+        "jsdr | jsdr_run_settings | recorded subsea_recorded",
+    } == {g for g in groups if "jsdr_run_settings" in g}
     ecm_run = next(t for t in tasks if t.group == "ecm | ecm_run_settings | recorded subsea_recorded")
     assert ecm_run.scenario["noise"]["sigma"] == 0.005 and ecm_run.scenario["filters"]["k_eps"] == 1.0
     # seeded tasks carry no recorded stream; the as-coded JSDR is the recorded alpha = 0.95 run
@@ -47,7 +49,8 @@ def test_the_ablation_runs_each_step_for_the_algorithms_it_can_change(reference,
     assert all(t.scenario["noise"]["recorded"] is None for t in seeded)
     jsdr0 = next(t for t in tasks if t.group == "jsdr | as_coded | recorded")
     assert jsdr0.scenario["jsdr"]["alpha"]["values"] == [0.95] and jsdr0.scenario["noise"]["recorded"].endswith(
-        "subsea_jsdr_recorded.json")
+        "subsea_jsdr_recorded.json"
+    )
     assert next(t for t in tasks if t.group == "jsdr | alpha").scenario["jsdr"]["alpha"]["values"] == [0.05, 0.95]
 
 
@@ -89,24 +92,47 @@ def test_premature_shutdown_is_judged_by_the_plant(reference):
 
 
 def _recorded(alg: str, group: str, setting: str, stream: str, shutdown: float) -> dict:
-    return {"group": group, "algorithm": alg, "seed": 1,
-            "sweep_value": {"key": group.split(" | ")[1], "setting": setting, "stream": stream},
-            "metrics": {"shutdown_cycle": shutdown, "label_delay_D1": 20.0, "label_delay_D2": 50.0}}
+    return {
+        "group": group,
+        "algorithm": alg,
+        "seed": 1,
+        "sweep_value": {"key": group.split(" | ")[1], "setting": setting, "stream": stream},
+        "metrics": {"shutdown_cycle": shutdown, "label_delay_D1": 20.0, "label_delay_D2": 50.0},
+    }
 
 
 def test_an_ablation_on_the_recorded_streams_only_has_no_seeded_columns():
-    walk = {"case": "subsea", "seeds": [],
-            "steps": [{"index": 0, "key": "as_coded", "decision": "-", "label": "as_coded"},
-                      {"index": 1, "key": "noise", "decision": "13", "label": "noise"}],
-            "settings": [{"key": "jsdr_run_settings", "label": "JSDR runs' settings"},
-                         {"key": "ecm_run_settings", "label": "ECM run's settings"}],
-            "streams": {"ecm": "/x/subsea_recorded.json"}}
-    rows = [_recorded("ecm", "ecm | as_coded | recorded", "walk", "recorded", 160.0),
-            _recorded("ecm", "ecm | noise | recorded", "walk", "recorded", 188.0),
-            _recorded("ecm", "ecm | jsdr_run_settings | recorded subsea_jsdr_recorded", "jsdr_run_settings",
-                      "recorded subsea_jsdr_recorded", 211.0),
-            _recorded("ecm", "ecm | ecm_run_settings | recorded subsea_recorded", "ecm_run_settings",
-                      "recorded subsea_recorded", 160.0)]
+    walk = {
+        "case": "subsea",
+        "seeds": [],
+        "steps": [
+            {"index": 0, "key": "as_coded", "decision": "-", "label": "as_coded"},
+            {"index": 1, "key": "noise", "decision": "13", "label": "noise"},
+        ],
+        "settings": [
+            {"key": "jsdr_run_settings", "label": "JSDR runs' settings"},
+            {"key": "ecm_run_settings", "label": "ECM run's settings"},
+        ],
+        "streams": {"ecm": "/x/subsea_recorded.json"},
+    }
+    rows = [
+        _recorded("ecm", "ecm | as_coded | recorded", "walk", "recorded", 160.0),
+        _recorded("ecm", "ecm | noise | recorded", "walk", "recorded", 188.0),
+        _recorded(
+            "ecm",
+            "ecm | jsdr_run_settings | recorded subsea_jsdr_recorded",
+            "jsdr_run_settings",
+            "recorded subsea_jsdr_recorded",
+            211.0,
+        ),
+        _recorded(
+            "ecm",
+            "ecm | ecm_run_settings | recorded subsea_recorded",
+            "ecm_run_settings",
+            "recorded subsea_recorded",
+            160.0,
+        ),
+    ]
     table = ablation_markdown(rows, walk)
     assert table.splitlines()[0] == "| algorithm | step (method.md #) | recorded stream |"
     assert "| ecm | noise (13): noise | shutdown 188, D1 +20, D2 +50 |" in table

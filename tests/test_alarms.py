@@ -49,8 +49,14 @@ def test_chattering_alarm_is_latched():
     d1 = [degraded("D1")]
     events = run_tracker(tracker, [d1, [], d1, [], d1, [], [], [], [], [], [], [], [], [], [], []])
     # Two activations clear at once; the third within the window is chattering: it holds 10 cycles.
-    assert events == [(1, "raised", "D1"), (2, "cleared", "D1"), (3, "raised", "D1"), (4, "cleared", "D1"),
-                      (5, "raised", "D1"), (15, "cleared", "D1")]
+    assert events == [
+        (1, "raised", "D1"),
+        (2, "cleared", "D1"),
+        (3, "raised", "D1"),
+        (4, "cleared", "D1"),
+        (5, "raised", "D1"),
+        (15, "cleared", "D1"),
+    ]
 
 
 def test_state_round_trip_keeps_the_delays():

@@ -27,15 +27,18 @@ def outcomes(recorded=None, seeded=None, paper=None):
     return out
 
 
-@pytest.mark.parametrize(("recorded", "seeded", "paper", "expected"), [
-    (True, True, True, "holds"),
-    (False, True, True, "holds"),
-    (True, False, True, "holds only under the paper method"),
-    (True, True, False, "holds only under as_coded (the original code)"),
-    (True, False, False, "holds only on the recorded realisation (as_coded)"),
-    (False, False, False, "does not hold"),
-    (None, None, None, "not checked (no runs)"),
-])
+@pytest.mark.parametrize(
+    ("recorded", "seeded", "paper", "expected"),
+    [
+        (True, True, True, "holds"),
+        (False, True, True, "holds"),
+        (True, False, True, "holds only under the paper method"),
+        (True, True, False, "holds only under as_coded (the original code)"),
+        (True, False, False, "holds only on the recorded realisation (as_coded)"),
+        (False, False, False, "does not hold"),
+        (None, None, None, "not checked (no runs)"),
+    ],
+)
 def test_verdict(recorded, seeded, paper, expected):
     assert verdict(outcomes(recorded, seeded, paper)) == expected
 
@@ -103,8 +106,9 @@ def test_switches_count_changes_of_the_identified_model():
 def test_every_claim_of_the_issue_has_a_check_and_the_document_lists_it():
     assert len(CLAIMS) == 24 and len({c.key for c in CLAIMS}) == 24
     empty = Evidence()
-    findings = [type("F", (), {"claim": c, "outcomes": c.check(empty), "verdict": verdict(c.check(empty))})()
-                for c in CLAIMS]
+    findings = [
+        type("F", (), {"claim": c, "outcomes": c.check(empty), "verdict": verdict(c.check(empty))})() for c in CLAIMS
+    ]
     assert all(f.verdict == "not checked (no runs)" for f in findings)
     text = markdown(findings, "idopt claims --seeds 2", 60.0, [1, 2])
     assert text.count("| **cstr-") == 13 and text.count("| **subsea-") == 11
@@ -125,7 +129,11 @@ def test_the_suite_runs_on_two_seeds_and_writes_the_document(tmp_path, reference
     for claim in CLAIMS:
         line = next(ln for ln in text.splitlines() if ln.startswith(f"| **{claim.key}**"))
         cells = [c.strip() for c in line.split(" | ")]
-        assert cells[-1].strip("* |") in {"holds", "does not hold", "holds only under the paper method",
-                                          "holds only under as_coded (the original code)",
-                                          "holds only on the recorded realisation (as_coded)"}
+        assert cells[-1].strip("* |") in {
+            "holds",
+            "does not hold",
+            "holds only under the paper method",
+            "holds only under as_coded (the original code)",
+            "holds only on the recorded realisation (as_coded)",
+        }
         assert all(c != "-" for c in cells[2:5]), line  # every source gave a result

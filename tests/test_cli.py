@@ -13,8 +13,12 @@ SMALL = ["--cycles", "4", "--quiet"]
 
 def test_run_writes_the_documented_json(tmp_path):
     out = tmp_path / "run.json"
-    assert main(["run", str(SCENARIOS / "cstr_paper.yaml"), "--algorithm", "ecm", "--seed", "3",
-                 "--out", str(out), *SMALL]) == 0
+    assert (
+        main(
+            ["run", str(SCENARIOS / "cstr_paper.yaml"), "--algorithm", "ecm", "--seed", "3", "--out", str(out), *SMALL]
+        )
+        == 0
+    )
     data = json.loads(out.read_text())
     assert {"scenario", "algorithm", "method", "seed", "models", "cycles", "shutdown_cycle"} <= set(data)
     assert (data["scenario"], data["algorithm"], data["method"], data["seed"]) == ("cstr_paper", "ecm", "paper", 3)
@@ -28,8 +32,23 @@ def test_same_seed_gives_a_byte_identical_file(tmp_path):
     files = []
     for i in range(2):
         files.append(tmp_path / f"{i}.json")
-        assert main(["run", "cstr_paper", "--algorithm", "jsdr", "--seed", "7", "--no-timings",
-                     "--out", str(files[-1]), *SMALL]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    "cstr_paper",
+                    "--algorithm",
+                    "jsdr",
+                    "--seed",
+                    "7",
+                    "--no-timings",
+                    "--out",
+                    str(files[-1]),
+                    *SMALL,
+                ]
+            )
+            == 0
+        )
     assert files[0].read_bytes() == files[1].read_bytes()
 
 
@@ -57,12 +76,14 @@ def test_replay_round_trip(tmp_path, capsys):
     from idopt.estimator.likelihood import observation_order
 
     r = Run(load_scenario("cstr_paper"), seed=2)
-    cov.write_text(json.dumps({"order": observation_order(r.outputs, r.inputs),
-                               "matrix": r.observation_model.covariance.tolist()}))
+    cov.write_text(
+        json.dumps({"order": observation_order(r.outputs, r.inputs), "matrix": r.observation_model.covariance.tolist()})
+    )
     scenario = tmp_path / "s.yaml"
     scenario.write_text(f"name: s\ncase: cstr\nalgorithm: baseline\ncovariance: {{file: {cov}}}\n")
-    assert main(["run", str(scenario), "--seed", "2", "--out", str(run_json), "--observations-out", str(obs),
-                 *SMALL]) == 0
+    assert (
+        main(["run", str(scenario), "--seed", "2", "--out", str(run_json), "--observations-out", str(obs), *SMALL]) == 0
+    )
     assert obs.read_text().splitlines()[0].startswith("cycle,u:F1,y:Cb,y:Cc,y:Cd,dydu:Cb:F1")
     assert main(["replay", str(scenario), "--observations", str(obs), "--out", str(replay_json), "--quiet"]) == 0
     live, replay = (json.loads(p.read_text())["cycles"] for p in (run_json, replay_json))
@@ -72,8 +93,7 @@ def test_replay_round_trip(tmp_path, capsys):
 def test_replay_rejects_a_bad_csv(tmp_path, capsys):
     csv = tmp_path / "obs.csv"
     csv.write_text("cycle,u:F1,y:Cb\n1,5,0.1\n")
-    assert main(["replay", str(SCENARIOS / "cstr_paper.yaml"),
-                 "--observations", str(csv)]) == 2
+    assert main(["replay", str(SCENARIOS / "cstr_paper.yaml"), "--observations", str(csv)]) == 2
     assert "missing columns" in capsys.readouterr().err
 
 
@@ -81,8 +101,27 @@ def test_study_sweep_writes_a_report_per_value(tmp_path, capsys):
     scenario = tmp_path / "s.yaml"
     scenario.write_text("name: s\ncase: cstr\ncycles: 6\ncovariance: {estimate: {observations: 30}}\n")
     out = tmp_path / "study"
-    assert main(["study", str(scenario), "--algorithms", "baseline", "--seeds", "2", "--workers", "1",
-                 "--sweep", "filters.k_u=0.25,0.5", "--out", str(out), "--metrics", "mean_economic_gap"]) == 0
+    assert (
+        main(
+            [
+                "study",
+                str(scenario),
+                "--algorithms",
+                "baseline",
+                "--seeds",
+                "2",
+                "--workers",
+                "1",
+                "--sweep",
+                "filters.k_u=0.25,0.5",
+                "--out",
+                str(out),
+                "--metrics",
+                "mean_economic_gap",
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "baseline filters.k_u=0.25" in printed and "baseline filters.k_u=0.5" in printed
     for value in ("0.25", "0.5"):
@@ -100,8 +139,10 @@ def test_score_of_a_run_file_equals_the_live_metrics(tmp_path, capsys, scenario,
     from idopt.study.metrics import TIMING_METRICS, run_metrics
 
     out = tmp_path / "run.json"
-    assert main(["run", scenario, "--algorithm", algorithm, "--seed", "2", "--cycles", "6", "--quiet",
-                 "--out", str(out)]) == 0
+    assert (
+        main(["run", scenario, "--algorithm", algorithm, "--seed", "2", "--cycles", "6", "--quiet", "--out", str(out)])
+        == 0
+    )
     capsys.readouterr()
     assert main(["score", str(out), "--json"]) == 0
     scored = json.loads(capsys.readouterr().out)[0]["metrics"]
@@ -121,9 +162,29 @@ def test_score_refuses_a_file_that_is_not_a_run(tmp_path, capsys):
 
 def test_set_changes_a_field_and_the_run_file_holds_the_resolved_scenario(tmp_path):
     first, second, resolved = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "resolved.json"
-    assert main(["run", "cstr_paper", "--algorithm", "jsdr", "--seed", "4", "--set", "cycles=3",
-                 "--set", "jsdr.alpha=0.3", "--set", "filters.k_u=0.5", "--no-timings", "--out", str(first),
-                 "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "cstr_paper",
+                "--algorithm",
+                "jsdr",
+                "--seed",
+                "4",
+                "--set",
+                "cycles=3",
+                "--set",
+                "jsdr.alpha=0.3",
+                "--set",
+                "filters.k_u=0.5",
+                "--no-timings",
+                "--out",
+                str(first),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     data = json.loads(first.read_text())
     sc = data["resolved_scenario"]
     assert len(data["cycles"]) == sc["cycles"] == 3 and (sc["algorithm"], sc["seed"]) == ("jsdr", 4)
@@ -150,7 +211,26 @@ def test_study_takes_set_before_the_sweep(tmp_path, capsys):
     scenario = tmp_path / "s.yaml"
     scenario.write_text("name: s\ncase: cstr\ncycles: 6\ncovariance: {estimate: {observations: 30}}\n")
     out = tmp_path / "study"
-    assert main(["study", str(scenario), "--algorithms", "baseline", "--seeds", "1", "--workers", "1",
-                 "--set", "cycles=2", "--sweep", "filters.k_u=0.25,0.5", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "study",
+                str(scenario),
+                "--algorithms",
+                "baseline",
+                "--seeds",
+                "1",
+                "--workers",
+                "1",
+                "--set",
+                "cycles=2",
+                "--sweep",
+                "filters.k_u=0.25,0.5",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rows = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
     assert len(rows) == 2 and all(r["trajectory"]["cycle"] == [1, 2] for r in rows)

@@ -11,8 +11,13 @@ from idopt.study.metrics import run_metrics, with_common_window
 
 
 def row(seed, algorithm, gaps, running):
-    return {"seed": seed, "algorithm": algorithm, "group": algorithm, "metrics": {"mean_economic_gap": 0.0},
-            "trajectory": {"cycle": list(range(1, len(gaps) + 1)), "running": running, "economic_gap": gaps}}
+    return {
+        "seed": seed,
+        "algorithm": algorithm,
+        "group": algorithm,
+        "metrics": {"mean_economic_gap": 0.0},
+        "trajectory": {"cycle": list(range(1, len(gaps) + 1)), "running": running, "economic_gap": gaps},
+    }
 
 
 def test_common_window_is_the_cycles_every_run_of_the_seed_operated():
@@ -40,21 +45,64 @@ def test_no_common_cycle_gives_nan():
 
 
 def _result(cycles, shutdown_cycle):
-    summary = RunSummary(phases=[], cycles=len(cycles), operating_cycles=0, mean_economic_gap=None,
-                         total_economic_gap=None, objective_unit="-", total_production=None, production_unit=None,
-                         solver_failures=0, alarms_raised={})
-    return RunResult(scenario="t", case="subsea", algorithm="baseline", method="paper", seed=1, models=["H", "D2"],
-                     inputs=[], outputs=[], cycles=cycles, shutdown_model="D2", shutdown_cycle=shutdown_cycle,
-                     summary=summary)
+    summary = RunSummary(
+        phases=[],
+        cycles=len(cycles),
+        operating_cycles=0,
+        mean_economic_gap=None,
+        total_economic_gap=None,
+        objective_unit="-",
+        total_production=None,
+        production_unit=None,
+        solver_failures=0,
+        alarms_raised={},
+    )
+    return RunResult(
+        scenario="t",
+        case="subsea",
+        algorithm="baseline",
+        method="paper",
+        seed=1,
+        models=["H", "D2"],
+        inputs=[],
+        outputs=[],
+        cycles=cycles,
+        shutdown_model="D2",
+        shutdown_cycle=shutdown_cycle,
+        summary=summary,
+    )
 
 
 def test_whole_horizon_counts_a_shutdown_as_the_optimum_lost():
     opt = OptimumRecord(u={}, phi=-2.0, production=30.0)
-    running = [CycleRecord(cycle=k, plant_cycle=k, plant_state="running", true_state="D2", identified="D2",
-                           u_applied={}, u_next={}, solver={"status": "ok"}, economic_gap=0.5, optimum=opt)
-               for k in (1, 2)]
-    stopped = [CycleRecord(cycle=k, plant_cycle=k, plant_state="shutdown", u_applied={}, u_next={},
-                           solver={"status": "plant_shut_down"}, economic_gap=2.0, optimum=opt) for k in (3, 4)]
+    running = [
+        CycleRecord(
+            cycle=k,
+            plant_cycle=k,
+            plant_state="running",
+            true_state="D2",
+            identified="D2",
+            u_applied={},
+            u_next={},
+            solver={"status": "ok"},
+            economic_gap=0.5,
+            optimum=opt,
+        )
+        for k in (1, 2)
+    ]
+    stopped = [
+        CycleRecord(
+            cycle=k,
+            plant_cycle=k,
+            plant_state="shutdown",
+            u_applied={},
+            u_next={},
+            solver={"status": "plant_shut_down"},
+            economic_gap=2.0,
+            optimum=opt,
+        )
+        for k in (3, 4)
+    ]
     m = run_metrics(_result(running + stopped, shutdown_cycle=2))
     assert m["mean_economic_gap"] == 0.5  # the operating cycles only
     assert m["horizon_mean_economic_gap"] == pytest.approx((0.5 + 0.5 + 2.0 + 2.0) / 4)
@@ -64,8 +112,11 @@ def test_whole_horizon_counts_a_shutdown_as_the_optimum_lost():
 
 
 def test_the_registry_says_which_policies_identify_by_belief():
-    assert {name: spec.identifies_by_belief for name, spec in POLICIES.items()} == \
-        {"baseline": False, "ecm": True, "jsdr": True}
+    assert {name: spec.identifies_by_belief for name, spec in POLICIES.items()} == {
+        "baseline": False,
+        "ecm": True,
+        "jsdr": True,
+    }
 
 
 @pytest.mark.reference

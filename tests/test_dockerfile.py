@@ -26,8 +26,11 @@ DOCKERFILE = REPO / "Dockerfile"
 
 def instructions() -> list[tuple[str, str]]:
     text = re.sub(r"\\\n\s*", " ", DOCKERFILE.read_text())
-    return [(line.split(None, 1)[0].upper(), line.split(None, 1)[1]) for line in text.splitlines()
-            if line.strip() and not line.lstrip().startswith("#")]
+    return [
+        (line.split(None, 1)[0].upper(), line.split(None, 1)[1])
+        for line in text.splitlines()
+        if line.strip() and not line.lstrip().startswith("#")
+    ]
 
 
 def stages() -> list[list[tuple[str, str]]]:
@@ -95,8 +98,10 @@ def test_the_lock_pins_every_dependency_of_pyproject():
     dependency of the image is pinned at a version it allows, with hashes."""
     project = tomllib.loads((REPO / "pyproject.toml").read_text())
     wanted = [*project["project"]["dependencies"], *project["project"]["optional-dependencies"]["postgres"]]
-    for lock, requirements in (("requirements.lock", wanted),
-                               ("requirements-build.lock", project["build-system"]["requires"])):
+    for lock, requirements in (
+        ("requirements.lock", wanted),
+        ("requirements-build.lock", project["build-system"]["requires"]),
+    ):
         text = (REPO / lock).read_text()
         pins = dict(re.findall(r"^([A-Za-z0-9._-]+)==(\S+) \\$", text, re.MULTILINE))
         pins = {re.sub(r"[-_.]+", "-", name).lower(): version for name, version in pins.items()}
@@ -112,9 +117,13 @@ def test_the_lock_pins_every_dependency_of_pyproject():
 def test_the_exact_start_command_serves_and_passes_its_healthcheck(tmp_path):
     env = {**os.environ, **image_env()}
     # The image's paths, mapped into this checkout; the port is the image's variable.
-    env.update(IDOPT_DATA_DIR=str(tmp_path / "data"), IDOPT_SCENARIOS_DIR=str(REPO / "scenarios"),
-               IDOPT_FRONTEND_DIR=str(REPO / "frontend"), IDOPT_REFERENCE_DIR=str(reference_dir()),
-               IDOPT_PORT=str(free_port()))
+    env.update(
+        IDOPT_DATA_DIR=str(tmp_path / "data"),
+        IDOPT_SCENARIOS_DIR=str(REPO / "scenarios"),
+        IDOPT_FRONTEND_DIR=str(REPO / "frontend"),
+        IDOPT_REFERENCE_DIR=str(reference_dir()),
+        IDOPT_PORT=str(free_port()),
+    )
     env.pop("IDOPT_TOKENS", None)
     cmd = exec_form("CMD")
     cmd[0] = bin_path(cmd[0])

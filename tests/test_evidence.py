@@ -39,9 +39,17 @@ def test_pipeline_on_two_seeds_writes_the_results_document(reference, tmp_path):
     docs = tmp_path / "docs"
     path = write_results(out, docs, png=png)
     text = path.read_text()
-    for heading in ("## The paper's claims", "## The subsea settings confound", "## Ablation: Subsea",
-                    "## Ablation: CSTR", "## CSTR, paper method, the paper's Table 1", "## Subsea, paper method",
-                    "## Sensitivity", "### Markov transition probability", "## When does exploring pay?"):
+    for heading in (
+        "## The paper's claims",
+        "## The subsea settings confound",
+        "## Ablation: Subsea",
+        "## Ablation: CSTR",
+        "## CSTR, paper method, the paper's Table 1",
+        "## Subsea, paper method",
+        "## Sensitivity",
+        "### Markov transition probability",
+        "## When does exploring pay?",
+    ):
         assert heading in text, heading
     assert "Wilcoxon" in text and "Kaplan-Meier" in text and "| holds" not in text.split("## The paper")[0]
     figures = docs / "results"

@@ -26,16 +26,26 @@ def decision(rho, cost_matrix, exploit, explore, horizon, beta, min_gain=1e-3):
 
 
 @settings(max_examples=300, deadline=None)
-@given(rho=beliefs, cost_matrix=costs, e0=finite, e1=finite, i0=st.floats(0, 1), i1=st.floats(0, 1),
-       horizon=st.floats(0, 100), beta=st.floats(0, 5), ab=affine)
+@given(
+    rho=beliefs,
+    cost_matrix=costs,
+    e0=finite,
+    e1=finite,
+    i0=st.floats(0, 1),
+    i1=st.floats(0, 1),
+    horizon=st.floats(0, 100),
+    beta=st.floats(0, 5),
+    ab=affine,
+)
 def test_the_choice_is_invariant_to_an_affine_change_of_phi(rho, cost_matrix, e0, e1, i0, i1, horizon, beta, ab):
     """phi -> a phi + b (a > 0), with beta -> a beta (it has phi's unit): the same choice, the price
     scaled by a. Information is in nats and does not change."""
     a, b = ab
     price, choice = decision(rho, cost_matrix, ex.Terms(e0, i0), ex.Terms(e1, i1), horizon, beta)
     assume(abs(choice.margin) > 1e-6 * (1 + abs(e0) + abs(e1) + price.price))  # not on the boundary
-    price2, choice2 = decision(rho, a * cost_matrix + b, ex.Terms(a * e0 + b, i0), ex.Terms(a * e1 + b, i1),
-                               horizon, a * beta)
+    price2, choice2 = decision(
+        rho, a * cost_matrix + b, ex.Terms(a * e0 + b, i0), ex.Terms(a * e1 + b, i1), horizon, a * beta
+    )
     assert choice2.explore == choice.explore
     assert price2.price == pytest.approx(a * price.price, rel=1e-6, abs=1e-9)
 
@@ -74,8 +84,15 @@ def test_it_explores_where_the_models_disagree_much_more_at_a_nearby_input_at_sm
 
 
 @settings(max_examples=200, deadline=None)
-@given(rho=beliefs, column=st.lists(finite, min_size=M, max_size=M), e0=finite, e1=finite,
-       i0=st.floats(0, 2), i1=st.floats(0, 2), horizon=st.floats(0, 1e4))
+@given(
+    rho=beliefs,
+    column=st.lists(finite, min_size=M, max_size=M),
+    e0=finite,
+    e1=finite,
+    i0=st.floats(0, 2),
+    i1=st.floats(0, 2),
+    horizon=st.floats(0, 1e4),
+)
 def test_it_never_explores_when_the_models_agree(rho, column, e0, e1, i0, i1, horizon):
     """Every model has the same costs (identical columns): acting on any of them is as good as
     knowing the truth, the regret is 0 and, with no identification value, a nat is worth nothing."""
@@ -85,8 +102,16 @@ def test_it_never_explores_when_the_models_agree(rho, column, e0, e1, i0, i1, ho
 
 
 @settings(max_examples=200, deadline=None)
-@given(cost_matrix=costs, e0=finite, e1=finite, horizon=st.floats(0, 1e4), beta=st.floats(0, 100),
-       eps=st.floats(1e-12, 1e-5), kl0=st.floats(0, 50), kl1=st.floats(0, 50))
+@given(
+    cost_matrix=costs,
+    e0=finite,
+    e1=finite,
+    horizon=st.floats(0, 1e4),
+    beta=st.floats(0, 100),
+    eps=st.floats(1e-12, 1e-5),
+    kl0=st.floats(0, 50),
+    kl1=st.floats(0, 50),
+)
 def test_it_never_explores_when_the_belief_is_nearly_certain(cost_matrix, e0, e1, horizon, beta, eps, kl0, kl1):
     """JS <= H(rho): near certainty no input can add the least information worth leaving ECM for."""
     rho = np.array([1 - 2 * eps, eps, eps])
@@ -128,6 +153,7 @@ def test_js_variational_lies_between_zero_and_the_entropy():
 
 # --- the paper's rule --------------------------------------------------------------------------
 
+
 def test_the_papers_rule_fails_the_invariance():
     """V*(alpha) = alpha E[phi] / |phi*| - w (1 - alpha) JS compares the *level* of E[phi] with nats:
     the same two candidates (E[phi] and JS of each optimum) change places when a constant is added
@@ -141,6 +167,12 @@ def test_the_papers_rule_fails_the_invariance():
     rho = np.array([0.5, 0.5, 0.0])
     cost_matrix = np.array([[-0.50, -0.49, 0.0], [-0.49, -0.50, 0.0], [0.0, 0.0, 0.0]])
     for shift in (0.0, 0.554):
-        _, choice = decision(rho, cost_matrix + shift, ex.Terms(e_phi[1] + shift, js[1]),
-                             ex.Terms(e_phi[0] + shift, js[0]), horizon=20, beta=0.0)
+        _, choice = decision(
+            rho,
+            cost_matrix + shift,
+            ex.Terms(e_phi[1] + shift, js[1]),
+            ex.Terms(e_phi[0] + shift, js[0]),
+            horizon=20,
+            beta=0.0,
+        )
         assert not choice.explore

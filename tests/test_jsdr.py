@@ -9,8 +9,13 @@ import pytest
 from idopt import Run, parse_scenario
 from idopt.engine.output import dumps
 
-CSTR = {"name": "t_cstr", "case": "cstr", "method": "paper", "cycles": 6,
-        "covariance": {"estimate": {"observations": 40}}}
+CSTR = {
+    "name": "t_cstr",
+    "case": "cstr",
+    "method": "paper",
+    "cycles": 6,
+    "covariance": {"estimate": {"observations": 40}},
+}
 K_U = 0.25  # the CSTR paper's input filter gain
 BOUNDS = (np.array([0.1]), np.array([10.0]))  # F1's range (cstr.md)
 
@@ -86,6 +91,7 @@ def test_the_paper_rule_keeps_the_filter_outside_and_still_records_ecm():
 def test_the_filter_default_follows_the_rule_and_a_rule_without_ecm_is_refused():
     def resolved(jsdr: dict):
         return parse_scenario({**CSTR, "jsdr": jsdr}).jsdr.input_filter.value
+
     assert resolved({}) == "outside"  # the paper's rule: the engine filters, as the paper's code
     assert resolved({"alpha": {"rule": "value_of_information"}}) == "decision"
     assert resolved({"alpha": {"rule": "value_of_information"}, "input_filter": "skip_exploring"}) == "skip_exploring"

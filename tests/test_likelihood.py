@@ -32,11 +32,14 @@ def test_scaled_density_is_the_scaled_gaussian():
     np.testing.assert_allclose(model.log_density(r, scale=50), expected)
 
 
-@pytest.mark.parametrize(("matrix", "message"), [
-    (np.ones((2, 3)), "square"),
-    (np.array([[1.0, 2.0], [0.0, 1.0]]), "symmetric"),
-    (np.array([[1.0, 2.0], [2.0, 1.0]]), "positive definite"),
-])
+@pytest.mark.parametrize(
+    ("matrix", "message"),
+    [
+        (np.ones((2, 3)), "square"),
+        (np.array([[1.0, 2.0], [0.0, 1.0]]), "symmetric"),
+        (np.array([[1.0, 2.0], [2.0, 1.0]]), "positive definite"),
+    ],
+)
 def test_bad_covariances_are_rejected(matrix, message):
     with pytest.raises(CovarianceError, match=message):
         GaussianObservationModel(matrix)

@@ -16,11 +16,20 @@ from idopt.model import compiled, numerics, shared
 from .conftest import SCENARIOS
 
 #: a CSTR with three rival models: a joint JSDR NLP small enough to compile in seconds
-SMALL = {"name": "t_small", "case": "cstr", "method": "paper", "cycles": 6,
-         "covariance": {"estimate": {"observations": 40}},
-         "plant": {"models": {"M11": {"family": 1, "k1": 0.75, "k2": 1.2},
-                              "M13": {"family": 1, "k1": 0.75, "k2": 1.5},
-                              "M31": {"family": 3, "k1": 0.1295}}}}
+SMALL = {
+    "name": "t_small",
+    "case": "cstr",
+    "method": "paper",
+    "cycles": 6,
+    "covariance": {"estimate": {"observations": 40}},
+    "plant": {
+        "models": {
+            "M11": {"family": 1, "k1": 0.75, "k2": 1.2},
+            "M13": {"family": 1, "k1": 0.75, "k2": 1.5},
+            "M31": {"family": 3, "k1": 0.1295},
+        }
+    },
+}
 
 
 @pytest.fixture

@@ -28,8 +28,9 @@ def test_limits_bound_the_range_then_the_rate():
     assert inside.values.tolist() == [0.72, 0.95] and inside.limited == {}
     below = limit_setpoints(inputs, {}, np.array([0.7, 0.9]), np.array([0.1, 0.9]))  # the case's bounds apply
     assert below.values[0] == 0.5 and below.limited == {"v_ch": "lower limit 0.5"}
-    outside = limit_setpoints(inputs, {"v_ch": SetpointLimit(max_step=0.05)}, np.array([0.3, 0.9]),
-                              np.array([0.6, 0.9]))  # a setpoint out of range moves back by at most max_step
+    outside = limit_setpoints(
+        inputs, {"v_ch": SetpointLimit(max_step=0.05)}, np.array([0.3, 0.9]), np.array([0.6, 0.9])
+    )  # a setpoint out of range moves back by at most max_step
     assert outside.values[0] == pytest.approx(0.35)
 
 
@@ -42,23 +43,33 @@ def test_a_node_map_is_checked_against_the_case():
     data["inputs"]["Q"] = data["inputs"]["N"]
     data["gradient"]["P_co"].pop("N")
     problems = dict(type(good).model_validate(data).problems(SUBSEA))
-    assert problems == {("inputs", "Q"): "unknown; expected one of ['v_ch', 'N']", ("outputs", "W_p"): "missing",
-                        ("gradient", "P_co", "N"): "missing"}
+    assert problems == {
+        ("inputs", "Q"): "unknown; expected one of ['v_ch', 'N']",
+        ("outputs", "W_p"): "missing",
+        ("gradient", "P_co", "N"): "missing",
+    }
     with pytest.raises(ValidationError, match="give exactly one of 'gradient' or 'probes'"):
         type(good).model_validate({**good.model_dump(), "probes": {}})
 
 
 def test_a_connection_names_each_bad_field():
     with pytest.raises(ValidationError, match="is not an OPC UA node id"):
-        OpcUaConnection.model_validate({"endpoint": "opc.tcp://h:4840", "nodes": {
-            "cycle": "ns=2;q=nope", "inputs": {}, "outputs": {}, "gradient": {}}})
+        OpcUaConnection.model_validate(
+            {
+                "endpoint": "opc.tcp://h:4840",
+                "nodes": {"cycle": "ns=2;q=nope", "inputs": {}, "outputs": {}, "gradient": {}},
+            }
+        )
     with pytest.raises(ValidationError, match="endpoint"):
         OpcUaConnection.model_validate({"endpoint": "http://h:4840"})
-    conn = OpcUaConnection.model_validate({"endpoint": "opc.tcp://h:4840", "limits": {"F2": {}, "F1": {
-        "lower": 5, "upper": 4}}, "validity": {"Cx": {}}})
-    assert dict(conn.problems(CSTR)) == {("limits", "F2"): "unknown input; expected one of ['F1']",
-                                         ("limits", "F1"): "lower is above upper",
-                                         ("validity", "Cx"): "unknown output; expected one of ['Cb', 'Cc', 'Cd']"}
+    conn = OpcUaConnection.model_validate(
+        {"endpoint": "opc.tcp://h:4840", "limits": {"F2": {}, "F1": {"lower": 5, "upper": 4}}, "validity": {"Cx": {}}}
+    )
+    assert dict(conn.problems(CSTR)) == {
+        ("limits", "F2"): "unknown input; expected one of ['F1']",
+        ("limits", "F1"): "lower is above upper",
+        ("validity", "Cx"): "unknown output; expected one of ['Cb', 'Cc', 'Cd']",
+    }
 
 
 def test_the_readme_node_maps_fit_their_cases():

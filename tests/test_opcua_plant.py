@@ -113,8 +113,9 @@ def test_sign_and_encrypt_with_a_user_token(tmp_path, monkeypatch):
 
         make_certificate(rogue_cert.parent, "rogue", "urn:idopt:client", server=False)
         monkeypatch.setenv("IDOPT_TEST_OPCUA_PASSWORD", "s3cret")
-        rogue = refused(connection(ep, security=client_security(files, certificate=str(rogue_cert),
-                                                                private_key=str(rogue_key))))
+        rogue = refused(
+            connection(ep, security=client_security(files, certificate=str(rogue_cert), private_key=str(rogue_key)))
+        )
         assert rogue.kind == "security" and "BadCertificateUntrusted" in str(rogue)
         monkeypatch.delenv("IDOPT_TEST_OPCUA_PASSWORD")
         unset = refused(connection(ep, security=client_security(files)))
@@ -128,11 +129,13 @@ def test_the_server_is_a_plant_its_nodes_say_what_they_are():
         async with Client(ep) as client:
             ns = await client.get_namespace_index("urn:idopt:plant")
             sp = client.get_node(ua.NodeId("Plant.Setpoints.F1", ns))
-            out = {"range": await (await sp.get_child(ua.QualifiedName("EURange", 0))).read_value(),
-                   "unit": await (await sp.get_child(ua.QualifiedName("EngineeringUnits", 0))).read_value(),
-                   "step": await client.get_node(ua.NodeId("Plant.Probes.F1.ProbeStep", ns)).read_value(),
-                   "cycle": await client.get_node(ua.NodeId("Plant.CycleCounter", ns)).read_value(),
-                   "steady": await client.get_node(ua.NodeId("Plant.SteadyState", ns)).read_value()}
+            out = {
+                "range": await (await sp.get_child(ua.QualifiedName("EURange", 0))).read_value(),
+                "unit": await (await sp.get_child(ua.QualifiedName("EngineeringUnits", 0))).read_value(),
+                "step": await client.get_node(ua.NodeId("Plant.Probes.F1.ProbeStep", ns)).read_value(),
+                "cycle": await client.get_node(ua.NodeId("Plant.CycleCounter", ns)).read_value(),
+                "steady": await client.get_node(ua.NodeId("Plant.SteadyState", ns)).read_value(),
+            }
             await sp.write_value(ua.DataValue(ua.Variant(7.5, ua.VariantType.Double)))
             return out
 
@@ -163,11 +166,14 @@ def test_a_server_that_is_down_holds_the_run_then_it_goes_on():
     assert_same_records(records(run), in_process(CSTR, "baseline", 5, 3))
 
 
-@pytest.mark.parametrize(("role", "node", "message"), [
-    ("Cb", standard_node_id("Outputs", "Nope"), "does not exist on the server (BadNodeIdUnknown)"),
-    ("Cb", standard_node_id("Info", "Case"), "holds String; it must hold a number"),
-    ("Cb", "nsu=urn:not:there;s=Cb", "namespace urn:not:there of node nsu=urn:not:there;s=Cb (outputs.Cb) is not"),
-])
+@pytest.mark.parametrize(
+    ("role", "node", "message"),
+    [
+        ("Cb", standard_node_id("Outputs", "Nope"), "does not exist on the server (BadNodeIdUnknown)"),
+        ("Cb", standard_node_id("Info", "Case"), "holds String; it must hold a number"),
+        ("Cb", "nsu=urn:not:there;s=Cb", "namespace urn:not:there of node nsu=urn:not:there;s=Cb (outputs.Cb) is not"),
+    ],
+)
 def test_a_node_missing_or_of_the_wrong_type_is_named(role, node, message):
     case = case_of(CSTR)
     nodes = standard_node_map(case).model_dump()
@@ -183,18 +189,22 @@ def test_a_node_missing_or_of_the_wrong_type_is_named(role, node, message):
     assert message in str(info.value) and node in str(info.value)
 
 
-@pytest.mark.parametrize(("fault", "message"), [
-    ("bad", "outputs.Cb (nsu=urn:idopt:plant;s=Plant.Outputs.Cb) is BadSensorFailure at cycle 2"),
-    ("frozen", "outputs.Cb (nsu=urn:idopt:plant;s=Plant.Outputs.Cb) is stale: last updated"),
-    (7.5, "outputs.Cb = 7.5 at cycle 2 is outside its validity range [0, 2]"),
-])
+@pytest.mark.parametrize(
+    ("fault", "message"),
+    [
+        ("bad", "outputs.Cb (nsu=urn:idopt:plant;s=Plant.Outputs.Cb) is BadSensorFailure at cycle 2"),
+        ("frozen", "outputs.Cb (nsu=urn:idopt:plant;s=Plant.Outputs.Cb) is stale: last updated"),
+        (7.5, "outputs.Cb = 7.5 at cycle 2 is outside its validity range [0, 2]"),
+    ],
+)
 def test_data_that_cannot_be_used_are_not_used(fault, message):
     """A Bad, stale or out-of-range value: that plant cycle is skipped, the input held (written
     again), and the run's cycle is the plant's next one; no cycle of the run is lost."""
     case = case_of(CSTR)
     with plant_server(CSTR, seed=2) as server:
-        plant = OpcUaPlant(connection(server.server.endpoint, validity={"Cb": {"lower": 0, "upper": 2}}), case,
-                           applies_inputs=True)
+        plant = OpcUaPlant(
+            connection(server.server.endpoint, validity={"Cb": {"lower": 0, "upper": 2}}), case, applies_inputs=True
+        )
         try:
             run = Run(CSTR, algorithm="baseline", seed=2, cycles=3, plant=plant)
             run.step()
@@ -270,8 +280,11 @@ def test_setpoints_are_written_within_their_limits():
     """The rate-of-change and range limits bound every write; the record shows what was applied."""
     case = case_of(CSTR)
     with plant_server(CSTR, seed=1) as server:
-        plant = OpcUaPlant(connection(server.server.endpoint, limits={"F1": {"max_step": 0.1, "lower": 7.9}}),
-                           case, applies_inputs=True)
+        plant = OpcUaPlant(
+            connection(server.server.endpoint, limits={"F1": {"max_step": 0.1, "lower": 7.9}}),
+            case,
+            applies_inputs=True,
+        )
         try:
             run = Run(CSTR, algorithm="baseline", seed=1, cycles=4, plant=plant)
             run.run()
@@ -303,27 +316,62 @@ def test_the_plant_server_command_with_security_on(tmp_path, monkeypatch):
     import time
 
     pki = tmp_path / "pki"
-    made = subprocess.run([sys.executable, "-m", "idopt", "certificate", str(pki / "client"), "client"],
-                          capture_output=True, text=True, timeout=120)
+    made = subprocess.run(
+        [sys.executable, "-m", "idopt", "certificate", str(pki / "client"), "client"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert made.returncode == 0, made.stderr
     (pki / "trusted").mkdir()
     shutil.copy(pki / "client" / "client.der", pki / "trusted" / "client.der")
     ep, nodes = endpoint(free_port()), tmp_path / "nodes.json"
     log = (tmp_path / "plant-server.log").open("w")
-    proc = subprocess.Popen([sys.executable, "-m", "idopt", "plant-server", "cstr_paper", "--seed", "8", "--endpoint",
-                             ep, "--settle", "0", "--period", "0", "--security", str(pki), "--user", "rto",
-                             "--node-map", str(nodes)], env={**os.environ, "IDOPT_PLANT_SERVER_PASSWORD": "s3cret"},
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "idopt",
+            "plant-server",
+            "cstr_paper",
+            "--seed",
+            "8",
+            "--endpoint",
+            ep,
+            "--settle",
+            "0",
+            "--period",
+            "0",
+            "--security",
+            str(pki),
+            "--user",
+            "rto",
+            "--node-map",
+            str(nodes),
+        ],
+        env={**os.environ, "IDOPT_PLANT_SERVER_PASSWORD": "s3cret"},
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     monkeypatch.setenv("IDOPT_TEST_OPCUA_PASSWORD", "s3cret")
-    files = {"client_cert": pki / "client" / "client.der", "client_key": pki / "client" / "client.pem",
-             "server_cert": pki / "server.der"}
+    files = {
+        "client_cert": pki / "client" / "client.der",
+        "client_key": pki / "client" / "client.pem",
+        "server_cert": pki / "server.der",
+    }
     case = case_of(CSTR)
     try:
         deadline, plant = time.monotonic() + 180, None
         while plant is None:  # until the server listens (bounded)
             assert proc.poll() is None, (tmp_path / "plant-server.log").read_text()
-            candidate = OpcUaPlant(connection(ep, nodes=json.loads(nodes.read_text()) if nodes.exists() else None,
-                                              security=client_security(files)), case, applies_inputs=True)
+            candidate = OpcUaPlant(
+                connection(
+                    ep, nodes=json.loads(nodes.read_text()) if nodes.exists() else None, security=client_security(files)
+                ),
+                case,
+                applies_inputs=True,
+            )
             try:
                 candidate.connect()
                 plant = candidate
@@ -342,4 +390,3 @@ def test_the_plant_server_command_with_security_on(tmp_path, monkeypatch):
         log.close()
     assert_same_records(records(run), in_process(CSTR, "baseline", 8, 3))
     assert "Basic256Sha256 SignAndEncrypt" in (tmp_path / "plant-server.log").read_text()
-

@@ -40,16 +40,29 @@ def test_the_page_types_are_generated_from_the_schemas(tmp_path):
     json2ts = node_tool("json2ts")
     for schema, dts in TYPES.items():
         out = tmp_path / dts
-        subprocess.run([str(json2ts), "--no-additionalProperties", "--unreachableDefinitions", "-i",
-                        str(REPO / "docs" / "schema" / schema), "-o", str(out)], check=True, cwd=REPO, timeout=120)
+        subprocess.run(
+            [
+                str(json2ts),
+                "--no-additionalProperties",
+                "--unreachableDefinitions",
+                "-i",
+                str(REPO / "docs" / "schema" / schema),
+                "-o",
+                str(out),
+            ],
+            check=True,
+            cwd=REPO,
+            timeout=120,
+        )
         committed = REPO / "frontend" / "types" / dts
         assert committed.read_text() == out.read_text(), f"{committed} is not current: run `npm run types`"
 
 
 def test_the_page_type_checks():
     tsc = node_tool("tsc")
-    done = subprocess.run([str(tsc), "-p", "frontend/tsconfig.json"], cwd=REPO, capture_output=True, text=True,
-                          timeout=300)
+    done = subprocess.run(
+        [str(tsc), "-p", "frontend/tsconfig.json"], cwd=REPO, capture_output=True, text=True, timeout=300
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     for js in (REPO / "frontend").glob("*.js"):
         assert js.read_text().startswith("// @ts-check"), f"{js.name} lacks // @ts-check"

@@ -14,15 +14,38 @@ from idopt.study.report import write_outputs
 SEEDS = [1, 2, 3, 4]
 
 
-def row(algorithm: str, seed: int, gap: float, frac: float, time: float | None = None,
-        sweep: object = None, path: str = "jsdr.alpha") -> dict:
+def row(
+    algorithm: str,
+    seed: int,
+    gap: float,
+    frac: float,
+    time: float | None = None,
+    sweep: object = None,
+    path: str = "jsdr.alpha",
+) -> dict:
     group = algorithm if sweep is None else f"{algorithm} {path}={sweep}"
-    metrics = {"mean_economic_gap": gap, "fraction_correct": frac,
-               "time_to_identify_M1": math.nan if time is None else time}
-    trajectory = {"cycle": [1, 2], "identified": ["M1", "M1"], "belief": {"M1": [0.5, 0.9], "M2": [0.5, 0.1]},
-                  "saturation": [0.4, 0.2], "neighbour_kl": [0.5, 2.0]}
-    return {"key": f"{group}-{seed}", "group": group, "algorithm": algorithm, "seed": seed, "sweep_value": sweep,
-            "models": ["M1", "M2"], "metrics": metrics, "trajectory": trajectory}
+    metrics = {
+        "mean_economic_gap": gap,
+        "fraction_correct": frac,
+        "time_to_identify_M1": math.nan if time is None else time,
+    }
+    trajectory = {
+        "cycle": [1, 2],
+        "identified": ["M1", "M1"],
+        "belief": {"M1": [0.5, 0.9], "M2": [0.5, 0.1]},
+        "saturation": [0.4, 0.2],
+        "neighbour_kl": [0.5, 2.0],
+    }
+    return {
+        "key": f"{group}-{seed}",
+        "group": group,
+        "algorithm": algorithm,
+        "seed": seed,
+        "sweep_value": sweep,
+        "models": ["M1", "M2"],
+        "metrics": metrics,
+        "trajectory": trajectory,
+    }
 
 
 def study_rows() -> list[dict]:
@@ -31,8 +54,10 @@ def study_rows() -> list[dict]:
     rows += [row("jsdr", s, 0.30 + 0.01 * s, 0.90, 2, sweep=0.05) for s in SEEDS]
     rows += [row("jsdr", s, 0.10 + 0.01 * s, 0.70, 5, sweep=0.95) for s in SEEDS]
     rule = {"rule": "value_of_information", "horizon": 20}
-    rows += [row("jsdr", s, 0.10 + 0.01 * s + (0.02 if s < 4 else -0.01), 0.75, None if s == 1 else 4,
-                 sweep=rule) for s in SEEDS]
+    rows += [
+        row("jsdr", s, 0.10 + 0.01 * s + (0.02 if s < 4 else -0.01), 0.75, None if s == 1 else 4, sweep=rule)
+        for s in SEEDS
+    ]
     return rows
 
 
@@ -121,7 +146,8 @@ def test_the_documented_trade_off_pipeline_runs_end_to_end(tmp_path):
         folder = tmp_path / f"{case}_tradeoff"
         with (folder / "pareto.csv").open() as fh:
             labels = [r["label"] for r in csv.DictReader(fh)]
-        assert sorted(labels) == sorted(["baseline", "ecm", "alpha=0.5", "min_value", "value_of_information",
-                                         "value_of_information (horizon=200)"])
+        assert sorted(labels) == sorted(
+            ["baseline", "ecm", "alpha=0.5", "min_value", "value_of_information", "value_of_information (horizon=200)"]
+        )
         assert "| alpha=0.5 |" in (folder / "paired.md").read_text()
         assert "Identification against economic loss" in (folder / "report.html").read_text()

@@ -9,8 +9,15 @@ from idopt.engine.record import PlantState
 
 
 def test_a_run_file_reads_back_into_the_same_run(tmp_path):
-    sc = parse_scenario({"name": "t", "case": "subsea", "method": "paper", "cycles": 3,
-                         "covariance": {"estimate": {"observations": 40}}})
+    sc = parse_scenario(
+        {
+            "name": "t",
+            "case": "subsea",
+            "method": "paper",
+            "cycles": 3,
+            "covariance": {"estimate": {"observations": 40}},
+        }
+    )
     result = Run(sc, algorithm="jsdr", seed=2).run()
     path = tmp_path / "run.json"
     write_result(path, result)

@@ -65,8 +65,13 @@ def test_subsea_baseline_reproduces_to_the_shutdown(scenario, reference_run):
     for c, u in zip(running, ref["u_applied"], strict=False):
         assert c.u_applied == pytest.approx(u, abs=1e-4)
     # the plant is off from the next cycle on: zero inputs, no production, no identification
-    assert all(c.plant_state == "shutdown" and c.u_applied == {"v_ch": 0.0, "N": 0.0}
-               and c.production == 0.0 and c.identified is None for c in cycles[160:])
+    assert all(
+        c.plant_state == "shutdown"
+        and c.u_applied == {"v_ch": 0.0, "N": 0.0}
+        and c.production == 0.0
+        and c.identified is None
+        for c in cycles[160:]
+    )
     shutdown = [a for c in cycles for a in c.alarms if a.kind == "shutdown" and a.event == "raised"]
     assert len(shutdown) == 1 and shutdown[0].cycle == 160 and shutdown[0].priority == "critical"
 
@@ -84,8 +89,23 @@ def subsea_jsdr(tmp_path, reference, *settings: str) -> dict:
     """The issue's command: the as-coded subsea scenario, JSDR, the JSDR runs' recorded noise."""
     out = tmp_path / "run.json"
     sets = [arg for setting in settings for arg in ("--set", setting)]
-    assert main(["run", str(SCENARIOS / "subsea_as_coded.yaml"), "--algorithm", "jsdr", *sets,
-                 "--noise", str(reference / "noise" / "subsea_jsdr_recorded.json"), "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(SCENARIOS / "subsea_as_coded.yaml"),
+                "--algorithm",
+                "jsdr",
+                *sets,
+                "--noise",
+                str(reference / "noise" / "subsea_jsdr_recorded.json"),
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     return json.loads(out.read_text())
 
 
@@ -122,10 +142,18 @@ def test_one_shared_jsdr_input_ends_in_another_local_optimum(scenario, reference
     sc = scenario("subsea_as_coded")
     targets = {}
     for inputs in ("per_model", "shared"):
-        jsdr = sc.jsdr.model_copy(update={"inputs": inputs, "alpha": sc.jsdr.alpha.model_copy(
-            update={"values": [0.95], "strata": 0, "band_only": []})})
-        run = Run(sc.model_copy(update={"jsdr": jsdr}), algorithm="jsdr",
-                  noise_file=str(reference / "noise" / "subsea_jsdr_recorded.json"), cycles=18)
+        jsdr = sc.jsdr.model_copy(
+            update={
+                "inputs": inputs,
+                "alpha": sc.jsdr.alpha.model_copy(update={"values": [0.95], "strata": 0, "band_only": []}),
+            }
+        )
+        run = Run(
+            sc.model_copy(update={"jsdr": jsdr}),
+            algorithm="jsdr",
+            noise_file=str(reference / "noise" / "subsea_jsdr_recorded.json"),
+            cycles=18,
+        )
         targets[inputs] = np.array(list(run.run().cycles[17].u_target.values()))
     assert targets["per_model"] == pytest.approx(recorded_target, abs=1e-5)
     assert targets["per_model"][0] == pytest.approx(0.678, abs=1e-3)
@@ -142,8 +170,10 @@ def test_subsea_jsdr_alpha005_has_the_recorded_runs_facts(tmp_path, reference):
     k = result["shutdown_cycle"]
     assert k == 210
     running = result["cycles"][:k]
-    assert all(c["policy"]["alpha"] == 0.05 and all(a["status"] == "Solve_Succeeded" for a in c["policy"]["alphas"])
-               for c in running)
+    assert all(
+        c["policy"]["alpha"] == 0.05 and all(a["status"] == "Solve_Succeeded" for a in c["policy"]["alphas"])
+        for c in running
+    )
     skipped = [c["belief_skipped"] for c in running]
     assert sum(skipped[:150]) == 45 and all(skipped[150:200])
     ids = [c["identified"] for c in running]

@@ -15,8 +15,13 @@ from idopt.plant import RecordedCycle
 
 from .conftest import SCENARIOS
 
-CSTR = {"name": "t_cstr", "case": "cstr", "method": "paper", "cycles": 8,
-        "covariance": {"estimate": {"observations": 40}}}
+CSTR = {
+    "name": "t_cstr",
+    "case": "cstr",
+    "method": "paper",
+    "cycles": 8,
+    "covariance": {"estimate": {"observations": 40}},
+}
 
 
 def as_json(records) -> str:
@@ -28,8 +33,15 @@ def cstr(**changes):
 
 
 def subsea(**changes):
-    return parse_scenario({"name": "t_subsea", "case": "subsea", "method": "paper",
-                           "covariance": {"estimate": {"observations": 60}}, **changes})
+    return parse_scenario(
+        {
+            "name": "t_subsea",
+            "case": "subsea",
+            "method": "paper",
+            "covariance": {"estimate": {"observations": 60}},
+            **changes,
+        }
+    )
 
 
 @pytest.mark.parametrize("algorithm", ["baseline", "ecm", "jsdr"])
@@ -104,8 +116,11 @@ def _covariance_file(tmp_path, run) -> str:
     path = tmp_path / "cov.json"
     from idopt.estimator.likelihood import observation_order
 
-    path.write_text(json.dumps({"order": observation_order(run.outputs, run.inputs),
-                                "matrix": run.observation_model.covariance.tolist()}))
+    path.write_text(
+        json.dumps(
+            {"order": observation_order(run.outputs, run.inputs), "matrix": run.observation_model.covariance.tolist()}
+        )
+    )
     return str(path)
 
 
@@ -130,23 +145,25 @@ def test_replay_needs_a_covariance_file():
 
 def test_shutdown_rule_and_scheduled_maintenance():
     # A plant that is D2 from the start: the 10th consecutive D2 shuts it down.
-    sc = subsea(cycles=40, plant={"degradation": [{"cycles": [1, None], "model": "D2"}]},
-                maintenance={"cycle": 30})
+    sc = subsea(cycles=40, plant={"degradation": [{"cycles": [1, None], "model": "D2"}]}, maintenance={"cycle": 30})
     run = Run(sc, algorithm="baseline", seed=1)
     result = run.run()
     cycles = result.cycles
     ids = [c.identified for c in cycles]
     k = result.shutdown_cycle
-    assert ids[k - 10:k] == ["D2"] * 10 and ids[k - 11] != "D2"
+    assert ids[k - 10 : k] == ["D2"] * 10 and ids[k - 11] != "D2"
     assert all(c.plant_state == "shutdown" and c.production == 0.0 for c in cycles[k:])
     assert len(cycles) == 30  # the scheduled maintenance ends the run
     assert result.summary.operating_cycles == k
 
 
 def test_replace_and_continue_repeats_degrade_identify_repair():
-    sc = subsea(cycles=90, shutdown={"model": "D2", "consecutive": 5},
-                plant={"degradation": [{"cycles": [1, 10], "model": "H"}, {"cycles": [11, None], "model": "D2"}]},
-                maintenance={"replace_and_continue": True, "after_shutdown": 5})
+    sc = subsea(
+        cycles=90,
+        shutdown={"model": "D2", "consecutive": 5},
+        plant={"degradation": [{"cycles": [1, 10], "model": "H"}, {"cycles": [11, None], "model": "D2"}]},
+        maintenance={"replace_and_continue": True, "after_shutdown": 5},
+    )
     result = Run(sc, algorithm="baseline", seed=3).run()
     assert len(result.shutdown_cycles) >= 2
     first = result.shutdown_cycles[0]
@@ -157,9 +174,16 @@ def test_replace_and_continue_repeats_degrade_identify_repair():
 
 def test_outside_model_set_alarm_in_the_blend():
     # Halfway between H and D1 no model explains the observations at low noise.
-    sc = subsea(cycles=6, noise={"sigma": 0.0005, "relative": True},
-                plant={"degradation": [{"cycles": [1, 3], "model": "H"},
-                                       {"cycles": [4, 6], "blend": ["H", "D2"], "weight": [0.5, 0.5]}]})
+    sc = subsea(
+        cycles=6,
+        noise={"sigma": 0.0005, "relative": True},
+        plant={
+            "degradation": [
+                {"cycles": [1, 3], "model": "H"},
+                {"cycles": [4, 6], "blend": ["H", "D2"], "weight": [0.5, 0.5]},
+            ]
+        },
+    )
     cycles = Run(sc, algorithm="baseline", seed=1).run().cycles
     kinds = [[a.kind for a in c.alarms if a.event == "raised"] for c in cycles]
     assert all("outside_model_set" not in k for k in kinds[:3])
@@ -168,15 +192,20 @@ def test_outside_model_set_alarm_in_the_blend():
 
 def test_degraded_state_alarm_priorities():
     sc = subsea(cycles=4, plant={"degradation": [{"cycles": [1, None], "model": "D1"}]})
-    raised = [a for c in Run(sc, algorithm="ecm", seed=1).run().cycles for a in c.alarms
-              if a.event == "raised" and a.kind == "degraded_state"]
+    raised = [
+        a
+        for c in Run(sc, algorithm="ecm", seed=1).run().cycles
+        for a in c.alarms
+        if a.event == "raised" and a.kind == "degraded_state"
+    ]
     assert raised and {a.source: a.priority for a in raised}.get("D1") == "medium"
 
 
 def test_known_pressure_step_is_fed_forward_with_the_whole_move():
-    plant = {"degradation": [{"cycles": [1, None], "model": "H"}],
-             "reservoir_pressure": {"segments": [{"cycles": [1, 6], "value": 12.0},
-                                                 {"cycles": [7, 12], "value": 11.0}]}}
+    plant = {
+        "degradation": [{"cycles": [1, None], "model": "H"}],
+        "reservoir_pressure": {"segments": [{"cycles": [1, 6], "value": 12.0}, {"cycles": [7, 12], "value": 11.0}]},
+    }
     records = {}
     for ff in (True, False):
         run = Run(subsea(cycles=7, plant=plant, feedforward_disturbance=ff), algorithm="baseline", seed=1)
@@ -190,9 +219,15 @@ def test_known_pressure_step_is_fed_forward_with_the_whole_move():
 
 @pytest.mark.parametrize(("case", "algorithm"), [("cstr", "jsdr"), ("subsea", "ecm")])
 def test_restoring_the_state_continues_the_same_trajectory(case, algorithm):
-    sc = cstr(cycles=10) if case == "cstr" else subsea(cycles=12, shutdown={"model": "D2", "consecutive": 2},
-                                                        plant={"degradation": [{"cycles": [1, 4], "model": "H"},
-                                                                               {"cycles": [5, None], "model": "D2"}]})
+    sc = (
+        cstr(cycles=10)
+        if case == "cstr"
+        else subsea(
+            cycles=12,
+            shutdown={"model": "D2", "consecutive": 2},
+            plant={"degradation": [{"cycles": [1, 4], "model": "H"}, {"cycles": [5, None], "model": "D2"}]},
+        )
+    )
     whole = Run(sc, algorithm=algorithm, seed=3).run().cycles
     first = Run(sc, algorithm=algorithm, seed=3)
     for _ in range(5):
@@ -218,8 +253,9 @@ def test_jsdr_constraints_hold_for_the_models_that_matter():
 def test_jsdr_input_copies_solve_the_same_problem():
     """One input per model tied by u_1 = u_m (as coded) has the shared input's optima; each
     solve's IPOPT outcome is in the record."""
-    records = [Run(cstr(jsdr={"inputs": inputs}), algorithm="jsdr", seed=3).step()
-               for inputs in ("shared", "per_model")]
+    records = [
+        Run(cstr(jsdr={"inputs": inputs}), algorithm="jsdr", seed=3).step() for inputs in ("shared", "per_model")
+    ]
     for a, b in zip(records[0].policy.alphas, records[1].policy.alphas, strict=True):
         assert a.alpha == b.alpha and a.u == pytest.approx(b.u, abs=1e-6)
         assert a.value == pytest.approx(b.value, rel=1e-9)
@@ -285,8 +321,10 @@ def test_runs_built_and_stepped_in_parallel_threads_match_serial_runs():
     done = subprocess.run([sys.executable, "-c", THREADED_RUNS], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     scenario = load_scenario("subsea_paper")
-    serial = [dumps(Run(scenario, algorithm=a, seed=i, cycles=2).run(), drop_timings=True)
-              for i, a in enumerate(("baseline", "ecm", "jsdr", "jsdr"))]
+    serial = [
+        dumps(Run(scenario, algorithm=a, seed=i, cycles=2).run(), drop_timings=True)
+        for i, a in enumerate(("baseline", "ecm", "jsdr", "jsdr"))
+    ]
     assert done.stdout == "".join(serial)
 
 
@@ -294,9 +332,18 @@ def test_runs_built_and_stepped_in_parallel_threads_match_serial_runs():
 def test_as_coded_applies_the_point_ipopt_returned(on_failure, moved):
     """CSTR as coded, seeded noise 6: at cycle 1 the baseline's MA problem of M11 is infeasible.
     The original code used whatever IPOPT returned (cstr.md 7); the paper method holds the input."""
-    sc = parse_scenario({"name": "t", "case": "cstr", "method": "as_coded", "seed": 6, "cycles": 2,
-                         "noise": {"sigma": 0.02}, "covariance": {"estimate": {"observations": 40}},
-                         "on_solver_failure": on_failure})
+    sc = parse_scenario(
+        {
+            "name": "t",
+            "case": "cstr",
+            "method": "as_coded",
+            "seed": 6,
+            "cycles": 2,
+            "noise": {"sigma": 0.02},
+            "covariance": {"estimate": {"observations": 40}},
+            "on_solver_failure": on_failure,
+        }
+    )
     rec = Run(sc, algorithm="baseline").step()
     assert rec.solver.status == "Infeasible_Problem_Detected"
     assert (rec.u_next != rec.u_applied) is moved
@@ -309,8 +356,17 @@ def test_as_coded_applies_the_point_ipopt_returned(on_failure, moved):
 def test_on_solver_failure_stop_ends_the_run_with_the_solvers_error():
     from idopt.errors import SolverFailure
 
-    sc = parse_scenario({"name": "t", "case": "cstr", "method": "as_coded", "seed": 6, "cycles": 2,
-                         "noise": {"sigma": 0.02}, "covariance": {"estimate": {"observations": 40}},
-                         "on_solver_failure": "stop"})
+    sc = parse_scenario(
+        {
+            "name": "t",
+            "case": "cstr",
+            "method": "as_coded",
+            "seed": 6,
+            "cycles": 2,
+            "noise": {"sigma": 0.02},
+            "covariance": {"estimate": {"observations": 40}},
+            "on_solver_failure": "stop",
+        }
+    )
     with pytest.raises(SolverFailure, match=r"cycle 1: the baseline solve failed \(Infeasible_Problem_Detected\)"):
         Run(sc, algorithm="baseline").step()

@@ -58,8 +58,10 @@ def test_alpha_draws_file_is_checked(tmp_path):
     path.write_text('{"draws": [[0.1, 0.9], [0.5, 0.5]]}')
     sc = parse_scenario({**BASE, "jsdr": {"alpha": {"strata": 2, "draws": str(path)}}})
     assert sc.jsdr.alpha.draws == str(path.resolve())
-    assert "2 draws per cycle, but strata is 3" in problems(
-        {**BASE, "jsdr": {"alpha": {"strata": 3, "draws": str(path)}}})["jsdr.alpha.draws"]
+    assert (
+        "2 draws per cycle, but strata is 3"
+        in problems({**BASE, "jsdr": {"alpha": {"strata": 3, "draws": str(path)}}})["jsdr.alpha.draws"]
+    )
     path.write_text('{"draws": [[0.1, 1.5]]}')
     assert "[0, 1]" in problems({**BASE, "jsdr": {"alpha": {"strata": 2, "draws": str(path)}}})["jsdr.alpha.draws"]
     path.write_text('{"u": [0.1]}')
@@ -100,8 +102,17 @@ def test_a_written_field_overrides_the_preset():
 
 
 def test_every_bad_field_is_named():
-    found = problems({**BASE, "cycles": 0, "noise": {"sigma": -1}, "filters": {"k_u": 2},
-                      "initial_input": {"F1": 20}, "colour": "red", "jsdr": {"alpha": {"rule": "maybe"}}})
+    found = problems(
+        {
+            **BASE,
+            "cycles": 0,
+            "noise": {"sigma": -1},
+            "filters": {"k_u": 2},
+            "initial_input": {"F1": 20},
+            "colour": "red",
+            "jsdr": {"alpha": {"rule": "maybe"}},
+        }
+    )
     assert set(found) >= {"cycles", "noise.sigma", "filters.k_u", "colour", "jsdr.alpha.rule"}
     assert "greater than or equal to 1" in found["cycles"]
     assert "Extra inputs" in found["colour"]
@@ -120,13 +131,27 @@ def test_unknown_case_and_missing_file():
 
 
 def test_subsea_schedule_errors():
-    found = problems({"name": "t", "case": "subsea", "plant": {
-        "degradation": [{"cycles": [2, 10], "model": "H"}],
-        "reservoir_pressure": {"segments": [{"cycles": [1, 10], "value": 11}]}}})
+    found = problems(
+        {
+            "name": "t",
+            "case": "subsea",
+            "plant": {
+                "degradation": [{"cycles": [2, 10], "model": "H"}],
+                "reservoir_pressure": {"segments": [{"cycles": [1, 10], "value": 11}]},
+            },
+        }
+    )
     assert any(loc.startswith("plant") and "start at cycle 1" in msg for loc, msg in found.items())
-    found = problems({"name": "t", "case": "subsea", "plant": {
-        "degradation": [{"cycles": [1, None], "model": "D3"}],
-        "reservoir_pressure": {"segments": [{"cycles": [1, 10], "value": 11}]}}})
+    found = problems(
+        {
+            "name": "t",
+            "case": "subsea",
+            "plant": {
+                "degradation": [{"cycles": [1, None], "model": "D3"}],
+                "reservoir_pressure": {"segments": [{"cycles": [1, 10], "value": 11}]},
+            },
+        }
+    )
     assert "unknown model 'D3'" in found["plant.degradation.0"]
 
 

@@ -48,8 +48,9 @@ def test_a_changed_variable_is_seen_at_once(clean_environment, monkeypatch):
 
 def test_the_service_settings_are_the_same_object_extended(clean_environment, monkeypatch):
     token = "t-0123456789abcdefghij"
-    (clean_environment / ".env").write_text(f'IDOPT_TOKENS={{"{token}": "viewer"}}\n'
-                                            'IDOPT_SCENARIOS_DIR=/srv/scenarios\n')
+    (clean_environment / ".env").write_text(
+        f'IDOPT_TOKENS={{"{token}": "viewer"}}\nIDOPT_SCENARIOS_DIR=/srv/scenarios\n'
+    )
     monkeypatch.setenv("IDOPT_PORT", "9001")
     service = get_settings(ServiceSettings)
     assert isinstance(service, Settings)

@@ -31,8 +31,15 @@ def test_cstr_study_report_has_every_metric_and_repeats(tmp_path):
     first = Study(SCENARIOS / "cstr_paper.yaml", ALGS, [1, 2, 3], tmp_path / "a")
     rows = first.run(workers=2)
     assert len(rows) == 9 and [r["seed"] for r in rows[:3]] == [1, 2, 3]
-    expected = {"fraction_correct", "fraction_correct_after_settle", "label_false_identifications", "held_from_cycle",
-                "mean_economic_gap", "solver_failures", "seconds_per_cycle"}
+    expected = {
+        "fraction_correct",
+        "fraction_correct_after_settle",
+        "label_false_identifications",
+        "held_from_cycle",
+        "mean_economic_gap",
+        "solver_failures",
+        "seconds_per_cycle",
+    }
     assert all(expected <= set(r["metrics"]) for r in rows)
     again = Study(SCENARIOS / "cstr_paper.yaml", ALGS, [1, 2, 3], tmp_path / "b").run(workers=2)
     assert deterministic(again) == deterministic(rows)
@@ -71,8 +78,10 @@ def test_interrupted_study_resumes_without_redoing(short_scenario, tmp_path):
 def test_dask_cluster_gives_the_same_metrics(short_scenario, tmp_path):
     distributed = pytest.importorskip("distributed")
     local = Study(short_scenario, ALGS, [1, 2], tmp_path / "local").run(workers=2)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
-            distributed.Client(cl) as client:
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl,
+        distributed.Client(cl) as client,
+    ):
         remote = Study(short_scenario, ALGS, [1, 2], tmp_path / "dask").run(scheduler=client)
     assert deterministic(remote) == deterministic(local)
 
@@ -85,15 +94,44 @@ def test_sweep_makes_one_group_per_value(short_scenario, tmp_path):
 
 
 def test_metrics_of_a_degrading_plant():
-    cycles = [CycleRecord(cycle=k, plant_cycle=k, plant_state="running", true_state=t, identified=i, u_applied={},
-                          u_next={}, solver={"status": "ok"})
-              for k, (t, i) in enumerate([("H", "H"), ("H->D1", "H"), ("H->D1", "D1"), ("D1", "D2"), ("D1", "D1")],
-                                         start=1)]
-    summary = RunSummary(phases=[], cycles=5, operating_cycles=5, mean_economic_gap=None, total_economic_gap=None,
-                         objective_unit="-", total_production=None, production_unit=None, solver_failures=0,
-                         alarms_raised={})
-    result = RunResult(scenario="t", case="subsea", algorithm="ecm", method="paper", seed=1, models=["H", "D1", "D2"],
-                       inputs=[], outputs=[], cycles=cycles, shutdown_model="D2", summary=summary)
+    cycles = [
+        CycleRecord(
+            cycle=k,
+            plant_cycle=k,
+            plant_state="running",
+            true_state=t,
+            identified=i,
+            u_applied={},
+            u_next={},
+            solver={"status": "ok"},
+        )
+        for k, (t, i) in enumerate([("H", "H"), ("H->D1", "H"), ("H->D1", "D1"), ("D1", "D2"), ("D1", "D1")], start=1)
+    ]
+    summary = RunSummary(
+        phases=[],
+        cycles=5,
+        operating_cycles=5,
+        mean_economic_gap=None,
+        total_economic_gap=None,
+        objective_unit="-",
+        total_production=None,
+        production_unit=None,
+        solver_failures=0,
+        alarms_raised={},
+    )
+    result = RunResult(
+        scenario="t",
+        case="subsea",
+        algorithm="ecm",
+        method="paper",
+        seed=1,
+        models=["H", "D1", "D2"],
+        inputs=[],
+        outputs=[],
+        cycles=cycles,
+        shutdown_model="D2",
+        summary=summary,
+    )
     assert state_changes(cycles) == [("D1", 2)]
     m = run_metrics(result, settle=0)
     assert m["label_delay_D1"] == 1 and m["label_false_identifications"] == 1

@@ -11,24 +11,33 @@ HEALTHY = np.array([1.1, 1.0, 0.0, 0.0])  # P_res [1e7 Pa] and the weights of (H
 
 
 def case(method="paper"):
-    return SubseaCase.from_parameters(parse_scenario({"case": "subsea", "method": method, "name": "t",
-                                                      "covariance": {"estimate": {"observations": 30}}}).plant)
+    return SubseaCase.from_parameters(
+        parse_scenario(
+            {"case": "subsea", "method": method, "name": "t", "covariance": {"estimate": {"observations": 30}}}
+        ).plant
+    )
 
 
 def test_healthy_steady_state_check_values():
     c = case()
     ss = c.plant_model().solve(np.array([0.8, 0.9]), HEALTHY, c.initial_state_guess(None))
     assert ss.success
-    np.testing.assert_allclose(ss.x, [1.0194929, 1.4737507, 1.4149701, 3.4994830, 1.0200775, 0.7825298,
-                                      0.9559670, 1.0567208, 0.5878057, 0.3436379], atol=1e-6)
+    np.testing.assert_allclose(
+        ss.x,
+        [1.0194929, 1.4737507, 1.4149701, 3.4994830, 1.0200775, 0.7825298, 0.9559670, 1.0567208, 0.5878057, 0.3436379],
+        atol=1e-6,
+    )
 
 
-@pytest.mark.parametrize(("p_res", "weights", "u_star", "ratio"), [
-    (1.1, (1, 0, 0), (0.716589, 0.75), 2.31642e-3),
-    (1.2, (1, 0, 0), (0.507134, 0.75), 2.31642e-3),
-    (1.1, (0, 1, 0), (0.716589, 0.75), 2.23824e-3),
-    (1.1, (0, 0, 1), (0.716589, 0.75), 1.75199e-3),
-])
+@pytest.mark.parametrize(
+    ("p_res", "weights", "u_star", "ratio"),
+    [
+        (1.1, (1, 0, 0), (0.716589, 0.75), 2.31642e-3),
+        (1.2, (1, 0, 0), (0.507134, 0.75), 2.31642e-3),
+        (1.1, (0, 1, 0), (0.716589, 0.75), 2.23824e-3),
+        (1.1, (0, 0, 1), (0.716589, 0.75), 1.75199e-3),
+    ],
+)
 def test_plant_optimum(p_res, weights, u_star, ratio):
     c = case()
     opt = PlantOptimum(c).solve(np.array([p_res, *weights]))

@@ -22,8 +22,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 __version__ = "0.1.0"
 
-_EXPORTS = {"Run": "idopt.engine", "RunError": "idopt.engine", "Scenario": "idopt.scenario",
-            "ScenarioError": "idopt.scenario", "load_scenario": "idopt.scenario", "parse_scenario": "idopt.scenario"}
+_EXPORTS = {
+    "Run": "idopt.engine",
+    "RunError": "idopt.engine",
+    "Scenario": "idopt.scenario",
+    "ScenarioError": "idopt.scenario",
+    "load_scenario": "idopt.scenario",
+    "parse_scenario": "idopt.scenario",
+}
 
 __all__ = ["Run", "RunError", "Scenario", "ScenarioError", "__version__", "load_scenario", "parse_scenario"]
 

@@ -33,9 +33,16 @@ err = Console(stderr=True)
 
 
 def _progress(total: int) -> Progress:
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TextColumn("{task.fields[state]}"), TimeElapsedColumn(), console=err,
-                    disable=not err.is_terminal, transient=False)
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[state]}"),
+        TimeElapsedColumn(),
+        console=err,
+        disable=not err.is_terminal,
+        transient=False,
+    )
 
 
 def _step_all(run: Run, label: str) -> RunResult:
@@ -63,17 +70,27 @@ def print_summary(result: RunResult, console: Console) -> None:
         table.add_column(col)
     for ph in s.phases:
         frac = ph.fraction_correct
-        table.add_row(ph.state, f"{ph.start}-{ph.end}", _fmt(ph.most_identified),
-                      "-" if frac is None else f"{frac:.0%}", _fmt(ph.first_correct_cycle), _fmt(ph.held_from_cycle))
+        table.add_row(
+            ph.state,
+            f"{ph.start}-{ph.end}",
+            _fmt(ph.most_identified),
+            "-" if frac is None else f"{frac:.0%}",
+            _fmt(ph.first_correct_cycle),
+            _fmt(ph.held_from_cycle),
+        )
     console.print(table)
     unit = s.objective_unit
-    lines = [f"operating cycles {s.operating_cycles} of {s.cycles}",
-             f"economic loss vs plant optimum: mean {_fmt(s.mean_economic_gap)} {unit}/cycle, "
-             f"total {_fmt(s.total_economic_gap)} {unit}"]
+    lines = [
+        f"operating cycles {s.operating_cycles} of {s.cycles}",
+        f"economic loss vs plant optimum: mean {_fmt(s.mean_economic_gap)} {unit}/cycle, "
+        f"total {_fmt(s.total_economic_gap)} {unit}",
+    ]
     if s.total_production is not None:
         lines.append(f"total production {_fmt(s.total_production, 6)} {s.production_unit}")
-    lines.append(f"shutdown cycle {_fmt(result.shutdown_cycle)}; solver failures {s.solver_failures}; "
-                 f"alarms raised {s.alarms_raised or 0}")
+    lines.append(
+        f"shutdown cycle {_fmt(result.shutdown_cycle)}; solver failures {s.solver_failures}; "
+        f"alarms raised {s.alarms_raised or 0}"
+    )
     for line in lines:
         console.print(line)
 
@@ -133,8 +150,10 @@ def cmd_validate(args) -> int:
         import yaml
 
         Console().print(yaml.safe_dump(resolved_dict(scenario), sort_keys=False))
-    Console().print(f"OK {scenario.name}: case {scenario.case}, method {scenario.method.value}, "
-                    f"{scenario.cycles} cycles, algorithm {scenario.algorithm.value}")
+    Console().print(
+        f"OK {scenario.name}: case {scenario.case}, method {scenario.method.value}, "
+        f"{scenario.cycles} cycles, algorithm {scenario.algorithm.value}"
+    )
     return 0
 
 
@@ -163,8 +182,9 @@ def cmd_study(args) -> int:
         sweep = Sweep.parse(args.sweep) if args.sweep else None
     except ValueError as exc:
         raise RunError(str(exc)) from None
-    study = Study(args.scenario, algorithms, seeds, args.out, sweep=sweep, settle=args.settle,
-                  overrides=_overrides(args))
+    study = Study(
+        args.scenario, algorithms, seeds, args.out, sweep=sweep, settle=args.settle, overrides=_overrides(args)
+    )
     tasks = study.tasks()
     started = time.perf_counter()
     with _progress(len(tasks)) as bar:
@@ -178,21 +198,30 @@ def cmd_study(args) -> int:
 
         rows = study.run(workers=args.workers, scheduler=args.scheduler, progress=tick)
     elapsed = time.perf_counter() - started
-    command = "idopt study " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["study"] \
+    command = (
+        "idopt study " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+        if sys.argv[1:2] == ["study"]
         else f"idopt study {args.scenario}"
+    )
     summary = write_outputs(study.out_dir, f"Study of {study.name}", command, rows)
     if sweep is not None:  # the same report for each value, beside the combined one
         for value in sweep.values:
             subset = [r for r in rows if r["sweep_value"] == value or not study.swept(r["algorithm"])]
-            write_outputs(study.out_dir / sweep_folder(sweep.path, value),
-                          f"Study of {study.name}, {sweep.path} = {value}", command, subset)
+            write_outputs(
+                study.out_dir / sweep_folder(sweep.path, value),
+                f"Study of {study.name}, {sweep.path} = {value}",
+                command,
+                subset,
+            )
     metrics = [m.strip() for m in args.metrics.split(",")] if args.metrics else None
     Console().print(markdown_table(summary, metrics), markup=False, highlight=False, soft_wrap=True)
     if args.per_seed:
         Console().print(per_seed_table(rows, metrics), markup=False, highlight=False, soft_wrap=True)
     stored = sum(reused_runs)
-    Console().print(f"{len(rows)} runs ({len(rows) - stored} run now, {stored} already stored) in {elapsed:.1f} s "
-                    f"wall-clock with {args.workers} workers; report: {study.out_dir / 'report.html'}")
+    Console().print(
+        f"{len(rows)} runs ({len(rows) - stored} run now, {stored} already stored) in {elapsed:.1f} s "
+        f"wall-clock with {args.workers} workers; report: {study.out_dir / 'report.html'}"
+    )
     return 0
 
 
@@ -210,8 +239,9 @@ def cmd_ablate(args) -> int:
         raise RunError(f"--algorithms: unknown {bad}; expected some of {list(ALGORITHMS)}")
     try:
         seeds = _seeds(args.seeds)
-        ablation = Ablation(args.case, algorithms, seeds, args.out, recorded=not args.no_recorded,
-                            overrides=tuple(_overrides(args)))
+        ablation = Ablation(
+            args.case, algorithms, seeds, args.out, recorded=not args.no_recorded, overrides=tuple(_overrides(args))
+        )
     except ValueError as exc:
         raise RunError(str(exc)) from None
     tasks = ablation.tasks()
@@ -224,12 +254,17 @@ def cmd_ablate(args) -> int:
 
         rows = ablation.run(workers=args.workers, scheduler=args.scheduler, progress=tick)
     elapsed = time.perf_counter() - started
-    command = "idopt ablate " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["ablate"] \
+    command = (
+        "idopt ablate " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+        if sys.argv[1:2] == ["ablate"]
         else f"idopt ablate {args.case}"
+    )
     md = write_ablation(ablation.out_dir, rows, ablation.describe(), command, elapsed)
     Console().print(md, markup=False, highlight=False, soft_wrap=True)
-    Console().print(f"{len(rows)} runs in {elapsed:.1f} s wall-clock with {args.workers} workers; "
-                    f"tables: {ablation.out_dir / 'ablation.md'}")
+    Console().print(
+        f"{len(rows)} runs in {elapsed:.1f} s wall-clock with {args.workers} workers; "
+        f"tables: {ablation.out_dir / 'ablation.md'}"
+    )
     return 0
 
 
@@ -249,21 +284,32 @@ def cmd_evidence(args) -> int:
         cluster = LocalCluster(n_workers=args.dask, threads_per_worker=1, processes=True, dashboard_address=None)
         scheduler = Client(cluster)
     try:
+
         def tick(job: str, row: dict, reused: bool) -> None:
             if not reused and err.is_terminal:
                 err.print(f"{job}: {row['group']} seed {row['seed']}", highlight=False)
 
-        timings = run_pipeline(args.out, seeds=args.seeds, headline_seeds=args.headline_seeds,
-                               sensitivity_seeds=args.sensitivity_seeds, workers=args.workers, scheduler=scheduler,
-                               cycles=args.cycles, only=only, progress=tick)
+        timings = run_pipeline(
+            args.out,
+            seeds=args.seeds,
+            headline_seeds=args.headline_seeds,
+            sensitivity_seeds=args.sensitivity_seeds,
+            workers=args.workers,
+            scheduler=scheduler,
+            cycles=args.cycles,
+            only=only,
+            progress=tick,
+        )
     finally:
         if scheduler is not None:
             scheduler.close()
         if cluster is not None:
             cluster.close()
     for t in timings:
-        Console().print(f"{t['job']}: {t['runs']} runs ({t['run_now']} run now), {t['seconds']} s, "
-                        f"workers {t['workers']}", highlight=False)
+        Console().print(
+            f"{t['job']}: {t['runs']} runs ({t['run_now']} run now), {t['seconds']} s, workers {t['workers']}",
+            highlight=False,
+        )
     return 0
 
 
@@ -290,11 +336,29 @@ def cmd_score(args) -> int:
             result = read_result(path)
         except (OSError, ValueError) as exc:
             raise RunError(f"{path}: not a run file ({exc.__class__.__name__}: {str(exc).splitlines()[0]})") from None
-        rows.append({"file": str(path), "scenario": result.scenario, "algorithm": result.algorithm,
-                     "seed": result.seed, "metrics": run_metrics(result, args.settle)})
+        rows.append(
+            {
+                "file": str(path),
+                "scenario": result.scenario,
+                "algorithm": result.algorithm,
+                "seed": result.seed,
+                "metrics": run_metrics(result, args.settle),
+            }
+        )
     if args.json:
-        Console().print_json(json.dumps([{**r, "metrics": {k: None if isinstance(v, float) and math.isnan(v) else v
-                                                          for k, v in r["metrics"].items()}} for r in rows]))
+        Console().print_json(
+            json.dumps(
+                [
+                    {
+                        **r,
+                        "metrics": {
+                            k: None if isinstance(v, float) and math.isnan(v) else v for k, v in r["metrics"].items()
+                        },
+                    }
+                    for r in rows
+                ]
+            )
+        )
         return 0
     names = sorted({k for r in rows for k in r["metrics"]})
     table = Table(title="Metrics of stored runs")
@@ -318,14 +382,20 @@ def cmd_claims(args) -> int:
         raise RunError(f"--seeds: {exc}") from None
     out, doc = Path(args.out), Path(args.doc)
     total = sum(len(s.tasks()) for _, _, s in studies(seeds, out))
-    command = "idopt claims " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["claims"] \
+    command = (
+        "idopt claims " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+        if sys.argv[1:2] == ["claims"]
         else f"idopt claims --seeds {args.seeds}"
+    )
     with _progress(total) as bar:
         job = bar.add_task("claims", total=total, state="")
 
         def tick(row: dict, reused: bool) -> None:
-            bar.update(job, advance=1, state=f"{row['scenario']} {row['group']} seed {row['seed']}"
-                                              f"{' (stored)' if reused else ''}")
+            bar.update(
+                job,
+                advance=1,
+                state=f"{row['scenario']} {row['group']} seed {row['seed']}{' (stored)' if reused else ''}",
+            )
 
         findings = run_suite(seeds, out, doc, command, workers=args.workers, progress=tick)
     table = Table(title=f"The paper's claims ({doc})")
@@ -372,8 +442,12 @@ def cmd_token(args) -> int:
                 for col in ("name", "role", "created", "revoked"):
                     table.add_column(col)
                 for row in tokens.list():
-                    table.add_row(row.name, row.role, f"{row.created_at:%Y-%m-%d %H:%M}",
-                                  "-" if row.revoked_at is None else f"{row.revoked_at:%Y-%m-%d %H:%M}")
+                    table.add_row(
+                        row.name,
+                        row.role,
+                        f"{row.created_at:%Y-%m-%d %H:%M}",
+                        "-" if row.revoked_at is None else f"{row.revoked_at:%Y-%m-%d %H:%M}",
+                    )
                 Console().print(table)
         except (Conflict, InvalidInput, NotFound) as exc:
             err.print(Text("error: ", style="red") + Text(str(exc)))
@@ -418,18 +492,28 @@ def cmd_plant_server(args) -> int:
 
     scenario = _load(args)
     security = _server_security(args)
-    server = PlantServer.from_scenario(scenario, seed=args.seed, noise_file=args.noise, endpoint=args.endpoint,
-                                       settle=args.settle, period=args.period or None, security=security)
+    server = PlantServer.from_scenario(
+        scenario,
+        seed=args.seed,
+        noise_file=args.noise,
+        endpoint=args.endpoint,
+        settle=args.settle,
+        period=args.period or None,
+        security=security,
+    )
     if args.node_map:
         case = get_case_class(scenario.case).from_parameters(scenario.plant)
         Path(args.node_map).write_text(json.dumps(standard_node_map(case).model_dump(exclude_none=True), indent=2))
 
     async def serve() -> None:
         async with server:
-            err.print(f"plant {scenario.name} (seed {server.info['Seed']}) at {args.endpoint}: a steady state "
-                      f"{args.settle:g} s after each setpoint write" +
-                      (f" and every {args.period:g} s" if args.period else "") +
-                      ("; Basic256Sha256 SignAndEncrypt" if security else "; no security") + ". Ctrl-C stops it.")
+            err.print(
+                f"plant {scenario.name} (seed {server.info['Seed']}) at {args.endpoint}: a steady state "
+                f"{args.settle:g} s after each setpoint write"
+                + (f" and every {args.period:g} s" if args.period else "")
+                + ("; Basic256Sha256 SignAndEncrypt" if security else "; no security")
+                + ". Ctrl-C stops it."
+            )
             await asyncio.Event().wait()
 
     asyncio.run(serve())
@@ -451,9 +535,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     def settable(sp):
-        sp.add_argument("--set", action="append", metavar="FIELD=VALUE",
-                        help="set a scenario field before validation (repeatable; dotted names as in --sweep, "
-                             "YAML values), e.g. --set jsdr.alpha=0.95")
+        sp.add_argument(
+            "--set",
+            action="append",
+            metavar="FIELD=VALUE",
+            help="set a scenario field before validation (repeatable; dotted names as in --sweep, "
+            "YAML values), e.g. --set jsdr.alpha=0.95",
+        )
 
     def common(sp, needs_out=True):
         sp.add_argument("scenario", help="scenario file, or the name of one in scenarios/")
@@ -462,8 +550,11 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--cycles", type=int, help="horizon (default: the scenario's)")
         if needs_out:
             sp.add_argument("--out", help="write the run as JSON")
-            sp.add_argument("--no-timings", action="store_true",
-                            help="write null for wall-clock seconds (byte-identical files per seed)")
+            sp.add_argument(
+                "--no-timings",
+                action="store_true",
+                help="write null for wall-clock seconds (byte-identical files per seed)",
+            )
             sp.add_argument("--quiet", action="store_true", help="no summary table")
 
     r = sub.add_parser("run", help="simulate the plant and run an algorithm")
@@ -542,8 +633,11 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("serve", help="start the operator service")
     s.add_argument("--host", default=None)
     s.add_argument("--port", type=int, default=None)
-    s.add_argument("--plant-server", metavar="SCENARIO",
-                   help="also serve this scenario's simulated plant over OPC UA (IDOPT_PLANT_SERVER_* settings)")
+    s.add_argument(
+        "--plant-server",
+        metavar="SCENARIO",
+        help="also serve this scenario's simulated plant over OPC UA (IDOPT_PLANT_SERVER_* settings)",
+    )
     s.set_defaults(func=cmd_serve)
 
     t = sub.add_parser("token", help="named bearer tokens of the service (create, revoke, list)")
@@ -562,13 +656,22 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--seed", type=int, help="noise seed (default: the scenario's)")
     ps.add_argument("--noise", help="recorded standard normals (reference/noise format)")
     ps.add_argument("--endpoint", default="opc.tcp://127.0.0.1:4840/idopt/", help="where to listen")
-    ps.add_argument("--settle", type=float, default=1.0,
-                    help="seconds from a setpoint write to the next steady state (default 1)")
-    ps.add_argument("--period", type=float, default=10.0,
-                    help="seconds between steady states without a write (default 10; 0: only after writes)")
-    ps.add_argument("--security", metavar="DIR", help="Basic256Sha256 SignAndEncrypt only: the server's "
-                    "certificate DIR/server.der and key DIR/server.pem (made if absent), the trusted client "
-                    "certificates in DIR/trusted/")
+    ps.add_argument(
+        "--settle", type=float, default=1.0, help="seconds from a setpoint write to the next steady state (default 1)"
+    )
+    ps.add_argument(
+        "--period",
+        type=float,
+        default=10.0,
+        help="seconds between steady states without a write (default 10; 0: only after writes)",
+    )
+    ps.add_argument(
+        "--security",
+        metavar="DIR",
+        help="Basic256Sha256 SignAndEncrypt only: the server's "
+        "certificate DIR/server.der and key DIR/server.pem (made if absent), the trusted client "
+        "certificates in DIR/trusted/",
+    )
     ps.add_argument("--user", help="admit this user name only (its password: IDOPT_PLANT_SERVER_PASSWORD)")
     ps.add_argument("--node-map", metavar="FILE", help="write the node map of a run against this server (JSON)")
     ps.set_defaults(func=cmd_plant_server)
@@ -585,8 +688,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
+    )
     try:
         return args.func(args)
     except INPUT_ERRORS as exc:

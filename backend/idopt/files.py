@@ -45,14 +45,18 @@ def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | N
     roots = [reference, *(Path(p).resolve() for p in (ctx.get("base_dir", "."), *ctx.get("roots", ())))]
     resolved = path.resolve()
     if ctx.get("confine") and not any(_inside(resolved, root) for root in roots):
-        raise ValueError("a data file must lie in the scenario's folder, the scenarios folder or the reference "
-                         "folder ('reference:<path>'); this one is outside them")
+        raise ValueError(
+            "a data file must lie in the scenario's folder, the scenarios folder or the reference "
+            "folder ('reference:<path>'); this one is outside them"
+        )
     if not resolved.is_file():
         if text.startswith("reference:"):  # say what is needed: a deployment without the folder is not broken
             missing = f"no folder {base}" if not base.is_dir() else f"{path} not found"
-            raise ValueError(f"needs the reference data (the original code's recorded runs): {missing}; mount "
-                             f"the reference folder and point IDOPT_REFERENCE_DIR at it "
-                             f"(Docker: -v .../shared/reference:/reference:ro)")
+            raise ValueError(
+                f"needs the reference data (the original code's recorded runs): {missing}; mount "
+                f"the reference folder and point IDOPT_REFERENCE_DIR at it "
+                f"(Docker: -v .../shared/reference:/reference:ro)"
+            )
         raise ValueError(f"file not found: {path}")
     if resolved.stat().st_size > MAX_DATA_FILE_BYTES:
         raise ValueError(f"{path} is larger than {MAX_DATA_FILE_BYTES // (1024 * 1024)} MB")

@@ -24,8 +24,10 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix=PREFIX, env_file=".env", extra="ignore")
 
     scenarios_dir: Path = Field(default=REPO_ROOT / "scenarios", description="folder of the named scenarios")
-    reference_dir: Path = Field(default=REPO_ROOT.parent / "shared" / "reference",
-                                description="the original code's recorded runs, noise and covariances")
+    reference_dir: Path = Field(
+        default=REPO_ROOT.parent / "shared" / "reference",
+        description="the original code's recorded runs, noise and covariances",
+    )
 
 
 S = TypeVar("S", bound=Settings)

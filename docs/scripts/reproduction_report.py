@@ -31,8 +31,7 @@ def main() -> None:
     running = result.cycles[:k]
     du = max(abs(c.u_applied[i] - u[i]) for c, u in zip(running, ref["u_applied"], strict=False) for i in u)
     same = sum(c.identified == r for c, r in zip(running, ref["identified"], strict=False))
-    print(f"subsea baseline: inputs within {du:.2g} to the shutdown at cycle {k}, "
-          f"{same} of {k} identifications match")
+    print(f"subsea baseline: inputs within {du:.2g} to the shutdown at cycle {k}, {same} of {k} identifications match")
     subsea_jsdr(runs)
 
 
@@ -49,19 +48,22 @@ def subsea_jsdr(runs) -> None:
         iterations = [a.iterations for c in running for a in c.policy.alphas]
         failed = sum(a.status != "Solve_Succeeded" for c in running for a in c.policy.alphas)
         skipped = [c.belief_skipped for c in running]
-        line = (f"subsea jsdr alpha={alpha}: shutdown at cycle {k}, {len(iterations)} NLPs "
-                f"({failed} failed, {np.mean(iterations):.0f} IPOPT iterations each), "
-                f"belief updates skipped {sum(skipped[:150])} of 150 in 1-150, "
-                f"{sum(skipped[150:200])} of 50 in 151-200")
+        line = (
+            f"subsea jsdr alpha={alpha}: shutdown at cycle {k}, {len(iterations)} NLPs "
+            f"({failed} failed, {np.mean(iterations):.0f} IPOPT iterations each), "
+            f"belief updates skipped {sum(skipped[:150])} of 150 in 1-150, "
+            f"{sum(skipped[150:200])} of 50 in 151-200"
+        )
         if alpha == ref["settings"]["alpha_fixed"]:
             n = min(k, ref["shutdown"]["tenth_consecutive_D2_at_cycle"])
-            du = max(abs(c.u_applied[i] - u[i]) for c, u in zip(running[:n], ref["u_applied"], strict=False)
-                     for i in u)
+            du = max(abs(c.u_applied[i] - u[i]) for c, u in zip(running[:n], ref["u_applied"], strict=False) for i in u)
             same = sum(c.identified == r for c, r in zip(running[:n], ref["identified"], strict=False))
             beliefs = np.array([[c.belief[m] for m in ref["models"]] for c in running[:n]])
             db = np.max(np.abs(beliefs - np.array(ref["belief"][:n])))
-            line += (f"; against the recorded run (shutdown {ref['shutdown']['tenth_consecutive_D2_at_cycle']}): "
-                     f"inputs within {du:.2g}, {same} of {n} identifications match, beliefs within {db:.2g}")
+            line += (
+                f"; against the recorded run (shutdown {ref['shutdown']['tenth_consecutive_D2_at_cycle']}): "
+                f"inputs within {du:.2g}, {same} of {n} identifications match, beliefs within {db:.2g}"
+            )
         print(line)
 
 

@@ -19,12 +19,16 @@ from idopt.cli import main as idopt
 
 #: the fixed alphas of each case's curve (the subsea case's runs are 4x longer: a coarser curve)
 ALPHAS = {"cstr": "0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95", "subsea": "0,0.25,0.5,0.75,0.95"}
-RULES = ("{rule: min_value, values: [0.05, 0.95]},{rule: value_of_information},"
-         "{rule: value_of_information, horizon: 200}")
+RULES = (
+    "{rule: min_value, values: [0.05, 0.95]},{rule: value_of_information},{rule: value_of_information, horizon: 200}"
+)
 CASES = {
     "cstr": ("cstr_paper", "mean_economic_gap,fraction_correct,time_to_identify_M13,exploration_cycles"),
-    "subsea": ("subsea_paper", "mean_economic_gap,fraction_correct,time_to_identify_D1,time_to_identify_D2,"
-                               "premature_shutdown,exploration_cycles,saturation"),
+    "subsea": (
+        "subsea_paper",
+        "mean_economic_gap,fraction_correct,time_to_identify_D1,time_to_identify_D2,"
+        "premature_shutdown,exploration_cycles,saturation",
+    ),
 }
 
 
@@ -39,9 +43,25 @@ def main(argv: list[str] | None = None) -> int:
     for case in args.cases.split(","):
         scenario, metrics = CASES[case]
         extra = [a for s in args.set for a in ("--set", s)]
-        code = idopt(["study", scenario, "--algorithms", "baseline,ecm,jsdr", "--seeds", args.seeds,
-                      "--workers", "1", *extra, "--sweep", f"jsdr.alpha={args.alphas or ALPHAS[case]},{RULES}",
-                      "--out", str(args.out / f"{case}_tradeoff"), "--metrics", metrics])
+        code = idopt(
+            [
+                "study",
+                scenario,
+                "--algorithms",
+                "baseline,ecm,jsdr",
+                "--seeds",
+                args.seeds,
+                "--workers",
+                "1",
+                *extra,
+                "--sweep",
+                f"jsdr.alpha={args.alphas or ALPHAS[case]},{RULES}",
+                "--out",
+                str(args.out / f"{case}_tradeoff"),
+                "--metrics",
+                metrics,
+            ]
+        )
         if code:
             return code
     return 0

@@ -20,8 +20,7 @@ def free_port() -> int:
 
 
 class Server:
-    def __init__(self, data_dir: Path, port: int | None = None, env: dict | None = None,
-                 args: list[str] | None = None):
+    def __init__(self, data_dir: Path, port: int | None = None, env: dict | None = None, args: list[str] | None = None):
         self.data_dir, self.port = data_dir, port or free_port()
         self.env = {**os.environ, "IDOPT_DATA_DIR": str(data_dir), "IDOPT_DEFAULT_PACE": "null", **(env or {})}
         self.args = args or ["serve", "--port", str(self.port)]
@@ -35,8 +34,13 @@ class Server:
     def start(self, timeout: float = 120.0) -> Server:
         self.data_dir.mkdir(parents=True, exist_ok=True)
         with self.log.open("ab") as log:
-            self.proc = subprocess.Popen([sys.executable, "-m", "idopt", *self.args], env=self.env,
-                                         stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "idopt", *self.args],
+                env=self.env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:

@@ -8,8 +8,11 @@ from idopt.api.config import ServiceSettings
 
 from .conftest import CSTR_SHORT, LocalClient, make_settings, receive_json
 
-TOKENS = {"v-token-0123456789abcdef": "viewer", "o-token-0123456789abcdef": "operator",
-          "e-token-0123456789abcdef": "engineer"}
+TOKENS = {
+    "v-token-0123456789abcdef": "viewer",
+    "o-token-0123456789abcdef": "operator",
+    "e-token-0123456789abcdef": "engineer",
+}
 VIEWER, OPERATOR, ENGINEER = TOKENS
 
 
@@ -40,10 +43,14 @@ def test_roles(secured):
     assert secured.post(f"/api/runs/{run.json()['id']}/stop", headers=auth(VIEWER)).status_code == 403
     assert secured.post(f"/api/runs/{run.json()['id']}/stop", headers=auth(OPERATOR)).status_code == 200
     upload = {"content": CSTR_SHORT, "headers": {"content-type": "application/yaml"}}
-    assert secured.post("/api/scenarios", **{**upload, "headers": {**upload["headers"], **auth(OPERATOR)}}
-                        ).status_code == 403
-    assert secured.post("/api/scenarios", **{**upload, "headers": {**upload["headers"], **auth(ENGINEER)}}
-                        ).status_code == 201
+    assert (
+        secured.post("/api/scenarios", **{**upload, "headers": {**upload["headers"], **auth(OPERATOR)}}).status_code
+        == 403
+    )
+    assert (
+        secured.post("/api/scenarios", **{**upload, "headers": {**upload["headers"], **auth(ENGINEER)}}).status_code
+        == 201
+    )
     inline = {"scenario_text": CSTR_SHORT.replace("cstr_short", "inline")}
     assert secured.post("/api/runs", json=inline, headers=auth(OPERATOR)).status_code == 403
     assert secured.post("/api/runs", json=inline, headers=auth(ENGINEER)).status_code == 201

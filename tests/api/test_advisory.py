@@ -28,8 +28,14 @@ def recorded(tmp_path, settings):
     base = {"name": "cstr_advice", "case": "cstr", "method": "paper", "cycles": 6, "algorithm": "ecm"}
     probe = Run(parse_scenario({**base, "covariance": {"estimate": {"observations": 30}}}), seed=4)
     folder = settings.scenarios_dir
-    (folder / "cov.json").write_text(json.dumps({"order": observation_order(probe.outputs, probe.inputs),
-                                                 "matrix": probe.observation_model.covariance.tolist()}))
+    (folder / "cov.json").write_text(
+        json.dumps(
+            {
+                "order": observation_order(probe.outputs, probe.inputs),
+                "matrix": probe.observation_model.covariance.tolist(),
+            }
+        )
+    )
     scenario = {**base, "covariance": {"file": "cov.json"}}
     live = Run(parse_scenario(scenario, base_dir=folder), seed=4)
     records = live.run().cycles
@@ -37,10 +43,14 @@ def recorded(tmp_path, settings):
 
 
 def body(obs, label=None):
-    return {"cycle": obs.cycle, "u": {"F1": float(obs.u[0])},
-            "y": dict(zip(["Cb", "Cc", "Cd"], map(float, obs.y), strict=True)),
-            "dydu": {o: {"F1": float(obs.dydu[i, 0])} for i, o in enumerate(["Cb", "Cc", "Cd"])},
-            "d": {}, "label": label}
+    return {
+        "cycle": obs.cycle,
+        "u": {"F1": float(obs.u[0])},
+        "y": dict(zip(["Cb", "Cc", "Cd"], map(float, obs.y), strict=True)),
+        "dydu": {o: {"F1": float(obs.dydu[i, 0])} for i, o in enumerate(["Cb", "Cc", "Cd"])},
+        "d": {},
+        "label": label,
+    }
 
 
 def test_advice_per_cycle_equals_the_replay(client, recorded, settings):
@@ -48,8 +58,10 @@ def test_advice_per_cycle_equals_the_replay(client, recorded, settings):
     upload(client, json.dumps(scenario), replace=False)
     run = client.post("/api/runs", json={"scenario": "cstr_advice", "advisory": True}).json()
     assert run["status"] == "advisory"
-    replay = Run(parse_scenario(scenario, base_dir=settings.scenarios_dir),
-                 observations=[RecordedCycle(o, lab) for o, lab in live.observations_log])
+    replay = Run(
+        parse_scenario(scenario, base_dir=settings.scenarios_dir),
+        observations=[RecordedCycle(o, lab) for o, lab in live.observations_log],
+    )
     expected = replay.run().cycles
     for (obs, label), exp in zip(live.observations_log, expected, strict=True):
         r = client.post(f"/api/runs/{run['id']}/observations", json=body(obs, label))
@@ -60,22 +72,28 @@ def test_advice_per_cycle_equals_the_replay(client, recorded, settings):
     assert client.get(f"/api/runs/{run['id']}").json()["status"] == "finished"
 
 
-@pytest.mark.parametrize(("change", "status", "field"), [
-    (lambda b: b["y"].pop("Cc"), 422, '"loc":["body","y","Cc"],"msg":"missing"'),
-    (lambda b: b["y"].update(Cc=float("nan")), 422, '"loc":["body","y","Cc"],"msg":"must be a finite number'),
-    (lambda b: b["y"].update(Cx=0.1), 422, '"loc":["body","y","Cx"]'),
-    (lambda b: b["dydu"]["Cb"].update(F2=0.0), 422, '"loc":["body","dydu","Cb","F2"]'),
-    (lambda b: b.update(cycle=3), 409, "expected the observation of cycle 1"),
-    (lambda b: b.update(label="M99"), 422, '"loc":["body","label"]'),
-])
+@pytest.mark.parametrize(
+    ("change", "status", "field"),
+    [
+        (lambda b: b["y"].pop("Cc"), 422, '"loc":["body","y","Cc"],"msg":"missing"'),
+        (lambda b: b["y"].update(Cc=float("nan")), 422, '"loc":["body","y","Cc"],"msg":"must be a finite number'),
+        (lambda b: b["y"].update(Cx=0.1), 422, '"loc":["body","y","Cx"]'),
+        (lambda b: b["dydu"]["Cb"].update(F2=0.0), 422, '"loc":["body","dydu","Cb","F2"]'),
+        (lambda b: b.update(cycle=3), 409, "expected the observation of cycle 1"),
+        (lambda b: b.update(label="M99"), 422, '"loc":["body","label"]'),
+    ],
+)
 def test_bad_observations_change_nothing(client, recorded, change, status, field):
     scenario, live, _ = recorded
     upload(client, json.dumps(scenario))
     run = client.post("/api/runs", json={"scenario": "cstr_advice", "advisory": True}).json()
     bad = body(live.observations_log[0][0])
     change(bad)
-    r = client.post(f"/api/runs/{run['id']}/observations", content=json.dumps(bad, allow_nan=True),
-                    headers={"content-type": "application/json"})
+    r = client.post(
+        f"/api/runs/{run['id']}/observations",
+        content=json.dumps(bad, allow_nan=True),
+        headers={"content-type": "application/json"},
+    )
     assert r.status_code == status, r.text
     assert field in r.text
     assert client.get(f"/api/runs/{run['id']}").json()["cycles"] == 0
@@ -112,12 +130,15 @@ def alarms_of(client, run_id, kind="implausible_measurement"):
     return [a for a in client.get("/api/alarms", params={"run_id": run_id}).json() if a["kind"] == kind]
 
 
-@pytest.mark.parametrize(("change", "loc", "words"), [
-    (lambda b: b["y"].update(Cc=1e308), ["body", "y", "Cc"], "outside the physically possible range"),
-    (lambda b: b["y"].update(Cb=-0.5), ["body", "y", "Cb"], "outside the physically possible range"),
-    (lambda b: b["u"].update(F1=50.0), ["body", "u", "F1"], "outside the input's bounds [0.1, 10]"),
-    (lambda b: b["dydu"]["Cb"].update(F1=-1e9), ["body", "dydu", "Cb", "F1"], "no plausible gradient"),
-])
+@pytest.mark.parametrize(
+    ("change", "loc", "words"),
+    [
+        (lambda b: b["y"].update(Cc=1e308), ["body", "y", "Cc"], "outside the physically possible range"),
+        (lambda b: b["y"].update(Cb=-0.5), ["body", "y", "Cb"], "outside the physically possible range"),
+        (lambda b: b["u"].update(F1=50.0), ["body", "u", "F1"], "outside the input's bounds [0.1, 10]"),
+        (lambda b: b["dydu"]["Cb"].update(F1=-1e9), ["body", "dydu", "Cb", "F1"], "no plausible gradient"),
+    ],
+)
 def test_impossible_measurements_are_refused_with_an_alarm(client, recorded, change, loc, words):
     scenario, live, _ = recorded
     run_id = advisory_run(client, scenario)
@@ -169,8 +190,10 @@ def test_retracting_an_observation_reruns_the_estimate_from_that_cycle(client, r
 
     # What the estimate is without cycle 3's observation: the same plant data, cycle 3 withheld.
     expected = Run(parse_scenario(scenario, base_dir=settings.scenarios_dir), external=True)
-    records = [expected.withhold(obs.u, "x") if k == 3 else expected.step(obs, label)
-               for k, (obs, label) in enumerate(live.observations_log, start=1)]
+    records = [
+        expected.withhold(obs.u, "x") if k == 3 else expected.step(obs, label)
+        for k, (obs, label) in enumerate(live.observations_log, start=1)
+    ]
     assert after[:2] == before[:2]  # the cycles before are untouched
     assert [c["cycle"] for c in after] == [1, 2, 3, 4, 5, 6]
     for got, want in zip(after, records, strict=True):

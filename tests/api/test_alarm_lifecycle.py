@@ -19,9 +19,17 @@ def session():
 
 
 def raise_(s, engine_id=1, kind="degraded_state", running=True):
-    ev = {"event": "raised", "id": engine_id, "cycle": 3, "kind": kind, "source": "D1", "priority": "medium",
-          "message": "D1 identified", "values": {"belief": 0.9}}
-    (alarm, _entry), = rules.apply_engine_events(s, 1, [ev], plant_running=running)
+    ev = {
+        "event": "raised",
+        "id": engine_id,
+        "cycle": 3,
+        "kind": kind,
+        "source": "D1",
+        "priority": "medium",
+        "message": "D1 identified",
+        "values": {"belief": 0.9},
+    }
+    ((alarm, _entry),) = rules.apply_engine_events(s, 1, [ev], plant_running=running)
     return alarm
 
 
@@ -66,7 +74,7 @@ def test_shelve_expiry(session):
     clear(session)
     assert a.state == "shelved" and not a.active
     a.shelved_until = datetime.now(UTC) - timedelta(seconds=1)
-    (expired, entry), = rules.expire_shelves(session)
+    ((expired, entry),) = rules.expire_shelves(session)
     assert expired is a and a.state == "normal" and entry.actor == "system"
 
 
@@ -95,7 +103,9 @@ def test_audit_trail_is_append_only(session):
     session.flush()
     trail = list(session.scalars(select(AuditRow).order_by(AuditRow.id)))
     assert [(e.action, e.from_state, e.to_state) for e in trail] == [
-        ("activate", None, "unacknowledged"), ("acknowledge", "unacknowledged", "acknowledged")]
+        ("activate", None, "unacknowledged"),
+        ("acknowledge", "unacknowledged", "acknowledged"),
+    ]
     trail[0].comment = "rewritten"
     with pytest.raises(RuntimeError, match="append-only"):
         session.flush()
@@ -117,9 +127,17 @@ def test_a_condition_that_returns_reactivates_its_alarm(session):
 def test_a_higher_priority_annunciates_again(session):
     a = raise_(session)
     rules.acknowledge(session, a, "op", "operator", "seen")
-    update = {"event": "updated", "id": 1, "cycle": 9, "kind": "degraded_state", "source": "D2", "priority": "high",
-              "message": "D2 identified", "values": {}}
-    (changed, entry), = rules.apply_engine_events(session, 1, [update], True)
+    update = {
+        "event": "updated",
+        "id": 1,
+        "cycle": 9,
+        "kind": "degraded_state",
+        "source": "D2",
+        "priority": "high",
+        "message": "D2 identified",
+        "values": {},
+    }
+    ((changed, entry),) = rules.apply_engine_events(session, 1, [update], True)
     assert changed is a and (a.source, a.priority, a.state) == ("D2", "high", "unacknowledged")
     assert entry.action == "escalate"
 
@@ -135,8 +153,19 @@ def test_alarms_of_an_ended_run_return_to_normal(tmp_path):
             self.published.append((topic, msg))
 
     with db.sessions.begin() as s:
-        s.add(RunRow(id=1, scenario="t", scenario_data={}, base_dir=".", algorithm="ecm", seed=0, horizon=10,
-                     status="finished", cycles=10))
+        s.add(
+            RunRow(
+                id=1,
+                scenario="t",
+                scenario_data={},
+                base_dir=".",
+                algorithm="ecm",
+                seed=0,
+                horizon=10,
+                status="finished",
+                cycles=10,
+            )
+        )
         s.flush()
         a = raise_(s)
         b = raise_(s, engine_id=2, kind="shutdown")

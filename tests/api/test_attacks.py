@@ -38,8 +38,11 @@ def test_a_foreign_page_cannot_upload_a_scenario(client):
 
 def test_a_foreign_page_cannot_start_or_stop_a_run(client, run):
     assert client.post(f"/api/runs/{run['id']}/start", headers=EVIL).status_code == 403
-    stop = client.post(f"/api/runs/{run['id']}/stop", content="x=1",
-                       headers={**EVIL, "content-type": "application/x-www-form-urlencoded"})
+    stop = client.post(
+        f"/api/runs/{run['id']}/stop",
+        content="x=1",
+        headers={**EVIL, "content-type": "application/x-www-form-urlencoded"},
+    )
     assert stop.status_code == 403
     assert client.get(f"/api/runs/{run['id']}").json()["status"] == "created"
 
@@ -71,8 +74,7 @@ def test_dns_rebinding_is_refused(client, run):
     r = client.get("/api/runs", headers={"host": "attacker.example"})
     assert r.status_code == 421 and "loopback" in r.json()["detail"]
     assert client.post(f"/api/runs/{run['id']}/start", headers={"host": "attacker.example:8000"}).status_code == 421
-    with pytest.raises(WebSocketDisconnect), client.websocket_connect(
-            "ws://attacker.example/ws/alarms") as ws:
+    with pytest.raises(WebSocketDisconnect), client.websocket_connect("ws://attacker.example/ws/alarms") as ws:
         ws.receive_json()
     for host in ("localhost:8000", "127.0.0.1", "[::1]:8000", "idopt.localhost"):
         assert client.get("/healthz", headers={"host": host}).status_code == 200, host
@@ -107,8 +109,9 @@ def test_deep_nesting_is_refused_not_a_500(client):
 
 
 def test_duplicate_keys_are_refused_and_named(client, run):
-    r = client.patch(f"/api/runs/{run['id']}", content='{"pace": 5, "pace": 1e-300}',
-                     headers={"content-type": "application/json"})
+    r = client.patch(
+        f"/api/runs/{run['id']}", content='{"pace": 5, "pace": 1e-300}', headers={"content-type": "application/json"}
+    )
     assert r.status_code == 422
     assert r.json()["detail"][0]["loc"] == ["body"] and "'pace'" in r.json()["detail"][0]["msg"]
     nested = '{"scenario": "cstr_paper", "x": {"a": 1, "a": 2}}'
@@ -127,13 +130,16 @@ def test_json_bodies_are_bounded(client):
 
 
 # --- 3, 4 and the low ones: numeric fields with physical ranges ----------------------------------------
-@pytest.mark.parametrize(("change", "loc"), [
-    ("covariance: {estimate: {observations: 30000}}", ["body", "covariance", "estimate", "observations"]),
-    ("probe_step: 1000", ["body", "probe_step"]),
-    ("cycles: 1000000", ["body", "cycles"]),
-    ("noise: {sigma: .inf}", ["body", "noise", "sigma"]),
-    ("jsdr: {divergence_weight: 1e300}", ["body", "jsdr", "divergence_weight"]),
-])
+@pytest.mark.parametrize(
+    ("change", "loc"),
+    [
+        ("covariance: {estimate: {observations: 30000}}", ["body", "covariance", "estimate", "observations"]),
+        ("probe_step: 1000", ["body", "probe_step"]),
+        ("cycles: 1000000", ["body", "cycles"]),
+        ("noise: {sigma: .inf}", ["body", "noise", "sigma"]),
+        ("jsdr: {divergence_weight: 1e300}", ["body", "jsdr", "divergence_weight"]),
+    ],
+)
 def test_unbounded_work_is_refused(client, change, loc):
     r = client.post("/api/scenarios/validate", content=BASE + change + "\n", headers=YAML)
     assert r.status_code == 422, r.text
@@ -169,16 +175,20 @@ def test_huge_ids_and_seqs_are_refused_cleanly(client, run):
         ws.receive_json()
         ws.receive_json()
     assert closed.value.code == 4404
-    with pytest.raises(WebSocketDisconnect) as closed, client.websocket_connect(
-            f"/ws/runs/{run['id']}?resume_from={10**30}") as ws:
+    with (
+        pytest.raises(WebSocketDisconnect) as closed,
+        client.websocket_connect(f"/ws/runs/{run['id']}?resume_from={10**30}") as ws,
+    ):
         ws.receive_json()
     assert closed.value.code == 1008  # the query does not validate: a policy close, not a crash
 
 
 def test_cycles_come_in_pages(client):
     upload(client, CSTR_SHORT)
-    run = client.post("/api/runs", json={"scenario": "cstr_short", "algorithm": "baseline",
-                                         "as_fast_as_possible": True, "start": True}).json()
+    run = client.post(
+        "/api/runs",
+        json={"scenario": "cstr_short", "algorithm": "baseline", "as_fast_as_possible": True, "start": True},
+    ).json()
     from .conftest import wait_for
 
     wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished")
@@ -186,7 +196,7 @@ def test_cycles_come_in_pages(client):
     assert [c["cycle"] for c in first.json()] == [1, 2, 3, 4, 5]
     link = first.headers["link"]
     assert link.endswith('rel="next"') and "first=6" in link
-    following = client.get(link[1:link.index(">")])
+    following = client.get(link[1 : link.index(">")])
     assert [c["cycle"] for c in following.json()] == [6, 7, 8, 9, 10]
     last = client.get(f"/api/runs/{run['id']}/cycles", params={"first": 11, "limit": 5})
     assert [c["cycle"] for c in last.json()] == [11, 12] and "link" not in last.headers

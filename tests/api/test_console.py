@@ -15,7 +15,11 @@ from .conftest import CSTR_SHORT, LocalClient, upload, wait_for
 def test_console_constants_come_from_the_enums(client):
     c = client.get("/api/console").json()
     assert [p["value"] for p in sorted(c["priorities"], key=lambda p: p["rank"])] == [
-        "critical", "high", "medium", "low"]
+        "critical",
+        "high",
+        "medium",
+        "low",
+    ]
     assert {s["value"] for s in c["alarm_states"]} == {s.value for s in AlarmState}
     assert {s["value"] for s in c["run_statuses"]} == {s.value for s in RunStatus}
     assert all(s["text"] and "_" not in s["text"] for s in c["alarm_states"] + c["alarm_kinds"])
@@ -62,9 +66,13 @@ def test_pace_null_is_as_fast_as_possible_and_left_out_is_the_default(tmp_path):
 
 
 def test_acknowledge_visible_alarms_with_an_optional_comment(client):
-    upload(client, CSTR_SHORT.replace("name: cstr_short", "name: cstr_fail").replace(
-        "cycles: 12", "cycles: 6\nalarms: {outside_model_set_p_value: 0.999,"
-                      " delays: {outside_model_set: {on_delay: 1}}}"))
+    upload(
+        client,
+        CSTR_SHORT.replace("name: cstr_short", "name: cstr_fail").replace(
+            "cycles: 12",
+            "cycles: 6\nalarms: {outside_model_set_p_value: 0.999, delays: {outside_model_set: {on_delay: 1}}}",
+        ),
+    )
     run = client.post("/api/runs", json={"scenario": "cstr_fail", "start": True}).json()
     wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished")
     alarms = client.get("/api/alarms", params={"run_id": run["id"]}).json()
@@ -74,7 +82,8 @@ def test_acknowledge_visible_alarms_with_an_optional_comment(client):
     ids = [a["id"] for a in alarms]
     r = client.post("/api/alarms/acknowledge", json={"operator": "A. Operator", "ids": [*ids, 999999]})
     assert r.status_code == 200 and sorted(a["id"] for a in r.json()) == sorted(
-        a["id"] for a in alarms if a["state"] in ("unacknowledged", "rtn_unacknowledged"))
+        a["id"] for a in alarms if a["state"] in ("unacknowledged", "rtn_unacknowledged")
+    )
     after = client.get("/api/alarms", params={"run_id": run["id"]}).json()
     assert all(a["state"] == "normal" and a["acked_by"] == "A. Operator" for a in after)
     assert client.post("/api/alarms/acknowledge", json={"operator": "A. Operator", "ids": ids}).json() == []

@@ -40,18 +40,27 @@ def test_a_value_error_deep_inside_a_route_is_a_logged_500_with_a_request_id(cli
     assert "a bug deep in the numerics" in line["exc_info"] and "scenario/loader.py" in line["exc_info"]
 
 
-@pytest.mark.parametrize(("exc", "status", "detail"), [
-    (BadScenario("noise file unreadable"), 422, "noise file unreadable"),
-    (ScenarioError("s", [ScenarioProblem("noise.sigma", "must be > 0")]), 422,
-     [{"loc": ["noise", "sigma"], "msg": "must be > 0", "type": "value_error"}]),
-    (InvalidInput(problems=[(("body", "u", "F1"), "missing")]), 422,
-     [{"loc": ["body", "u", "F1"], "msg": "missing", "type": "value_error"}]),
-    (RunError("the run is finished"), 422, "the run is finished"),
-    (NotFound("run 9 not found"), 404, "run 9 not found"),
-    (Conflict("cannot pause run 1: it is created"), 409, "cannot pause run 1: it is created"),
-    (SolverFailure("no steady state"), 422, "no steady state"),
-    (PlantFailure("plant steady state not found"), 422, "plant steady state not found"),
-])
+@pytest.mark.parametrize(
+    ("exc", "status", "detail"),
+    [
+        (BadScenario("noise file unreadable"), 422, "noise file unreadable"),
+        (
+            ScenarioError("s", [ScenarioProblem("noise.sigma", "must be > 0")]),
+            422,
+            [{"loc": ["noise", "sigma"], "msg": "must be > 0", "type": "value_error"}],
+        ),
+        (
+            InvalidInput(problems=[(("body", "u", "F1"), "missing")]),
+            422,
+            [{"loc": ["body", "u", "F1"], "msg": "missing", "type": "value_error"}],
+        ),
+        (RunError("the run is finished"), 422, "the run is finished"),
+        (NotFound("run 9 not found"), 404, "run 9 not found"),
+        (Conflict("cannot pause run 1: it is created"), 409, "cannot pause run 1: it is created"),
+        (SolverFailure("no steady state"), 422, "no steady state"),
+        (PlantFailure("plant steady state not found"), 422, "plant steady state not found"),
+    ],
+)
 def test_each_user_facing_kind_has_its_status(client, monkeypatch, exc, status, detail):
     monkeypatch.setattr(RunService, "find", raising(exc))
     r = client.get("/api/runs")
@@ -70,5 +79,5 @@ def test_every_response_has_a_request_id(client):
     assert ok.status_code == 200 and missing.status_code == 404
     assert len({ok.headers["x-request-id"], missing.headers["x-request-id"]}) == 2
     assert client.get("/healthz", headers={"x-request-id": "proxy-42"}).headers["x-request-id"] == "proxy-42"
-    odd = client.get("/healthz", headers={"x-request-id": "x\" level=ERROR"}).headers["x-request-id"]
-    assert odd != "x\" level=ERROR" and len(odd) == 32  # replaced: a caller cannot write into the logs
+    odd = client.get("/healthz", headers={"x-request-id": 'x" level=ERROR'}).headers["x-request-id"]
+    assert odd != 'x" level=ERROR' and len(odd) == 32  # replaced: a caller cannot write into the logs

@@ -60,12 +60,18 @@ def test_the_audit_names_the_identity_not_a_typed_name(data, tmp_path, capsys):
     with LocalClient(create_app(make_settings(tmp_path))) as client:
         upload_headers = {**auth(eve), "content-type": "application/yaml"}
         assert client.post("/api/scenarios", content=SUBSEA_QUICK, headers=upload_headers).status_code == 201
-        run = client.post("/api/runs", json={"scenario": "subsea_quick", "algorithm": "baseline",
-                                             "as_fast_as_possible": True, "start": True}, headers=auth(ann)).json()
+        run = client.post(
+            "/api/runs",
+            json={"scenario": "subsea_quick", "algorithm": "baseline", "as_fast_as_possible": True, "start": True},
+            headers=auth(ann),
+        ).json()
         wait_for(lambda: client.get(f"/api/runs/{run['id']}", headers=auth(ann)).json()["status"] == "finished")
         alarm = client.get("/api/alarms", params={"run_id": run["id"]}, headers=auth(ann)).json()[0]
-        r = client.post(f"/api/alarms/{alarm['id']}/acknowledge", headers=auth(ann),
-                        json={"operator": "the plant manager", "comment": "seen"})
+        r = client.post(
+            f"/api/alarms/{alarm['id']}/acknowledge",
+            headers=auth(ann),
+            json={"operator": "the plant manager", "comment": "seen"},
+        )
         assert r.status_code == 200 and r.json()["acked_by"] == "ann"
         trail = client.get("/api/alarms/audit", params={"alarm_id": alarm["id"]}, headers=auth(ann)).json()
         assert (trail[-1]["actor"], trail[-1]["role"]) == ("ann", "operator")
@@ -75,12 +81,15 @@ def test_the_audit_names_the_identity_not_a_typed_name(data, tmp_path, capsys):
 
 def test_without_tokens_the_typed_name_is_kept(client):
     upload(client, SUBSEA_QUICK)
-    run = client.post("/api/runs", json={"scenario": "subsea_quick", "algorithm": "baseline",
-                                         "as_fast_as_possible": True, "start": True}).json()
+    run = client.post(
+        "/api/runs",
+        json={"scenario": "subsea_quick", "algorithm": "baseline", "as_fast_as_possible": True, "start": True},
+    ).json()
     wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished")
     alarm = client.get("/api/alarms", params={"run_id": run["id"]}).json()[0]
-    assert client.post(f"/api/alarms/{alarm['id']}/acknowledge", json={"comment": "seen"}).json()["acked_by"] == \
-        "local"  # nobody authenticates on loopback: 'local' unless a name is given
+    assert (
+        client.post(f"/api/alarms/{alarm['id']}/acknowledge", json={"comment": "seen"}).json()["acked_by"] == "local"
+    )  # nobody authenticates on loopback: 'local' unless a name is given
 
 
 def test_tokens_in_urls_never_reach_a_log_line(caplog):

@@ -19,6 +19,7 @@ def test_log_lines_are_json_with_run_and_cycle():
     log.addHandler(handler)
     log.setLevel(logging.INFO)
     try:
+
         def worker():
             current_run.set(7)
             log.info("cycle %d done", 12, extra={"cycle": 12})

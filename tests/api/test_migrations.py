@@ -86,8 +86,9 @@ def read_back(client: LocalClient) -> dict:
     for r in runs:
         with client.websocket_connect(f"/ws/runs/{r['id']}?resume_from=0") as ws:
             assert receive_json(ws, f"the hello of run {r['id']}")["type"] == "hello"
-            messages[str(r["id"])] = [receive_json(ws, f"message {n} of run {r['id']}'s backlog")
-                                      for n in range(1, r["last_seq"] + 1)]
+            messages[str(r["id"])] = [
+                receive_json(ws, f"message {n} of run {r['id']}'s backlog") for n in range(1, r["last_seq"] + 1)
+            ]
     return {
         "commit": EXPECTED["commit"],
         "runs": runs,
@@ -134,17 +135,20 @@ def closed_at_start(alarms: list[dict], audit: list[dict], expected: dict) -> No
     """The alarms and audit trail of 58fcff7 as the service has them after its first start: the
     active alarms of ended runs returned to normal (issue 17), by id, each change audited."""
     ended = {r["id"] for r in expected["runs"] if r["status"] in ("finished", "stopped", "failed")}
-    closing = [a for a in audit[len(expected["audit"]):] if a["action"] == "return_to_normal"]
-    assert audit[:len(expected["audit"])] == expected["audit"]
+    closing = [a for a in audit[len(expected["audit"]) :] if a["action"] == "return_to_normal"]
+    assert audit[: len(expected["audit"])] == expected["audit"]
     assert len(closing) == len(audit) - len(expected["audit"])
-    assert {a["alarm_id"] for a in closing} == {a["id"] for a in expected["alarms"]
-                                                 if a["active"] and a["run_id"] in ended}
+    assert {a["alarm_id"] for a in closing} == {
+        a["id"] for a in expected["alarms"] if a["active"] and a["run_id"] in ended
+    }
     changed = {a["alarm_id"]: a["to_state"] for a in closing}
     unchanged = ("active", "state", "cleared_cycle", "updated_at")
-    for old, new in zip(sorted(expected["alarms"], key=lambda a: a["id"]), sorted(alarms, key=lambda a: a["id"]),
-                        strict=True):
-        assert {k: v for k, v in new.items() if k not in unchanged} == {k: v for k, v in old.items()
-                                                                        if k not in unchanged}
+    for old, new in zip(
+        sorted(expected["alarms"], key=lambda a: a["id"]), sorted(alarms, key=lambda a: a["id"]), strict=True
+    ):
+        assert {k: v for k, v in new.items() if k not in unchanged} == {
+            k: v for k, v in old.items() if k not in unchanged
+        }
         if old["id"] in changed:
             assert not new["active"] and new["state"] == changed[old["id"]]
         else:
@@ -159,8 +163,9 @@ def assert_read_back(got: dict, normalize=lambda value: value) -> None:
     skip = ("cycles", "messages", "scenario", "alarms", "audit")
     assert {k: v for k, v in got.items() if k not in skip} == {k: v for k, v in expected.items() if k not in skip}
     # the resolved scenario is computed when read: fields added since 58fcff7 appear, the old ones are unchanged
-    assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == \
-        {k: v for k, v in expected["scenario"].items() if k != "resolved"}
+    assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == {
+        k: v for k, v in expected["scenario"].items() if k != "resolved"
+    }
     assert same(got["scenario"]["resolved"], expected["scenario"]["resolved"], added_ok=True)
     assert got["cycles"].keys() == expected["cycles"].keys()
     for run_id, records in got["cycles"].items():
@@ -242,8 +247,9 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch)
     not_then = ("seconds", "health", "nlp", "iterations", "information", "alarms", "belief_monitor_only", "production")
     assert [strip(c, not_then) for c in cycles[:3]] == [strip(u, not_then) for u in uninterrupted[:3]]
     # ... and the run went on exactly as if uninterrupted
-    assert [strip(c, ("seconds", "alarms")) for c in cycles[3:]] == [strip(c, ("seconds", "alarms"))
-                                                                      for c in uninterrupted[3:]]
+    assert [strip(c, ("seconds", "alarms")) for c in cycles[3:]] == [
+        strip(c, ("seconds", "alarms")) for c in uninterrupted[3:]
+    ]
 
 
 def test_a_database_that_is_not_idopts_is_refused_untouched(tmp_path):

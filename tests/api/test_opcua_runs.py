@@ -24,8 +24,10 @@ pytestmark = pytest.mark.slow
 #: 12 cycles, the covariance estimated (the server publishes its truth: a simulated plant)
 SCENARIO = parse_scenario(yaml.safe_load(CSTR_SHORT))
 #: named tokens: the audit names the identity of the token, never a name typed in the request
-TOKENS = {f"{role}-token-0123456789abcdef": {"name": name, "role": role}
-          for name, role in (("e.engineer", "engineer"), ("a.operator", "operator"), ("v.viewer", "viewer"))}
+TOKENS = {
+    f"{role}-token-0123456789abcdef": {"name": name, "role": role}
+    for name, role in (("e.engineer", "engineer"), ("a.operator", "operator"), ("v.viewer", "viewer"))
+}
 AS = {spec["role"]: {"Authorization": f"Bearer {token}"} for token, spec in TOKENS.items()}
 OPERATOR = {"operator": "somebody else", "comment": "within the envelope"}
 
@@ -37,6 +39,7 @@ def client(tmp_path) -> Iterator[LocalClient]:
         assert r.status_code == 201, r.text
         yield c
 
+
 #: the case of cstr_short's plant (its node names)
 CSTR_CASE = get_case_class("cstr").from_parameters(parse_scenario(yaml.safe_load(CSTR_SHORT)).plant)
 
@@ -46,9 +49,17 @@ def plant(ep: str, mode: str, **changes: Any) -> dict[str, Any]:
 
 
 def create(client: LocalClient, ep: str, mode: str, algorithm: str = "ecm", seed: int = 3, **changes: Any) -> dict:
-    r = client.post("/api/runs", headers=AS["engineer"], json={
-        "scenario": "cstr_short", "algorithm": algorithm, "seed": seed, "plant": plant(ep, mode, **changes),
-        "start": True})
+    r = client.post(
+        "/api/runs",
+        headers=AS["engineer"],
+        json={
+            "scenario": "cstr_short",
+            "algorithm": algorithm,
+            "seed": seed,
+            "plant": plant(ep, mode, **changes),
+            "start": True,
+        },
+    )
     assert r.status_code == 201, r.text
     return r.json()
 
@@ -67,9 +78,11 @@ def in_process(algorithm: str, seed: int, cycles: int) -> list[dict]:
 
 def pending(client: LocalClient, run_id: int, cycle: int, timeout: float = 120) -> dict:
     """The pending approval of ``cycle``'s recommendation, once proposed."""
+
     def find() -> dict | None:
         rows = get(client, f"/api/runs/{run_id}/approvals", status="pending")
         return rows[0] if rows and rows[0]["cycle"] == cycle else None
+
     return wait_for(find, timeout)
 
 
@@ -84,11 +97,14 @@ def plant_alarms(client: LocalClient, run_id: int, kind: str, active: bool) -> l
 
 def write_setpoint(ep: str, value: float) -> None:
     """An operator at the DCS types a setpoint (a separate OPC UA client)."""
+
     async def write() -> None:
         async with Client(ep) as c:
             ns = await c.get_namespace_index("urn:idopt:plant")
             await c.get_node(ua.NodeId("Plant.Setpoints.F1", ns)).write_value(
-                ua.DataValue(ua.Variant(value, ua.VariantType.Double)))
+                ua.DataValue(ua.Variant(value, ua.VariantType.Double))
+            )
+
     run_client(write)
 
 
@@ -99,8 +115,9 @@ def test_advisory_publishes_each_recommendation_and_writes_no_setpoint(client):
         srv, ep = server.server, server.server.endpoint
         run = create(client, ep, "advisory")
         for k in range(1, 12):
-            server.call(lambda k=k: srv.wait_for(f"recommendation {k}", lambda: srv.value("Recommendation", "Cycle")
-                                                 == k, 60))
+            server.call(
+                lambda k=k: srv.wait_for(f"recommendation {k}", lambda: srv.value("Recommendation", "Cycle") == k, 60)
+            )
             assert srv.writes == k - 1  # the run itself never wrote a setpoint
             recommended = srv.value("Recommendation", "F1")
             assert recommended == get(client, f"/api/runs/{run['id']}/cycles", first=k)[0]["u_next"]["F1"]
@@ -127,22 +144,29 @@ def test_supervised_writes_only_what_an_operator_approved(client):
         assert first["proposed"] == {"F1": moved} and first["limited_by"] == {"F1": "rate limit 0.25 per write"}
         assert srv.writes == 0 and get(client, f"/api/runs/{rid}")["cycles"] == 1  # held until approved
 
-        assert client.post(f"/api/approvals/{first['id']}/approve", json=OPERATOR, headers=AS["viewer"]).status_code \
-            == 403
+        assert (
+            client.post(f"/api/approvals/{first['id']}/approve", json=OPERATOR, headers=AS["viewer"]).status_code == 403
+        )
         approved = client.post(f"/api/approvals/{first['id']}/approve", json=OPERATOR, headers=AS["operator"])
         assert approved.status_code == 200 and approved.json()["decided_by"] == "a.operator"
-        assert client.post(f"/api/approvals/{first['id']}/reject", json=OPERATOR,
-                           headers=AS["operator"]).status_code == 409
+        assert (
+            client.post(f"/api/approvals/{first['id']}/reject", json=OPERATOR, headers=AS["operator"]).status_code
+            == 409
+        )
         second = pending(client, rid, 2)
         assert srv.writes == 1 and srv.history[1].u[0] == moved
         assert get(client, f"/api/runs/{rid}/cycles")[1]["u_applied"] == {"F1": moved}
         assert get(client, f"/api/approvals/{first['id']}")["written"] == {"F1": moved}
 
-        no_comment = client.post(f"/api/approvals/{second['id']}/reject", json={"operator": "B"},
-                                 headers=AS["operator"])
+        no_comment = client.post(
+            f"/api/approvals/{second['id']}/reject", json={"operator": "B"}, headers=AS["operator"]
+        )
         assert no_comment.status_code == 422 and "comment" in no_comment.text
-        rejected = client.post(f"/api/approvals/{second['id']}/reject", headers=AS["operator"],
-                               json={"operator": "B. Operator", "comment": "hold for the lab sample"})
+        rejected = client.post(
+            f"/api/approvals/{second['id']}/reject",
+            headers=AS["operator"],
+            json={"operator": "B. Operator", "comment": "hold for the lab sample"},
+        )
         assert rejected.status_code == 200 and rejected.json()["status"] == "rejected"
         server.call(srv.advance)  # the plant reaches its next steady state at the held setpoint
         third = pending(client, rid, 3)
@@ -151,8 +175,10 @@ def test_supervised_writes_only_what_an_operator_approved(client):
         server.call(srv.advance)  # and again, before anyone decided
         cycles(client, rid, 4)
         wait_for(lambda: get(client, f"/api/approvals/{third['id']}")["status"] == "expired", 60)
-        assert client.post(f"/api/approvals/{third['id']}/approve", json=OPERATOR,
-                           headers=AS["operator"]).status_code == 409
+        assert (
+            client.post(f"/api/approvals/{third['id']}/approve", json=OPERATOR, headers=AS["operator"]).status_code
+            == 409
+        )
         fourth = pending(client, rid, 4)
         assert client.post(f"/api/runs/{rid}/stop", headers=AS["operator"]).status_code == 200
         wait_for(lambda: get(client, f"/api/approvals/{fourth['id']}")["status"] == "expired", 60)
@@ -160,16 +186,25 @@ def test_supervised_writes_only_what_an_operator_approved(client):
 
     trail = get(client, "/api/approvals/audit", run_id=rid)
     assert [(e["cycle"], e["action"], e["actor"]) for e in trail] == [
-        (1, "proposed", "engine"), (1, "approved", "a.operator"), (1, "written", "engine"),
-        (2, "proposed", "engine"), (2, "rejected", "a.operator"),
-        (3, "proposed", "engine"), (3, "expired", "engine"), (4, "proposed", "engine"), (4, "expired", "engine")]
+        (1, "proposed", "engine"),
+        (1, "approved", "a.operator"),
+        (1, "written", "engine"),
+        (2, "proposed", "engine"),
+        (2, "rejected", "a.operator"),
+        (3, "proposed", "engine"),
+        (3, "expired", "engine"),
+        (4, "proposed", "engine"),
+        (4, "expired", "engine"),
+    ]
     assert trail[1]["role"] == "operator" and trail[2]["values"] == {"written": {"F1": moved}, "before": {"F1": 8.0}}
     assert trail[2]["comment"] == "approved by a.operator (operator)"
     assert trail[4]["comment"] == "hold for the lab sample"
     with client.websocket_connect(f"/ws/runs/{rid}?resume_from=0", headers=AS["viewer"]) as ws:
         assert receive_json(ws, "the hello")["type"] == "hello"
-        kinds = [receive_json(ws, f"message {n} of the backlog")["type"]
-                 for n in range(get(client, f"/api/runs/{rid}")["last_seq"])]
+        kinds = [
+            receive_json(ws, f"message {n} of the backlog")["type"]
+            for n in range(get(client, f"/api/runs/{rid}")["last_seq"])
+        ]
     assert kinds.count("approval") == len(trail)
 
 
@@ -179,8 +214,10 @@ def test_supervised_approving_every_change_is_the_in_process_run(client):
         for k in range(1, 12):
             a = pending(client, run["id"], k)
             assert a["proposed"] == a["recommended"] and not a["limited_by"]
-            assert client.post(f"/api/approvals/{a['id']}/approve", json=OPERATOR,
-                               headers=AS["operator"]).status_code == 200
+            assert (
+                client.post(f"/api/approvals/{a['id']}/approve", json=OPERATOR, headers=AS["operator"]).status_code
+                == 200
+            )
         got = cycles(client, run["id"], 12)
     assert_same_records(got, in_process("baseline", 5, 12))
 
@@ -213,8 +250,14 @@ def test_connection_lost_alarm_back_off_and_no_cycle_lost(client):
         assert server.server.counter == 12 and server.server.writes == 11
     assert_same_records(got, in_process("baseline", 7, 12))
     actions = [(e["cycle"], e["action"]) for e in get(client, "/api/approvals/audit", run_id=rid) if e["cycle"] == 3]
-    assert actions == [(3, "proposed"), (3, "approved"), (3, "write_failed"), (3, "proposed"), (3, "approved"),
-                       (3, "written")]
+    assert actions == [
+        (3, "proposed"),
+        (3, "approved"),
+        (3, "write_failed"),
+        (3, "proposed"),
+        (3, "approved"),
+        (3, "written"),
+    ]
     assert not plant_alarms(client, rid, "plant_connection", True)
 
 
@@ -251,12 +294,17 @@ def test_a_server_that_is_down_or_misconfigured_is_an_alarm_not_a_failure(client
     with plant_server(SCENARIO, seed=3, endpoint=ep):
         pending(client, run["id"], 1)
         wait_for(lambda: plant_alarms(client, run["id"], "plant_connection", False), 60)
-    nodes = {"cycle": "nsu=urn:idopt:plant;s=Plant.CycleCounter",
-             "inputs": {"F1": {"setpoint": "nsu=urn:idopt:plant;s=Plant.Setpoints.F1"}},
-             "outputs": {"Cb": "nsu=urn:idopt:plant;s=Plant.Outputs.Cb", "Cc": "nsu=urn:idopt:plant;s=Plant.Outputs.Cc",
-                         "Cd": "nsu=urn:idopt:plant;s=Plant.Outputs.Nope"},
-             "gradient": {o: {"F1": f"nsu=urn:idopt:plant;s=Plant.Gradient.{o}.F1"} for o in ("Cb", "Cc", "Cd")},
-             "truth": "nsu=urn:idopt:plant;s=Plant.Simulation.Truth"}
+    nodes = {
+        "cycle": "nsu=urn:idopt:plant;s=Plant.CycleCounter",
+        "inputs": {"F1": {"setpoint": "nsu=urn:idopt:plant;s=Plant.Setpoints.F1"}},
+        "outputs": {
+            "Cb": "nsu=urn:idopt:plant;s=Plant.Outputs.Cb",
+            "Cc": "nsu=urn:idopt:plant;s=Plant.Outputs.Cc",
+            "Cd": "nsu=urn:idopt:plant;s=Plant.Outputs.Nope",
+        },
+        "gradient": {o: {"F1": f"nsu=urn:idopt:plant;s=Plant.Gradient.{o}.F1"} for o in ("Cb", "Cc", "Cd")},
+        "truth": "nsu=urn:idopt:plant;s=Plant.Simulation.Truth",
+    }
     with plant_server(SCENARIO, seed=3) as server:
         broken = create(client, server.server.endpoint, "advisory", nodes=nodes)
         alarm = wait_for(lambda: plant_alarms(client, broken["id"], "plant_configuration", True), 60)[0]
@@ -265,28 +313,64 @@ def test_a_server_that_is_down_or_misconfigured_is_an_alarm_not_a_failure(client
     assert get(client, f"/api/runs/{broken['id']}")["cycles"] == 0
 
 
-@pytest.mark.parametrize(("change", "status", "text"), [
-    ({"limits": {"F9": {"max_step": 1}}}, 422, '"loc":["body","plant","opcua","limits","F9"]'),
-    ({"nodes": {"cycle": "i=1", "inputs": {}, "outputs": {}, "gradient": {}}}, 422,
-     '"loc":["body","plant","opcua","nodes","inputs","F1"],"msg":"missing"'),
-    ({"nodes": {"cycle": "not a node id", "inputs": {}, "outputs": {}, "gradient": {}}}, 422,
-     "is not an OPC UA node id"),
-    ({"timing": {"cycle_timeout": -1}}, 422, '"loc":["body","plant","opcua","timing","cycle_timeout"]'),
-    ({"security": {"certificate": "c.der", "private_key": "k.pem", "server_certificate": "s.der",
-                   "username": "rto", "password_env": "IDOPT_NOT_SET_ANYWHERE"}}, 422,
-     "the environment variable IDOPT_NOT_SET_ANYWHERE is not set"),
-    ({"security": {"certificate": "c.der", "private_key": "k.pem", "server_certificate": "s.der"}}, 422,
-     '"loc":["body","plant","opcua","security","certificate"],"msg":"must lie inside the service\'s certificate '
-     'folder'),
-    ({"security": {"certificate": "/etc/passwd", "private_key": "k.pem", "server_certificate": "s.der"}}, 422,
-     '"loc":["body","plant","opcua","security","certificate"],"msg":"must lie inside'),
-    ({"nodes": {**standard_node_map(CSTR_CASE).model_dump(), "gradient": None,
-                "probes": {"F1": {"plus": {"Cb": "i=1"}, "minus": {"Cb": "i=2"}, "step": 50.0}}}}, 422,
-     '"loc":["body","plant","opcua","nodes","probes","F1","step"],"msg":"at most half the input\'s range'),
-])
+@pytest.mark.parametrize(
+    ("change", "status", "text"),
+    [
+        ({"limits": {"F9": {"max_step": 1}}}, 422, '"loc":["body","plant","opcua","limits","F9"]'),
+        (
+            {"nodes": {"cycle": "i=1", "inputs": {}, "outputs": {}, "gradient": {}}},
+            422,
+            '"loc":["body","plant","opcua","nodes","inputs","F1"],"msg":"missing"',
+        ),
+        (
+            {"nodes": {"cycle": "not a node id", "inputs": {}, "outputs": {}, "gradient": {}}},
+            422,
+            "is not an OPC UA node id",
+        ),
+        ({"timing": {"cycle_timeout": -1}}, 422, '"loc":["body","plant","opcua","timing","cycle_timeout"]'),
+        (
+            {
+                "security": {
+                    "certificate": "c.der",
+                    "private_key": "k.pem",
+                    "server_certificate": "s.der",
+                    "username": "rto",
+                    "password_env": "IDOPT_NOT_SET_ANYWHERE",
+                }
+            },
+            422,
+            "the environment variable IDOPT_NOT_SET_ANYWHERE is not set",
+        ),
+        (
+            {"security": {"certificate": "c.der", "private_key": "k.pem", "server_certificate": "s.der"}},
+            422,
+            '"loc":["body","plant","opcua","security","certificate"],"msg":"must lie inside the service\'s certificate '
+            "folder",
+        ),
+        (
+            {"security": {"certificate": "/etc/passwd", "private_key": "k.pem", "server_certificate": "s.der"}},
+            422,
+            '"loc":["body","plant","opcua","security","certificate"],"msg":"must lie inside',
+        ),
+        (
+            {
+                "nodes": {
+                    **standard_node_map(CSTR_CASE).model_dump(),
+                    "gradient": None,
+                    "probes": {"F1": {"plus": {"Cb": "i=1"}, "minus": {"Cb": "i=2"}, "step": 50.0}},
+                }
+            },
+            422,
+            '"loc":["body","plant","opcua","nodes","probes","F1","step"],"msg":"at most half the input\'s range',
+        ),
+    ],
+)
 def test_a_bad_plant_connection_is_refused_by_field(client, change, status, text):
-    r = client.post("/api/runs", headers=AS["engineer"],
-                    json={"scenario": "cstr_short", "plant": plant("opc.tcp://127.0.0.1:1/x", "advisory", **change)})
+    r = client.post(
+        "/api/runs",
+        headers=AS["engineer"],
+        json={"scenario": "cstr_short", "plant": plant("opc.tcp://127.0.0.1:1/x", "advisory", **change)},
+    )
     assert r.status_code == status, r.text
     assert text in r.text
     assert get(client, "/api/runs") == []
@@ -297,9 +381,19 @@ def test_who_may_connect_a_run_to_a_plant(client):
     assert client.post("/api/runs", headers=AS["operator"], json=body).status_code == 403
     both = client.post("/api/runs", headers=AS["engineer"], json={**body, "advisory": True})
     assert both.status_code == 422 and '"loc":["body","advisory"]' in both.text
-    real = {**body, "plant": plant("opc.tcp://127.0.0.1:1/x", "advisory", nodes={
-        "cycle": "i=1", "inputs": {"F1": {"setpoint": "i=2"}}, "outputs": {"Cb": "i=3", "Cc": "i=4", "Cd": "i=5"},
-        "gradient": {o: {"F1": "i=6"} for o in ("Cb", "Cc", "Cd")}})}
+    real = {
+        **body,
+        "plant": plant(
+            "opc.tcp://127.0.0.1:1/x",
+            "advisory",
+            nodes={
+                "cycle": "i=1",
+                "inputs": {"F1": {"setpoint": "i=2"}},
+                "outputs": {"Cb": "i=3", "Cc": "i=4", "Cd": "i=5"},
+                "gradient": {o: {"F1": "i=6"} for o in ("Cb", "Cc", "Cd")},
+            },
+        ),
+    }
     needs_cov = client.post("/api/runs", headers=AS["engineer"], json=real)  # no truth: a real plant
     assert needs_cov.status_code == 422 and "a run of a real plant needs a covariance file" in needs_cov.text
 
@@ -307,8 +401,9 @@ def test_who_may_connect_a_run_to_a_plant(client):
 def test_serve_with_the_simulated_plant_server_beside_it(tmp_path):
     """``idopt serve --plant-server``: the service says where its plant is and what to POST."""
     ep = endpoint(free_port())
-    settings = make_settings(tmp_path, plant_server="cstr_paper", plant_server_endpoint=ep, plant_server_settle=0.0,
-                             plant_server_period=None)
+    settings = make_settings(
+        tmp_path, plant_server="cstr_paper", plant_server_endpoint=ep, plant_server_settle=0.0, plant_server_period=None
+    )
     with LocalClient(create_app(settings)) as c:
         facts = c.get("/api/plant-server").json()
         assert facts["endpoint"] == ep and facts["scenario"] == "cstr_paper" and facts["cycle"] == 1
@@ -318,4 +413,3 @@ def test_serve_with_the_simulated_plant_server_beside_it(tmp_path):
     with LocalClient(create_app(make_settings(tmp_path / "b"))) as c:
         missing = c.get("/api/plant-server")
         assert missing.status_code == 404 and "--plant-server" in missing.text
-

@@ -45,8 +45,13 @@ def test_comparison_group_to_shutdown_and_acknowledgement(client):
     assert [(e["action"], e["actor"]) for e in trail] == [("activate", "engine"), ("acknowledge", "A. Operator")]
     assert trail[1]["comment"] == body["comment"] and trail[1]["to_state"] == "acknowledged"
 
-    runs = wait_for(lambda: (rs := client.get("/api/runs", params={"group_id": group["id"]}).json())
-                    and all(r["status"] == "finished" for r in rs) and rs)
+    runs = wait_for(
+        lambda: (
+            (rs := client.get("/api/runs", params={"group_id": group["id"]}).json())
+            and all(r["status"] == "finished" for r in rs)
+            and rs
+        )
+    )
     assert all(r["shutdown_cycle"] is not None for r in runs)
     cycles = client.get(f"/api/runs/{jsdr['id']}/cycles").json()
     assert len(cycles) == 40 and cycles[-1]["plant_state"] == "shutdown"
@@ -56,8 +61,7 @@ def test_comparison_group_to_shutdown_and_acknowledgement(client):
 
 def test_group_list_records_and_case_rules(client):
     upload(client, SUBSEA_QUICK)
-    group = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 2, "as_fast_as_possible": True
-                                             }).json()
+    group = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 2, "as_fast_as_possible": True}).json()
     # The baseline first, to its end: then every cycle of the others finds the baseline's (their
     # runs step in parallel processes, so which is ahead would otherwise depend on the machine).
     baseline = group["runs"][0]["id"]
@@ -69,12 +73,20 @@ def test_group_list_records_and_case_rules(client):
     assert info["shutdown"] == {"model": "D2", "consecutive": 5} and info["maintenance"]["cycle"] == 40
     listed = client.get("/api/groups").json()
     assert [g["id"] for g in listed] == [group["id"]] and len(listed[0]["runs"]) == 3
-    runs = wait_for(lambda: (rs := client.get("/api/runs", params={"group_id": group["id"]}).json())
-                    and all(r["status"] == "finished" for r in rs) and rs)
+    runs = wait_for(
+        lambda: (
+            (rs := client.get("/api/runs", params={"group_id": group["id"]}).json())
+            and all(r["status"] == "finished" for r in rs)
+            and rs
+        )
+    )
     base, ecm = (client.get(f"/api/runs/{r['id']}/cycles").json() for r in runs[:2])
     # phi minus the baseline's phi at the same cycle, stored with the record once the baseline had it
-    diffs = [(e["phi_vs_baseline"], e["phi"] - b["phi"]) for e, b in zip(ecm, base, strict=True)
-             if e.get("phi_vs_baseline") is not None]
+    diffs = [
+        (e["phi_vs_baseline"], e["phi"] - b["phi"])
+        for e, b in zip(ecm, base, strict=True)
+        if e.get("phi_vs_baseline") is not None
+    ]
     operating = [e for e in ecm if e.get("phi") is not None]  # shut down: no phi
     assert diffs and len(diffs) == len(operating) and all(abs(d - expected) < 1e-12 for d, expected in diffs)
     assert all(c["phi_vs_baseline"] is None for c in base)

@@ -36,12 +36,20 @@ def test_operator_flow_and_restart_on_postgres(tmp_path, postgres_url):
     settings = make_settings(tmp_path, database_url=postgres_url)
     with LocalClient(create_app(settings)) as client:
         upload(client, SUBSEA_QUICK)
-        group = client.post("/api/groups", json={"scenario": "subsea_quick", "seed": 1, "as_fast_as_possible": True,
-                                                 "start": True}).json()
-        runs = wait_for(lambda: (rs := client.get("/api/runs", params={"group_id": group["id"]}).json())
-                        and all(r["status"] == "finished" for r in rs) and rs, what="the group's three runs to finish")
-        shutdown = next(a for a in client.get("/api/alarms", params={"run_id": runs[2]["id"]}).json()
-                        if a["kind"] == "shutdown")
+        group = client.post(
+            "/api/groups", json={"scenario": "subsea_quick", "seed": 1, "as_fast_as_possible": True, "start": True}
+        ).json()
+        runs = wait_for(
+            lambda: (
+                (rs := client.get("/api/runs", params={"group_id": group["id"]}).json())
+                and all(r["status"] == "finished" for r in rs)
+                and rs
+            ),
+            what="the group's three runs to finish",
+        )
+        shutdown = next(
+            a for a in client.get("/api/alarms", params={"run_id": runs[2]["id"]}).json() if a["kind"] == "shutdown"
+        )
         acked = client.post(f"/api/alarms/{shutdown['id']}/acknowledge", json={"operator": "op", "comment": "ok"})
         # the run finished, so its shutdown had returned to normal: acknowledged, it is closed
         assert acked.status_code == 200 and acked.json()["state"] == "normal"
@@ -62,13 +70,17 @@ def pg_schema(url: str) -> dict:
     """Tables, columns, keys, constraints and indexes, as PostgreSQL reports them."""
     engine = create_engine(url)
     insp = inspect(engine)
-    schema = {t: {"columns": [(c["name"], str(c["type"]), c["nullable"], c.get("default"))
-                              for c in insp.get_columns(t)],
-                  "primary_key": insp.get_pk_constraint(t),
-                  "foreign_keys": sorted(map(str, insp.get_foreign_keys(t))),
-                  "unique": sorted(map(str, insp.get_unique_constraints(t))),
-                  "indexes": sorted(map(str, insp.get_indexes(t)))}
-              for t in insp.get_table_names() if t != "alembic_version"}
+    schema = {
+        t: {
+            "columns": [(c["name"], str(c["type"]), c["nullable"], c.get("default")) for c in insp.get_columns(t)],
+            "primary_key": insp.get_pk_constraint(t),
+            "foreign_keys": sorted(map(str, insp.get_foreign_keys(t))),
+            "unique": sorted(map(str, insp.get_unique_constraints(t))),
+            "indexes": sorted(map(str, insp.get_indexes(t))),
+        }
+        for t in insp.get_table_names()
+        if t != "alembic_version"
+    }
     engine.dispose()
     return schema
 
@@ -114,19 +126,32 @@ def test_a_database_made_before_migrations_is_stamped_and_read_back(tmp_path, po
     legacy = MetaData()
     for name, columns in PRE_MIGRATION_SCHEMA.items():
         model = Base.metadata.tables[name]
-        Table(name, legacy, *[c._copy() for c in model.c if c.name in columns],
-              *[UniqueConstraint(*k.columns.keys(), name=k.name) for k in list(model.constraints)
-                if isinstance(k, UniqueConstraint) and set(k.columns.keys()) <= columns])
+        Table(
+            name,
+            legacy,
+            *[c._copy() for c in model.c if c.name in columns],
+            *[
+                UniqueConstraint(*k.columns.keys(), name=k.name)
+                for k in list(model.constraints)
+                if isinstance(k, UniqueConstraint) and set(k.columns.keys()) <= columns
+            ],
+        )
     legacy.create_all(new)
     with old.connect() as src, new.begin() as dst:
         for table in legacy.sorted_tables:
-            rows = [{k: v.replace(tzinfo=UTC) if isinstance(v, datetime) else v for k, v in row.items()}
-                    for row in src.execute(select(table)).mappings()]
+            rows = [
+                {k: v.replace(tzinfo=UTC) if isinstance(v, datetime) else v for k, v in row.items()}
+                for row in src.execute(select(table)).mappings()
+            ]
             if rows:
                 dst.execute(insert(table), rows)
             if "id" in table.c:
-                dst.execute(text(f"SELECT setval(pg_get_serial_sequence('{table.name}', 'id'), "
-                                 f"(SELECT max(id) FROM {table.name}))"))
+                dst.execute(
+                    text(
+                        f"SELECT setval(pg_get_serial_sequence('{table.name}', 'id'), "
+                        f"(SELECT max(id) FROM {table.name}))"
+                    )
+                )
     old.dispose()
     assert "alembic_version" not in inspect(new).get_table_names()
     new.dispose()

@@ -39,8 +39,10 @@ def test_kill_restart_resume(tmp_path):
         with httpx.Client(base_url=first.url, timeout=30) as api:
             created = api.post("/api/scenarios", content=SCENARIO, headers={"content-type": "application/yaml"})
             assert created.status_code == 201
-            run = api.post("/api/runs", json={"scenario": "subsea_restart", "algorithm": "ecm", "seed": 5,
-                                              "pace": 8, "start": True}).json()
+            run = api.post(
+                "/api/runs",
+                json={"scenario": "subsea_restart", "algorithm": "ecm", "seed": 5, "pace": 8, "start": True},
+            ).json()
             wait_for(lambda: api.get(f"/api/runs/{run['id']}").json()["cycles"] >= 14, timeout=120)
             before_cycles = api.get(f"/api/runs/{run['id']}/cycles").json()
             before_alarms = api.get("/api/alarms", params={"run_id": run["id"]}).json()

@@ -20,9 +20,27 @@ def test_no_server_errors_on_any_operation(tmp_path):
     server = Server(tmp_path / "data", env={"IDOPT_DEFAULT_PACE": "1"}).start()
     try:
         done = subprocess.run(
-            [cli, "run", f"{server.url}/openapi.json", "--checks", "not_a_server_error", "--max-examples", "40",
-             "--seed", "1", "--request-timeout", "30", "--suppress-health-check", "all", "--no-color"],
-            capture_output=True, text=True, timeout=900, cwd=tmp_path)
+            [
+                cli,
+                "run",
+                f"{server.url}/openapi.json",
+                "--checks",
+                "not_a_server_error",
+                "--max-examples",
+                "40",
+                "--seed",
+                "1",
+                "--request-timeout",
+                "30",
+                "--suppress-health-check",
+                "all",
+                "--no-color",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=900,
+            cwd=tmp_path,
+        )
     finally:
         server.stop()
     report = done.stdout + done.stderr

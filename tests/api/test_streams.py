@@ -30,8 +30,10 @@ def test_reconnect_with_resume_from_misses_no_cycle_and_repeats_none(client):
             if msg["type"] == "cycle":
                 seen.append(msg["cycle"])
     # The client is gone while the run goes on.
-    wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["cycles"] >= len(seen) + 3,
-             what="three more cycles committed after the client left")
+    wait_for(
+        lambda: client.get(f"/api/runs/{run['id']}").json()["cycles"] >= len(seen) + 3,
+        what="three more cycles committed after the client left",
+    )
     with client.websocket_connect(f"/ws/runs/{run['id']}?resume_from={last}") as ws:
         assert receive_json(ws, "the hello of the resumed connection")["type"] == "hello"
         msgs = []
@@ -88,16 +90,19 @@ def test_a_client_that_does_not_read_is_closed_and_the_run_goes_on(tmp_path, mon
     app = create_app(make_settings(tmp_path, websocket_queue=8))
     with LocalClient(app) as client:
         upload(client, CSTR_SHORT.replace("cycles: 12", "cycles: 60"))
-        run = client.post("/api/runs", json={"scenario": "cstr_short", "algorithm": "baseline",
-                                             "as_fast_as_possible": True}).json()
+        run = client.post(
+            "/api/runs", json={"scenario": "cstr_short", "algorithm": "baseline", "as_fast_as_possible": True}
+        ).json()
         with client.websocket_connect(f"/ws/runs/{run['id']}") as ws:
             assert receive_json(ws, "the hello")["type"] == "hello"
             assert receive_json(ws, "the snapshot")["type"] == "snapshot"
             client.post(f"/api/runs/{run['id']}/start")
             assert stalled.wait(WAIT_SECONDS), "the server never sent a live message"
             # The run is not slowed by the stalled client: it finishes while the send is blocked.
-            wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished",
-                     what="the run to finish while its client is stalled")
+            wait_for(
+                lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished",
+                what="the run to finish while its client is stalled",
+            )
             subscribers = app.state.broadcaster.topics[f"run:{run['id']}"]
             assert len(subscribers) == 1 and all(sub.dropped for sub in subscribers)
             release.set()
@@ -116,11 +121,16 @@ def test_alarm_stream_snapshot_and_changes(client):
         assert receive_json(ws, "the hello")["type"] == "hello"
         snap = receive_json(ws, "the snapshot")
         assert snap["type"] == "snapshot" and snap["alarms"] == []
-        client.post("/api/runs", json={"scenario": "subsea_quick", "algorithm": "baseline",
-                                       "as_fast_as_possible": True, "start": True})
+        client.post(
+            "/api/runs",
+            json={"scenario": "subsea_quick", "algorithm": "baseline", "as_fast_as_possible": True, "start": True},
+        )
         msg = receive_json(ws, "the first alarm of a subsea run that degrades to D2")
-        assert msg["type"] == "alarm" and msg["seq"] > snap["seq"] and msg["alarm"]["state"] in (
-            "unacknowledged", "suppressed")
+        assert (
+            msg["type"] == "alarm"
+            and msg["seq"] > snap["seq"]
+            and msg["alarm"]["state"] in ("unacknowledged", "suppressed")
+        )
 
 
 def test_a_message_that_never_comes_fails_naming_what_was_awaited(client):
@@ -132,6 +142,8 @@ def test_a_message_that_never_comes_fails_naming_what_was_awaited(client):
         receive_json(ws, "the snapshot")
         with pytest.raises(AssertionError, match=r"within 0\.2 s while waiting for an alarm nobody raised"):
             receive_json(ws, "an alarm nobody raised", timeout=0.2)
-        client.post("/api/runs", json={"scenario": "subsea_quick", "algorithm": "baseline",
-                                       "as_fast_as_possible": True, "start": True})
+        client.post(
+            "/api/runs",
+            json={"scenario": "subsea_quick", "algorithm": "baseline", "as_fast_as_possible": True, "start": True},
+        )
         assert receive_json(ws, "the first alarm of a subsea run that degrades to D2")["type"] == "alarm"

@@ -23,11 +23,19 @@ from tests.api.server import Server
 REPO = Path(__file__).resolve().parents[2]
 SCREENSHOTS = REPO / "artifacts" / "screenshots"
 CHROMIUM = Path(os.environ.get("IDOPT_CHROMIUM", "/usr/bin/chromium"))
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync", "--no-first-run", "--disable-dev-shm-usage"]
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-dev-shm-usage",
+]
 LOCAL_HOSTS = {"127.0.0.1"}
 #: schemes that never leave the browser
 INTERNAL_SCHEMES = {"data", "blob", "about", "chrome", "chrome-error"}
+
 
 def _unavailable(reason: str):
     if os.environ.get("IDOPT_REQUIRE_BROWSER") == "1":
@@ -38,8 +46,10 @@ def _unavailable(reason: str):
 @pytest.fixture(scope="session")
 def chromium_path() -> Path:
     if not CHROMIUM.is_file():
-        _unavailable(f"Chromium not found at {CHROMIUM}: install Debian's chromium (apt-get install chromium) "
-                     f"or set IDOPT_CHROMIUM")
+        _unavailable(
+            f"Chromium not found at {CHROMIUM}: install Debian's chromium (apt-get install chromium) "
+            f"or set IDOPT_CHROMIUM"
+        )
     try:
         import playwright.sync_api  # noqa: F401
     except ImportError:

@@ -43,8 +43,9 @@ def test_true_state_band_follows_the_plant_through_repairs(ui):
     above the belief must show the renewed plant (from the records' true_state), where the
     scenario's schedule by run cycle says D2 for ever after cycle 201."""
     with _client(ui) as client:
-        run = client.post("/api/runs", json={"scenario": "subsea_repairs", "algorithm": "baseline", "pace": None,
-                                             "start": True}).json()
+        run = client.post(
+            "/api/runs", json={"scenario": "subsea_repairs", "algorithm": "baseline", "pace": None, "start": True}
+        ).json()
     open_page(ui, f"/?run={run['id']}")
     # Past the first shutdown and repair (about cycle 190 + 10): stop there, the rest is more of the same.
     wait_state(ui, "s => s.runs[0].records >= 240", timeout=300_000)
@@ -99,11 +100,11 @@ def test_contrast_shapes_and_no_hidden_tab_stops(ui):
         assert got["checked"] > 30 and not got["bad"], (view, got)
     # Every priority badge has its shape and its label; the banner counts have shapes too.
     show_alarms(ui)
-    badges = ui.page.locator(f'{tid("alarm-row")} {tid("alarm-priority")}')
+    badges = ui.page.locator(f"{tid('alarm-row')} {tid('alarm-priority')}")
     assert badges.count() >= 1
     for text in badges.evaluate_all("bs => bs.map(b => b.querySelector('svg path') ? b.textContent.trim() : '')"):
         assert text in ("CRIT", "HIGH", "MED", "LOW"), text
-    assert ui.page.locator(f'{tid("banner-counts")} svg').count() >= 4
+    assert ui.page.locator(f"{tid('banner-counts')} svg").count() >= 4
     # The models' colours differ in lightness (they read in greyscale), and none is an alarm colour.
     show_process(ui)
     fills = ui.page.evaluate("""() => document.querySelector('[data-testid="belief-chart"] .plot').data
@@ -147,10 +148,12 @@ def test_main_views_at_three_sizes(chromium, server):
     """The run, group and alarm views at 1366x768, 1920x1080 and 800 px wide: the header with the
     banner never scrolls away, and at 1366x768 the belief chart and the banner show together."""
     with httpx.Client(base_url=server.url, timeout=60) as client:
-        run = client.post("/api/runs", json={"scenario": "subsea_quick", "algorithm": "ecm", "seed": 1, "pace": None,
-                                             "start": True}).json()
-        group = client.post("/api/groups", json={"scenario": "cstr_paper", "seed": 2, "pace": None,
-                                                 "start": True}).json()
+        run = client.post(
+            "/api/runs", json={"scenario": "subsea_quick", "algorithm": "ecm", "seed": 1, "pace": None, "start": True}
+        ).json()
+        group = client.post(
+            "/api/groups", json={"scenario": "cstr_paper", "seed": 2, "pace": None, "start": True}
+        ).json()
         deadline = time.monotonic() + 300
         for r in [run, *group["runs"]]:
             while client.get(f"/api/runs/{r['id']}").json()["status"] != "finished":

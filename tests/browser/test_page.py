@@ -52,8 +52,15 @@ def show_process(ui) -> None:
     expect()(ui.page.locator(tid("view-process"))).to_be_visible()
 
 
-def choose(ui, *, scenario: str, algorithm: str | None = None, group: bool = False, seed: int | None = None,
-           pace: float | None = None) -> None:
+def choose(
+    ui,
+    *,
+    scenario: str,
+    algorithm: str | None = None,
+    group: bool = False,
+    seed: int | None = None,
+    pace: float | None = None,
+) -> None:
     page = ui.page
     page.check(tid("mode-group") if group else tid("mode-run"))
     page.select_option(tid("scenario-select"), scenario)
@@ -69,8 +76,11 @@ def choose(ui, *, scenario: str, algorithm: str | None = None, group: bool = Fal
 
 def wait_state(ui, predicate_js: str, arg=None, timeout: float = 60_000):
     """Wait until ``predicate_js(state, arg)`` holds for window.idoptPage.state()."""
-    ui.page.wait_for_function(f"([arg]) => {{ const s = window.idoptPage.state(); return ({predicate_js})(s, arg); }}",
-                              arg=[arg], timeout=timeout)
+    ui.page.wait_for_function(
+        f"([arg]) => {{ const s = window.idoptPage.state(); return ({predicate_js})(s, arg); }}",
+        arg=[arg],
+        timeout=timeout,
+    )
     return ui.state()
 
 
@@ -90,11 +100,14 @@ def plotly_points(ui) -> list[dict]:
 
 
 def axis_titles(ui, testid: str) -> list[str]:
-    return ui.page.evaluate("""(testid) => {
+    return ui.page.evaluate(
+        """(testid) => {
         const gd = document.querySelector(`[data-testid="${testid}"] .plot`);
         return Object.keys(gd._fullLayout).filter(k => /^[xy]axis\\d*$/.test(k))
             .map(k => gd._fullLayout[k].title.text);
-    }""", testid)
+    }""",
+        testid,
+    )
 
 
 def test_comparison_group_fills_three_belief_charts(ui):
@@ -107,8 +120,11 @@ def test_comparison_group_fills_three_belief_charts(ui):
     assert sorted(r["algorithm"] for r in state["runs"]) == ["baseline", "ecm", "jsdr"]
     expect()(ui.page.locator(tid("belief-chart"))).to_have_count(3)
     # The three charts fill with points as cycles arrive; cstr_paper has 50 cycles.
-    state = wait_state(ui, "s => { const v = Object.values(s.beliefPoints);"
-                           " return v.length === 3 && v.every(n => n >= 50); }", timeout=120_000)
+    state = wait_state(
+        ui,
+        "s => { const v = Object.values(s.beliefPoints); return v.length === 3 && v.every(n => n >= 50); }",
+        timeout=120_000,
+    )
     assert set(state["beliefPoints"].values()) == {50}
     assert all(r["connection"] == "open" for r in state["runs"])
     wait_state(ui, "s => s.runs.every(r => r.status === 'finished')")
@@ -142,9 +158,13 @@ def test_comparison_group_fills_three_belief_charts(ui):
     # A reload comes back to the group (?group=) with the three charts back-filled.
     group_id = state["view"]["id"]
     ui.page.reload()
-    state = wait_state(ui, "(s, arg) => s.view && s.view.kind === 'group' && s.view.id === arg[0]"
-                           " && Object.values(s.beliefPoints).length === 3"
-                           " && Object.values(s.beliefPoints).every(n => n === 50)", [group_id])
+    state = wait_state(
+        ui,
+        "(s, arg) => s.view && s.view.kind === 'group' && s.view.id === arg[0]"
+        " && Object.values(s.beliefPoints).length === 3"
+        " && Object.values(s.beliefPoints).every(n => n === 50)",
+        [group_id],
+    )
     assert all(r["snapshots"] == 1 for r in state["runs"])
 
 
@@ -313,13 +333,18 @@ def test_group_whose_baseline_alone_has_cycles_draws_without_errors(ui):
         baseline = next(r for r in group["runs"] if r["algorithm"] == "baseline")
         for _ in range(3):
             assert client.post(f"/api/runs/{baseline['id']}/step").status_code == 200
-        wait_for(lambda: client.get(f"/api/runs/{baseline['id']}").json()["cycles"] >= 3,
-                 what="the baseline's three stepped cycles")
+        wait_for(
+            lambda: client.get(f"/api/runs/{baseline['id']}").json()["cycles"] >= 3,
+            what="the baseline's three stepped cycles",
+        )
     ui.page.goto(f"{ui.server.url}/?group={group['id']}")
-    state = wait_state(ui, "s => s.view && s.view.kind === 'group' && s.runs.length === 3"
-                           f" && s.runs.every(r => r.connection === 'open') && {DRAWN}")
+    state = wait_state(
+        ui,
+        "s => s.view && s.view.kind === 'group' && s.runs.length === 3"
+        f" && s.runs.every(r => r.connection === 'open') && {DRAWN}",
+    )
     assert sorted(r["records"] for r in state["runs"]) == [0, 0, 3]
-    expect()(ui.page.locator(f'{tid("economics-chart")} .plot')).to_have_count(1)
+    expect()(ui.page.locator(f"{tid('economics-chart')} .plot")).to_have_count(1)
     assert axis_titles(ui, "economics-chart"), "the economics chart was not drawn"
 
 
@@ -333,7 +358,7 @@ def test_reload_mid_run_back_fills_the_charts(ui):
     assert state["runs"][0]["status"] == "running"
 
     # The operator zooms the belief chart with the mouse; the zoom survives the cycles that arrive.
-    drag = page.locator(f'{tid("belief-chart")} .nsewdrag').first
+    drag = page.locator(f"{tid('belief-chart')} .nsewdrag").first
     box = drag.bounding_box()
     page.mouse.move(box["x"] + box["width"] * 0.05, box["y"] + box["height"] * 0.5)
     page.mouse.down()
@@ -349,8 +374,9 @@ def test_reload_mid_run_back_fills_the_charts(ui):
 
     page.reload()
     # The page comes back to the same run (from ?run=) and back-fills from the snapshot ...
-    after = wait_state(ui, "(s, arg) => s.view && s.view.id === arg[0] && s.beliefPoints[arg[0]] >= arg[1]",
-                       [run_id, before])
+    after = wait_state(
+        ui, "(s, arg) => s.view && s.view.id === arg[0] && s.beliefPoints[arg[0]] >= arg[1]", [run_id, before]
+    )
     assert f"run={run_id}" in page.url
     points = after["beliefPoints"][str(run_id)]
     assert points >= before
@@ -427,7 +453,7 @@ def test_reconnects_after_a_server_restart_and_back_fills(chromium, tmp_path):
         expect()(page.locator(tid("status-connection"))).to_contain_text("STREAM LOST")
         # Stale data is marked: the charts grey out with the time of the last data.
         expect()(page.locator(tid("stale-label"))).to_contain_text("Stale: no data since")
-        assert page.locator(f'{tid("dashboard")}.stale').count() == 1
+        assert page.locator(f"{tid('dashboard')}.stale").count() == 1
         expect()(page.locator(f'{tid("status-row")} [data-field="last-data"]')).to_be_visible()
         ui.screenshot("05a_stream_lost_stale")
         down = ui.state()["beliefPoints"][str(run_id)]
@@ -445,7 +471,7 @@ def test_reconnects_after_a_server_restart_and_back_fills(chromium, tmp_path):
         notice = page.locator(tid("notice"))
         expect()(notice).to_contain_text("Reconnected")
         expect()(notice).to_contain_text(f"run #{run_id} is now paused")
-        assert page.locator(f'{tid("dashboard")}.stale').count() == 0
+        assert page.locator(f"{tid('dashboard')}.stale").count() == 0
         expect()(page.locator(tid("toggle-button"))).to_have_text("Resume")
         page.click(tid("toggle-button"))
         wait_state(ui, "(s, arg) => s.beliefPoints[arg[0]] > arg[1]", [run_id, committed])
@@ -464,8 +490,9 @@ def test_token_from_the_fragment_is_kept_and_sent(chromium, tmp_path):
     bar, keeps it in sessionStorage (a reload still works) and sends it on REST (the Authorization
     header) and websockets (their first message: never in a URL, which logs keep)."""
     token = "op-s3cret-0123456789abcdef"
-    srv = Server(tmp_path / "data", env={"IDOPT_TOKENS": json.dumps({token: {"name": "ann", "role": "operator"}})}
-                 ).start()
+    srv = Server(
+        tmp_path / "data", env={"IDOPT_TOKENS": json.dumps({token: {"name": "ann", "role": "operator"}})}
+    ).start()
     context, ui = new_ui(chromium, srv)
     try:
         page = ui.page

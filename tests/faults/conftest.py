@@ -36,8 +36,10 @@ plant:
     - {{cycles: [5, 8], blend: [H, D1], weight: [0.25, 1.0]}}
     - {{cycles: [9, null], model: D2}}
 """
-FAST_CSTR = ("name: cstr_faults\ncase: cstr\nmethod: paper\nalgorithm: baseline\ncycles: {cycles}\n"
-             "covariance: {{estimate: {{observations: 30}}}}\n")
+FAST_CSTR = (
+    "name: cstr_faults\ncase: cstr\nmethod: paper\nalgorithm: baseline\ncycles: {cycles}\n"
+    "covariance: {{estimate: {{observations: 30}}}}\n"
+)
 YAML = {"content-type": "application/yaml"}
 
 
@@ -56,8 +58,9 @@ def wait_for(predicate, timeout: float, interval: float = 0.05, what: str = "the
 def serve_once(data_dir: Path, timeout: float = 60, **env: str) -> subprocess.CompletedProcess:
     """``idopt serve`` that is expected to refuse to start: its exit code and output."""
     full = {**os.environ, "IDOPT_DATA_DIR": str(data_dir), "IDOPT_PORT": str(free_port()), **env}
-    return subprocess.run([sys.executable, "-m", "idopt", "serve"], env=full, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "idopt", "serve"], env=full, capture_output=True, text=True, timeout=timeout
+    )
 
 
 def error_lines(done: subprocess.CompletedProcess) -> list[str]:
@@ -94,8 +97,9 @@ def worker_pids(server: Server) -> list[int]:
 def tmpfs(path: Path, size: str) -> Iterator[Path]:
     """A small file system of its own at ``path`` (a disk that can fill up or turn read-only)."""
     path.mkdir(parents=True, exist_ok=True)
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size},mode=0755", "tmpfs", str(path)],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size},mode=0755", "tmpfs", str(path)], capture_output=True, text=True
+    )
     if done.returncode != 0:
         reason = f"cannot mount a tmpfs here ({done.stderr.strip() or done.returncode}): needs root"
         if os.environ.get("IDOPT_REQUIRE_FAULTS") == "1":
@@ -143,9 +147,13 @@ class RawWebSocket:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer)  # before connect
         self.sock.settimeout(10)
         self.sock.connect(("127.0.0.1", port))
-        self.sock.sendall((f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
-                           f"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
-                           f"Sec-WebSocket-Version: 13\r\n\r\n").encode())
+        self.sock.sendall(
+            (
+                f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+                f"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                f"Sec-WebSocket-Version: 13\r\n\r\n"
+            ).encode()
+        )
         head = b""
         while b"\r\n\r\n" not in head:
             head += self.sock.recv(1)
@@ -174,8 +182,9 @@ class RawWebSocket:
             if opcode != 0x9:
                 return opcode, payload
             mask = os.urandom(4)  # a client masks what it sends
-            self.sock.sendall(bytes([0x8A, 0x80 | len(payload)]) + mask +
-                              bytes(b ^ mask[i % 4] for i, b in enumerate(payload)))
+            self.sock.sendall(
+                bytes([0x8A, 0x80 | len(payload)]) + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+            )
 
     def close(self) -> None:
         with contextlib.suppress(OSError):

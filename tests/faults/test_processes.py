@@ -37,22 +37,27 @@ def test_a_dead_worker_process_fails_its_runs_with_an_alarm_and_the_service_goes
     server = running(IDOPT_WORKER_PROCESSES="1")
     with httpx.Client(base_url=server.url, timeout=30) as api:
         upload(api, QUICK_SUBSEA.format(cycles=400))
-        run = api.post("/api/runs", json={"scenario": "subsea_faults", "algorithm": "ecm", "pace": 5,
-                                          "start": True}).json()
+        run = api.post(
+            "/api/runs", json={"scenario": "subsea_faults", "algorithm": "ecm", "pace": 5, "start": True}
+        ).json()
         wait_for(lambda: run_status(api, run["id"])["cycles"] >= 2, 120, what="two cycles")
         (worker,) = worker_pids(server)
         os.kill(worker, signal.SIGKILL)
-        row = wait_for(lambda: (r := run_status(api, run["id"]))["status"] == "failed" and r, 30,
-                       what="the run failing")
+        row = wait_for(
+            lambda: (r := run_status(api, run["id"]))["status"] == "failed" and r, 30, what="the run failing"
+        )
         assert f"the worker process (pid {worker}) died: it was killed by SIGKILL" in row["error"]
         assert f"while stepping cycle {row['cycles'] + 1}" in row["error"]
-        (alarm,) = [a for a in api.get("/api/alarms", params={"run_id": run["id"]}).json()
-                    if a["kind"] == "worker_failed"]
+        (alarm,) = [
+            a for a in api.get("/api/alarms", params={"run_id": run["id"]}).json() if a["kind"] == "worker_failed"
+        ]
         assert alarm["priority"] == "high" and alarm["state"] == "unacknowledged" and str(worker) in alarm["message"]
         assert api.get("/readyz").status_code == 200
         # A new process takes the next run, which steps to its end.
-        other = api.post("/api/runs", json={"scenario": "subsea_faults", "algorithm": "baseline",
-                                            "as_fast_as_possible": True, "start": True}).json()
+        other = api.post(
+            "/api/runs",
+            json={"scenario": "subsea_faults", "algorithm": "baseline", "as_fast_as_possible": True, "start": True},
+        ).json()
         wait_for(lambda: run_status(api, other["id"])["cycles"] >= 3, 120, what="the next run stepping")
         assert worker_pids(server) != [worker]
 
@@ -61,8 +66,9 @@ def test_a_run_interrupted_by_a_crash_says_so_and_resumes_on_its_trajectory(runn
     server = running()
     with httpx.Client(base_url=server.url, timeout=30) as api:
         upload(api, QUICK_SUBSEA.format(cycles=30))
-        run = api.post("/api/runs", json={"scenario": "subsea_faults", "algorithm": "ecm", "seed": 5, "pace": 8,
-                                          "start": True}).json()
+        run = api.post(
+            "/api/runs", json={"scenario": "subsea_faults", "algorithm": "ecm", "seed": 5, "pace": 8, "start": True}
+        ).json()
         wait_for(lambda: run_status(api, run["id"])["cycles"] >= 6, 120, what="six cycles")
     crashed = server.proc.pid
     server.kill()
@@ -72,11 +78,13 @@ def test_a_run_interrupted_by_a_crash_says_so_and_resumes_on_its_trajectory(runn
         assert row["status"] == "paused"
         assert row["error"].startswith(f"interrupted at cycle {row['cycles']}: the server (pid {crashed}, started ")
         assert "ended without shutting down (killed, crashed or lost power)" in row["error"]
-        (alarm,) = [a for a in api.get("/api/alarms", params={"run_id": run["id"]}).json()
-                    if a["kind"] == "run_interrupted"]
+        (alarm,) = [
+            a for a in api.get("/api/alarms", params={"run_id": run["id"]}).json() if a["kind"] == "run_interrupted"
+        ]
         assert alarm["state"] == "rtn_unacknowledged" and alarm["message"].endswith(row["error"])
-        assert api.post(f"/api/runs/{run['id']}/resume", headers={"content-type": "application/json"}
-                        ).status_code == 200
+        assert (
+            api.post(f"/api/runs/{run['id']}/resume", headers={"content-type": "application/json"}).status_code == 200
+        )
         assert run_status(api, run["id"])["error"] is None  # resumed: the interruption is in the alarm now
         wait_for(lambda: run_status(api, run["id"])["status"] == "finished", 240, what="the run finishing")
         cycles = api.get(f"/api/runs/{run['id']}/cycles").json()
@@ -88,23 +96,30 @@ def test_a_clean_stop_is_not_called_a_crash(running):
     server = running()
     with httpx.Client(base_url=server.url, timeout=30) as api:
         upload(api, QUICK_SUBSEA.format(cycles=400))
-        run = api.post("/api/runs", json={"scenario": "subsea_faults", "algorithm": "baseline", "pace": 4,
-                                          "start": True}).json()
+        run = api.post(
+            "/api/runs", json={"scenario": "subsea_faults", "algorithm": "baseline", "pace": 4, "start": True}
+        ).json()
         wait_for(lambda: run_status(api, run["id"])["cycles"] >= 2, 120, what="two cycles")
     server.stop()  # SIGTERM: the service pauses its runs and records a clean shutdown
     again = running(server.data_dir)
     with httpx.Client(base_url=again.url, timeout=30) as api:
         row = run_status(api, run["id"])
         assert row["status"] == "paused" and row["error"] is None
-        assert not [a for a in api.get("/api/alarms", params={"run_id": run["id"]}).json()
-                    if a["kind"] == "run_interrupted"]
+        assert not [
+            a for a in api.get("/api/alarms", params={"run_id": run["id"]}).json() if a["kind"] == "run_interrupted"
+        ]
 
 
 def test_runs_step_in_several_processes(running):
     server = running(IDOPT_WORKER_PROCESSES="2")
     with httpx.Client(base_url=server.url, timeout=30) as api:
         upload(api, QUICK_SUBSEA.format(cycles=400))
-        ids = [api.post("/api/runs", json={"scenario": "subsea_faults", "algorithm": "baseline", "seed": s,
-                                           "pace": 4, "start": True}).json()["id"] for s in (1, 2, 3)]
+        ids = [
+            api.post(
+                "/api/runs",
+                json={"scenario": "subsea_faults", "algorithm": "baseline", "seed": s, "pace": 4, "start": True},
+            ).json()["id"]
+            for s in (1, 2, 3)
+        ]
         wait_for(lambda: all(run_status(api, i)["cycles"] >= 2 for i in ids), 180, what="three runs stepping")
         assert len(worker_pids(server)) == 2  # the pool's size: the third run shares a process

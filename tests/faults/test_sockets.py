@@ -52,18 +52,22 @@ def too_slow_lines(server) -> int:
 
 
 def aborted(server, client_port: int) -> bool:
-    return any(f":{client_port} - " in line and "aborted: the client took nothing" in line
-               for line in server.log.read_text().splitlines())
+    return any(
+        f":{client_port} - " in line and "aborted: the client took nothing" in line
+        for line in server.log.read_text().splitlines()
+    )
 
 
 def test_a_client_that_never_reads_is_closed_and_the_run_goes_on(running):
     # Small buffers, so that a few dozen messages fill them (the default holds 256 KB twice per client).
-    server = running(IDOPT_WEBSOCKET_SEND_TIMEOUT=str(SEND_TIMEOUT), IDOPT_WEBSOCKET_SEND_BUFFER="16384",
-                     IDOPT_WEBSOCKET_CLOSE_GRACE=str(GRACE))
+    server = running(
+        IDOPT_WEBSOCKET_SEND_TIMEOUT=str(SEND_TIMEOUT),
+        IDOPT_WEBSOCKET_SEND_BUFFER="16384",
+        IDOPT_WEBSOCKET_CLOSE_GRACE=str(GRACE),
+    )
     with httpx.Client(base_url=server.url, timeout=30) as api:
         upload(api, FAST_CSTR.format(cycles=20000))  # far more than the test lasts: it is stopped
-        run = api.post("/api/runs", json={"scenario": "cstr_faults", "as_fast_as_possible": True,
-                                          "start": True}).json()
+        run = api.post("/api/runs", json={"scenario": "cstr_faults", "as_fast_as_possible": True, "start": True}).json()
         wait_for(lambda: api.get(f"/api/runs/{run['id']}").json()["cycles"] >= 3, 120, what="three cycles")
         reader = Reader(server.port, f"/ws/runs/{run['id']}")
         stalled = RawWebSocket(server.port, f"/ws/runs/{run['id']}")  # reads nothing from here on
@@ -101,21 +105,32 @@ def test_the_browser_attacks_on_the_real_server(running):
         upload(api, FAST_CSTR.format(cycles=5))
         run = api.post("/api/runs", json={"scenario": "cstr_faults"}).json()
         evil = {"origin": "http://evil.example"}
-        assert api.post("/api/scenarios", content="name: x", headers={**evil, "content-type": "text/plain"}
-                        ).status_code == 403
+        assert (
+            api.post("/api/scenarios", content="name: x", headers={**evil, "content-type": "text/plain"}).status_code
+            == 403
+        )
         assert api.post(f"/api/runs/{run['id']}/start", headers=evil).status_code == 403
-        assert api.post(f"/api/runs/{run['id']}/stop", content="a=1",
-                        headers={"content-type": "application/x-www-form-urlencoded"}).status_code == 415
+        assert (
+            api.post(
+                f"/api/runs/{run['id']}/stop",
+                content="a=1",
+                headers={"content-type": "application/x-www-form-urlencoded"},
+            ).status_code
+            == 415
+        )
         assert api.get("/api/runs", headers={"host": "attacker.example"}).status_code == 421
         page = api.get("/")
         assert "server" not in page.headers and "frame-ancestors 'none'" in page.headers["content-security-policy"]
         assert api.get(f"/api/runs/{run['id']}").json()["status"] == "created"
-    for headers in (f"Origin: http://evil.example\r\nHost: 127.0.0.1:{server.port}",
-                    "Host: attacker.example"):
+    for headers in (f"Origin: http://evil.example\r\nHost: 127.0.0.1:{server.port}", "Host: attacker.example"):
         with socket.create_connection(("127.0.0.1", server.port), timeout=10) as sock:
-            sock.sendall((f"GET /ws/runs/{run['id']} HTTP/1.1\r\n{headers}\r\nUpgrade: websocket\r\n"
-                          f"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
-                          f"Sec-WebSocket-Version: 13\r\n\r\n").encode())
+            sock.sendall(
+                (
+                    f"GET /ws/runs/{run['id']} HTTP/1.1\r\n{headers}\r\nUpgrade: websocket\r\n"
+                    f"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                    f"Sec-WebSocket-Version: 13\r\n\r\n"
+                ).encode()
+            )
             answer = sock.recv(4096)
         assert answer.startswith(b"HTTP/1.1 403"), answer  # no handshake: no snapshot
 
@@ -128,8 +143,9 @@ def test_tokens_stay_out_of_the_logs(running):
     assert opcode == CLOSE and int.from_bytes(payload[:2], "big") == 4401
     client.close()
     assert httpx.get(f"{server.url}/api/runs?token={token}", timeout=10).status_code == 401
-    assert httpx.get(f"{server.url}/api/runs", headers={"authorization": f"Bearer {token}"}, timeout=10
-                     ).status_code == 200
+    assert (
+        httpx.get(f"{server.url}/api/runs", headers={"authorization": f"Bearer {token}"}, timeout=10).status_code == 200
+    )
     wait_for(lambda: "/api/runs" in server.log.read_text(), 10, what="the access log line")
     log = server.log.read_text()
     assert token not in log and "token=***" in log

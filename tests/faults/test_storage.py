@@ -48,8 +48,10 @@ def finished_database(running, data) -> tuple[int, int]:
     server = running(data)
     with httpx.Client(base_url=server.url, timeout=30) as api:
         upload(api, QUICK_SUBSEA.format(cycles=12))
-        run = api.post("/api/runs", json={"scenario": "subsea_faults", "algorithm": "baseline",
-                                          "as_fast_as_possible": True, "start": True}).json()
+        run = api.post(
+            "/api/runs",
+            json={"scenario": "subsea_faults", "algorithm": "baseline", "as_fast_as_possible": True, "start": True},
+        ).json()
         wait_for(lambda: api.get(f"/api/runs/{run['id']}").json()["status"] == "finished", 180, what="the run")
     server.stop()
     return run["id"], 12
@@ -129,30 +131,44 @@ def test_a_full_disk_holds_the_run_and_the_cycle_is_committed_when_space_returns
         server = running(data, IDOPT_STORAGE_RETRY_SECONDS="0.3")
         with httpx.Client(base_url=server.url, timeout=30) as api:
             upload(api, text)
-            run = api.post("/api/runs", json={"scenario": "subsea_faults", "algorithm": "ecm", "seed": 3,
-                                              "pace": 10, "start": True}).json()
+            run = api.post(
+                "/api/runs",
+                json={"scenario": "subsea_faults", "algorithm": "ecm", "seed": 3, "pace": 10, "start": True},
+            ).json()
             wait_for(lambda: api.get(f"/api/runs/{run['id']}").json()["cycles"] >= 4, 120, what="four cycles")
             run_stream = Listener(f"ws://127.0.0.1:{server.port}/ws/runs/{run['id']}")
             alarm_stream = Listener(f"ws://127.0.0.1:{server.port}/ws/alarms")
             filler = fill(data)
-            held = wait_for(lambda: (r := api.get(f"/api/runs/{run['id']}").json())["status"] == "paused" and r,
-                            60, what="the run being held")
+            held = wait_for(
+                lambda: (r := api.get(f"/api/runs/{run['id']}").json())["status"] == "paused" and r,
+                60,
+                what="the run being held",
+            )
             assert held["error"].startswith("storage: cycle ") and "database or disk is full" in held["error"]
             ready = api.get("/readyz")
             assert ready.status_code == 503 and "not writable" in ready.json()["storage"]
             assert "wait for storage" in ready.json()["runs"]
             stuck = held["cycles"]
             # The streams said so at once (storage cannot take the alarm yet: it is not numbered).
-            wait_for(lambda: any(m.get("storage_fault") for m in run_stream.messages), 30,
-                     what="the run stream")
-            wait_for(lambda: any(m.get("alarm", {}).get("kind") == "storage_fault" and m.get("stored") is False
-                                 for m in alarm_stream.messages), 30, what="the alarm stream")
+            wait_for(lambda: any(m.get("storage_fault") for m in run_stream.messages), 30, what="the run stream")
+            wait_for(
+                lambda: any(
+                    m.get("alarm", {}).get("kind") == "storage_fault" and m.get("stored") is False
+                    for m in alarm_stream.messages
+                ),
+                30,
+                what="the alarm stream",
+            )
             filler.unlink()  # space returns
-            wait_for(lambda: api.get(f"/api/runs/{run['id']}").json()["status"] == "finished", 240,
-                     what="the run finishing after the outage")
+            wait_for(
+                lambda: api.get(f"/api/runs/{run['id']}").json()["status"] == "finished",
+                240,
+                what="the run finishing after the outage",
+            )
             cycles = api.get(f"/api/runs/{run['id']}/cycles").json()
-            alarms = [a for a in api.get("/api/alarms", params={"run_id": run["id"]}).json()
-                      if a["kind"] == "storage_fault"]
+            alarms = [
+                a for a in api.get("/api/alarms", params={"run_id": run["id"]}).json() if a["kind"] == "storage_fault"
+            ]
             assert api.get("/readyz").status_code == 200
             run_stream.close()
             alarm_stream.close()

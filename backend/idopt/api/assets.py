@@ -23,9 +23,16 @@ except ImportError:  # pragma: no cover
 
 #: files smaller than this are sent as they are
 MIN_COMPRESS = 512
-TYPES = {".js": "text/javascript; charset=utf-8", ".mjs": "text/javascript; charset=utf-8",
-         ".css": "text/css; charset=utf-8", ".html": "text/html; charset=utf-8", ".svg": "image/svg+xml",
-         ".json": "application/json", ".ts": "text/plain; charset=utf-8", ".png": "image/png"}
+TYPES = {
+    ".js": "text/javascript; charset=utf-8",
+    ".mjs": "text/javascript; charset=utf-8",
+    ".css": "text/css; charset=utf-8",
+    ".html": "text/html; charset=utf-8",
+    ".svg": "image/svg+xml",
+    ".json": "application/json",
+    ".ts": "text/plain; charset=utf-8",
+    ".png": "image/png",
+}
 COMPRESSIBLE = {".js", ".mjs", ".css", ".html", ".svg", ".json", ".ts"}
 
 
@@ -71,8 +78,9 @@ class Assets:
                     asset = self._cache[path] = _load(path, stamp, rewrite)
         return asset
 
-    def response(self, request: Request, path: Path, cache_control: str,
-                 rewrite: tuple[tuple[bytes, bytes], ...] = ()) -> Response:
+    def response(
+        self, request: Request, path: Path, cache_control: str, rewrite: tuple[tuple[bytes, bytes], ...] = ()
+    ) -> Response:
         asset = self.get(path, rewrite)
         headers = {"ETag": asset.etag, "Cache-Control": cache_control, "Vary": "Accept-Encoding"}
         if _matches(request.headers.get("if-none-match"), asset.etag):
@@ -80,8 +88,9 @@ class Assets:
         coding = _choose(request.headers.get("accept-encoding", ""), asset.encoded)
         if coding is None:
             return Response(asset.identity, media_type=asset.media_type, headers=headers)
-        return Response(asset.encoded[coding], media_type=asset.media_type,
-                        headers={**headers, "Content-Encoding": coding})
+        return Response(
+            asset.encoded[coding], media_type=asset.media_type, headers={**headers, "Content-Encoding": coding}
+        )
 
 
 def _matches(if_none_match: str | None, etag: str) -> bool:

@@ -252,8 +252,7 @@ class SetpointAuditRow(Base):
 
 
 @event.listens_for(SetpointAuditRow, "before_update")
-def _setpoint_audit_is_append_only(mapper: Mapper[SetpointAuditRow], connection: Any,
-                                   target: SetpointAuditRow) -> None:
+def _setpoint_audit_is_append_only(mapper: Mapper[SetpointAuditRow], connection: Any, target: SetpointAuditRow) -> None:
     raise RuntimeError("the setpoint audit trail is append-only")
 
 

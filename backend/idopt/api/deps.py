@@ -47,11 +47,14 @@ def require(minimum: Role) -> Callable[[Request], Principal]:
         tokens: TokenService = request.app.state.tokens
         who = tokens.principal(bearer(request.headers.get("authorization")))
         if who is None:
-            raise HTTPException(status.HTTP_401_UNAUTHORIZED, "a valid bearer token is required",
-                                headers={"WWW-Authenticate": "Bearer"})
+            raise HTTPException(
+                status.HTTP_401_UNAUTHORIZED, "a valid bearer token is required", headers={"WWW-Authenticate": "Bearer"}
+            )
         if who.role < minimum:
-            raise HTTPException(status.HTTP_403_FORBIDDEN, f"this needs the {minimum.name} role; "
-                                                           f"the token of {who.name} has {who.role.name}")
+            raise HTTPException(
+                status.HTTP_403_FORBIDDEN,
+                f"this needs the {minimum.name} role; the token of {who.name} has {who.role.name}",
+            )
         return who
 
     return check
@@ -74,8 +77,9 @@ async def websocket_principal(ws: WebSocket) -> Principal:
     tokens: TokenService = ws.app.state.tokens
     settings: ServiceSettings = ws.app.state.settings
     if "token" in ws.query_params:
-        raise WebSocketRefused("a token in the URL is not accepted: send {\"type\": \"auth\", \"token\": ...} "
-                               "as the first message")
+        raise WebSocketRefused(
+            'a token in the URL is not accepted: send {"type": "auth", "token": ...} as the first message'
+        )
     if not tokens.configured():
         who = tokens.principal(None)
         assert who is not None
@@ -93,7 +97,7 @@ async def websocket_principal(ws: WebSocket) -> Principal:
         except ValueError:
             message = None
         if not isinstance(message, dict) or message.get("type") != "auth" or not isinstance(message.get("token"), str):
-            raise WebSocketRefused("the first message must be {\"type\": \"auth\", \"token\": \"...\"}")
+            raise WebSocketRefused('the first message must be {"type": "auth", "token": "..."}')
         token = message["token"]
     who = tokens.principal(token)
     if who is None:

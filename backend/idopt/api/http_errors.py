@@ -32,16 +32,25 @@ from idopt.api.storage import is_storage_fault
 from idopt.errors import BadScenario, Conflict, IdoptError, InvalidInput, Loc, NotFound, SolverFailure
 from idopt.scenario import ScenarioError
 
-STATUS: dict[type[IdoptError], int] = {BadScenario: 422, InvalidInput: 422, NotFound: 404, Conflict: 409,
-                                       SolverFailure: 422}
+STATUS: dict[type[IdoptError], int] = {
+    BadScenario: 422,
+    InvalidInput: 422,
+    NotFound: 404,
+    Conflict: 409,
+    SolverFailure: 422,
+}
 #: the error responses of an operation, for its OpenAPI description
-RESPONSES: dict[int | str, dict[str, Any]] = {404: {"model": ErrorOut}, 409: {"model": ErrorOut},
-                                              422: {"model": ErrorOut}}
+RESPONSES: dict[int | str, dict[str, Any]] = {
+    404: {"model": ErrorOut},
+    409: {"model": ErrorOut},
+    422: {"model": ErrorOut},
+}
 
 
 def problems_response(status: int, problems: Iterable[tuple[Sequence[str | int], str]]) -> JSONResponse:
-    return JSONResponse({"detail": [{"loc": list(loc), "msg": msg, "type": "value_error"} for loc, msg in problems]},
-                        status_code=status)
+    return JSONResponse(
+        {"detail": [{"loc": list(loc), "msg": msg, "type": "value_error"} for loc, msg in problems]}, status_code=status
+    )
 
 
 def _problems(exc: IdoptError) -> list[tuple[Loc, str]]:
@@ -78,8 +87,11 @@ def install(app: FastAPI) -> None:
         if not is_storage_fault(exc):
             raise exc  # a bug (a constraint, a bad statement): the logged 500 of the middleware
         text = request.app.state.health.fault(exc)
-        return JSONResponse({"detail": f"storage unavailable: {text}; nothing was changed, try again later"},
-                            status_code=503, headers={"Retry-After": "5"})
+        return JSONResponse(
+            {"detail": f"storage unavailable: {text}; nothing was changed, try again later"},
+            status_code=503,
+            headers={"Retry-After": "5"},
+        )
 
     app.add_exception_handler(DBAPIError, storage_failed)
 

@@ -147,12 +147,21 @@ def _repeat(message: Message) -> Receive:
 
 
 async def _problem_response(send: Send, problem: BodyProblem) -> None:
-    detail: Any = problem.msg if problem.status == 413 else [{"loc": problem.loc, "msg": problem.msg,
-                                                              "type": "value_error"}]
+    detail: Any = (
+        problem.msg if problem.status == 413 else [{"loc": problem.loc, "msg": problem.msg, "type": "value_error"}]
+    )
     body = json.dumps({"detail": detail}).encode()
-    await send({"type": "http.response.start", "status": problem.status,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                            (b"connection", b"close")]})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": problem.status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                (b"connection", b"close"),
+            ],
+        }
+    )
     await send({"type": "http.response.body", "body": body})
 
 

@@ -61,8 +61,7 @@ def create_app(settings: ServiceSettings | None = None, lock: storage.WriterLock
                 held.release(clean=held.previous.clean if held.previous else True)
             raise
         broadcaster = Broadcaster(asyncio.get_running_loop(), settings.websocket_queue)
-        pool = ProcessPool(settings.worker_processes or 1, settings.log_json) if settings.workers == "process" \
-            else None
+        pool = ProcessPool(settings.worker_processes or 1, settings.log_json) if settings.workers == "process" else None
         factory: WorkerFactory = pool.factory if pool is not None else ThreadWorker
         app.state.db = db
         app.state.health = storage.StorageHealth()
@@ -72,8 +71,9 @@ def create_app(settings: ServiceSettings | None = None, lock: storage.WriterLock
         app.state.alarms = AlarmService(db, broadcaster)
         app.state.pool = pool
         repo = RunRepository(db)
-        app.state.runs = RunService(repo, broadcaster, app.state.scenarios, settings, factory,
-                                    RunLocks(settings.database_url), app.state.health)
+        app.state.runs = RunService(
+            repo, broadcaster, app.state.scenarios, settings, factory, RunLocks(settings.database_url), app.state.health
+        )
         app.state.approvals = ApprovalService(db, broadcaster)
         # runs of a plant over OPC UA step on a thread of this process (their session lives here)
         app.state.runs.plant_worker_factory = PlantLinks(repo, broadcaster, app.state.approvals).worker
@@ -103,8 +103,15 @@ def create_app(settings: ServiceSettings | None = None, lock: storage.WriterLock
                 held.release(clean=True)
 
     # The docs pages are routes of routes/frontend.py (their scripts served from local files).
-    app = FastAPI(title="idopt", version=__version__, description=DESCRIPTION, lifespan=lifespan, docs_url=None,
-                  redoc_url=None, dependencies=[Depends(reject_unknown_query)])
+    app = FastAPI(
+        title="idopt",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        docs_url=None,
+        redoc_url=None,
+        dependencies=[Depends(reject_unknown_query)],
+    )
     app.state.settings = settings
     app.state.frontend_dir = settings.frontend_dir or REPO_FRONTEND
 
@@ -116,15 +123,34 @@ def create_app(settings: ServiceSettings | None = None, lock: storage.WriterLock
     app.add_middleware(BodyLimits, max_bytes=settings.max_body_bytes)
     app.add_middleware(RequestId)
     if settings.cors_origins:  # outside the request ids, so that a 500 carries the CORS headers too
-        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_credentials=False,
-                           allow_methods=["GET", "POST", "PATCH"], allow_headers=["Authorization", "Content-Type"],
-                           expose_headers=["X-Request-ID", "Link"])
-    app.add_middleware(RequestGuard, trust_any_host=tokens_configured, allowed_hosts=settings.allowed_hosts,
-                       allowed_origins=settings.cors_origins)
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_credentials=False,
+            allow_methods=["GET", "POST", "PATCH"],
+            allow_headers=["Authorization", "Content-Type"],
+            expose_headers=["X-Request-ID", "Link"],
+        )
+    app.add_middleware(
+        RequestGuard,
+        trust_any_host=tokens_configured,
+        allowed_hosts=settings.allowed_hosts,
+        allowed_origins=settings.cors_origins,
+    )
     app.add_middleware(SecurityHeaders)
     http_errors.install(app)
-    for router in (health.router, scenarios.router, runs.router, groups.router, alarms.router, console.router,
-                   approvals.router, plant_server.router, ws.router, frontend.router):
+    for router in (
+        health.router,
+        scenarios.router,
+        runs.router,
+        groups.router,
+        alarms.router,
+        console.router,
+        approvals.router,
+        plant_server.router,
+        ws.router,
+        frontend.router,
+    ):
         app.include_router(router)
     return app
 
@@ -143,9 +169,15 @@ def _bootstrap_token(settings: ServiceSettings, tokens: TokenService, host: str,
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:
         f.write(f"http://<this host>:{port}/#token={token}\n")
-    log.warning("no tokens configured and listening on %s: made the engineer token %r; its URL is in %s "
-                "(readable by this user only). Make named tokens with `idopt token create NAME --role ROLE`, "
-                "then `idopt token revoke %s`", host, name, path, name)
+    log.warning(
+        "no tokens configured and listening on %s: made the engineer token %r; its URL is in %s "
+        "(readable by this user only). Make named tokens with `idopt token create NAME --role ROLE`, "
+        "then `idopt token revoke %s`",
+        host,
+        name,
+        path,
+        name,
+    )
 
 
 def _prepare(settings: ServiceSettings, host: str, port: int) -> storage.WriterLock | None:
@@ -158,8 +190,11 @@ def _prepare(settings: ServiceSettings, host: str, port: int) -> storage.WriterL
             tokens = TokenService(db, settings)
             if not tokens.configured():
                 if is_loopback(host):
-                    log.warning("no tokens: answering requests to %s from this machine only (loopback Host, own "
-                                "Origin); `idopt token create NAME --role ROLE` makes named tokens", host)
+                    log.warning(
+                        "no tokens: answering requests to %s from this machine only (loopback Host, own "
+                        "Origin); `idopt token create NAME --role ROLE` makes named tokens",
+                        host,
+                    )
                 else:
                     _bootstrap_token(settings, tokens, host, port)
         finally:
@@ -193,10 +228,18 @@ def serve(host: str | None = None, port: int | None = None) -> int:
         print(f"idopt serve: cannot open the database {settings.url}: {storage.fault_text(exc)}", file=sys.stderr)
         return 1
     try:
-        ws = wsproto.protocol(settings.websocket_send_timeout, settings.websocket_send_buffer,
-                              settings.websocket_close_grace)
-        uvicorn.run(create_app(settings, lock), host=host, port=port, log_config=None, server_header=False, ws=ws,
-                    ws_max_size=64 * 1024)
+        ws = wsproto.protocol(
+            settings.websocket_send_timeout, settings.websocket_send_buffer, settings.websocket_close_grace
+        )
+        uvicorn.run(
+            create_app(settings, lock),
+            host=host,
+            port=port,
+            log_config=None,
+            server_header=False,
+            ws=ws,
+            ws_max_size=64 * 1024,
+        )
     finally:
         if lock is not None:
             lock.release(clean=True)

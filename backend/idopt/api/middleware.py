@@ -55,10 +55,17 @@ class RequestId:
             except Exception:
                 if started:  # too late for a response of our own; the server closes the connection
                     raise
-                log.exception("unexpected error serving %s %s (request %s)", scope["method"], scope["path"],
-                              request_id, extra={"request_id": request_id})
-                body = {"detail": "internal server error; the service log has the details under this request id",
-                        "request_id": request_id}
+                log.exception(
+                    "unexpected error serving %s %s (request %s)",
+                    scope["method"],
+                    scope["path"],
+                    request_id,
+                    extra={"request_id": request_id},
+                )
+                body = {
+                    "detail": "internal server error; the service log has the details under this request id",
+                    "request_id": request_id,
+                }
                 await JSONResponse(body, status_code=500)(scope, receive, send_with_id)
         finally:
             current_request.reset(token)

@@ -33,16 +33,54 @@ BASELINE = "0001"
 PRE_MIGRATION_SCHEMA: dict[str, frozenset[str]] = {
     "scenarios": frozenset({"id", "name", "text", "created_at"}),
     "groups": frozenset({"id", "scenario", "seed", "created_at"}),
-    "runs": frozenset({"id", "scenario", "scenario_data", "base_dir", "algorithm", "seed", "advisory", "status",
-                       "pace", "group_id", "horizon", "cycles", "last_seq", "shutdown_cycle", "error",
-                       "created_at", "updated_at"}),
+    "runs": frozenset(
+        {
+            "id",
+            "scenario",
+            "scenario_data",
+            "base_dir",
+            "algorithm",
+            "seed",
+            "advisory",
+            "status",
+            "pace",
+            "group_id",
+            "horizon",
+            "cycles",
+            "last_seq",
+            "shutdown_cycle",
+            "error",
+            "created_at",
+            "updated_at",
+        }
+    ),
     "cycles": frozenset({"run_id", "cycle", "record", "state"}),
     "messages": frozenset({"run_id", "seq", "payload"}),
-    "alarms": frozenset({"id", "run_id", "engine_id", "kind", "source", "priority", "state", "active", "message",
-                         "values", "raised_cycle", "cleared_cycle", "acked_by", "ack_comment", "acked_at",
-                         "shelved_until", "created_at", "updated_at"}),
-    "audit": frozenset({"id", "at", "actor", "role", "action", "alarm_id", "run_id", "from_state", "to_state",
-                        "comment"}),
+    "alarms": frozenset(
+        {
+            "id",
+            "run_id",
+            "engine_id",
+            "kind",
+            "source",
+            "priority",
+            "state",
+            "active",
+            "message",
+            "values",
+            "raised_cycle",
+            "cleared_cycle",
+            "acked_by",
+            "ack_comment",
+            "acked_at",
+            "shelved_until",
+            "created_at",
+            "updated_at",
+        }
+    ),
+    "audit": frozenset(
+        {"id", "at", "actor", "role", "action", "alarm_id", "run_id", "from_state", "to_state", "comment"}
+    ),
 }
 #: PostgreSQL advisory lock held while migrating (any constant that other software is unlikely to use)
 ADVISORY_LOCK = 0x1D0B7_0001
@@ -79,15 +117,22 @@ def upgrade(engine: Engine, revision: str = "head") -> None:
         if "alembic_version" not in tables and tables & PRE_MIGRATION_SCHEMA.keys():
             _check_pre_migration_schema(conn, tables)
             command.stamp(alembic_config(conn), BASELINE)
-            log.info("database %s was made before migrations: stamped with revision %s",
-                     engine.url.render_as_string(hide_password=True), BASELINE)
+            log.info(
+                "database %s was made before migrations: stamped with revision %s",
+                engine.url.render_as_string(hide_password=True),
+                BASELINE,
+            )
         before = MigrationContext.configure(conn).get_current_revision()
         command.upgrade(alembic_config(conn), revision)
         after = MigrationContext.configure(conn).get_current_revision()
         conn.commit()
     if after != before:
-        log.info("database %s upgraded from revision %s to %s", engine.url.render_as_string(hide_password=True),
-                 before, after)
+        log.info(
+            "database %s upgraded from revision %s to %s",
+            engine.url.render_as_string(hide_password=True),
+            before,
+            after,
+        )
 
 
 def _lock(conn: Connection) -> None:
@@ -101,15 +146,26 @@ def _lock(conn: Connection) -> None:
 def _check_pre_migration_schema(conn: Connection, tables: set[str]) -> None:
     inspector = inspect(conn)
     missing = sorted(PRE_MIGRATION_SCHEMA.keys() - tables)
-    differ = {t: sorted({c["name"] for c in inspector.get_columns(t)} ^ cols)
-              for t, cols in PRE_MIGRATION_SCHEMA.items() if t in tables}
+    differ = {
+        t: sorted({c["name"] for c in inspector.get_columns(t)} ^ cols)
+        for t, cols in PRE_MIGRATION_SCHEMA.items()
+        if t in tables
+    }
     differ = {t: cols for t, cols in differ.items() if cols}
     if missing or differ:
         raise SchemaMismatch(
             f"the database has some of idopt's tables but not the schema of any idopt version "
             f"(missing tables: {missing or 'none'}; columns that differ: {differ or 'none'}); "
-            f"it was left unchanged")
+            f"it was left unchanged"
+        )
 
 
-__all__ = ["BASELINE", "PRE_MIGRATION_SCHEMA", "SchemaMismatch", "alembic_config", "current_revision",
-           "head_revision", "upgrade"]
+__all__ = [
+    "BASELINE",
+    "PRE_MIGRATION_SCHEMA",
+    "SchemaMismatch",
+    "alembic_config",
+    "current_revision",
+    "head_revision",
+    "upgrade",
+]

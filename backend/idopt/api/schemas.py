@@ -46,27 +46,53 @@ class Strict(BaseModel):
 class RunCreate(Strict):
     """A run of a named scenario, or of an inline scenario (YAML text)."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"scenario": "cstr_paper", "algorithm": "jsdr", "seed": 3, "pace": 2.0, "start": True},
-        {"scenario": "subsea_paper", "algorithm": "ecm", "advisory": True},
-        {"scenario": "cstr_paper", "plant": {"opcua": {"endpoint": "opc.tcp://127.0.0.1:4840/idopt/",
-                                                       "mode": "supervised", "limits": {"F1": {"max_step": 0.5}}}},
-         "start": True},
-    ]})
-    scenario: str | None = Field(default=None, min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.-]+$",
-                                 description="name of a built-in or uploaded scenario")
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {"scenario": "cstr_paper", "algorithm": "jsdr", "seed": 3, "pace": 2.0, "start": True},
+                {"scenario": "subsea_paper", "algorithm": "ecm", "advisory": True},
+                {
+                    "scenario": "cstr_paper",
+                    "plant": {
+                        "opcua": {
+                            "endpoint": "opc.tcp://127.0.0.1:4840/idopt/",
+                            "mode": "supervised",
+                            "limits": {"F1": {"max_step": 0.5}},
+                        }
+                    },
+                    "start": True,
+                },
+            ]
+        },
+    )
+    scenario: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=100,
+        pattern=r"^[A-Za-z0-9_.-]+$",
+        description="name of a built-in or uploaded scenario",
+    )
     scenario_text: str | None = Field(default=None, max_length=262144, description="an inline scenario (YAML)")
     algorithm: Algorithm | None = Field(default=None, description="default: the scenario's")
     seed: int | None = Field(default=None, ge=0, lt=2**63)
-    pace: float | None = Field(default=None, ge=MIN_PACE, le=MAX_PACE,
-                               description="cycles per second; null: as fast as possible; left out: the "
-                                           "service's default pace (IDOPT_DEFAULT_PACE)")
+    pace: float | None = Field(
+        default=None,
+        ge=MIN_PACE,
+        le=MAX_PACE,
+        description="cycles per second; null: as fast as possible; left out: the "
+        "service's default pace (IDOPT_DEFAULT_PACE)",
+    )
     as_fast_as_possible: bool = Field(default=False, description="the same as pace: null")
     advisory: bool = Field(default=False, description="an external plant: observations are POSTed per cycle")
-    plant: PlantConnection | None = Field(default=None, description="the plant behind an OPC UA server "
-                                                                    "(advisory or supervised); None: simulated")
-    start: bool = Field(default=False, description="false (the default): the run is created and waits for "
-                        "start, step or resume; true: it starts stepping at once")
+    plant: PlantConnection | None = Field(
+        default=None, description="the plant behind an OPC UA server (advisory or supervised); None: simulated"
+    )
+    start: bool = Field(
+        default=False,
+        description="false (the default): the run is created and waits for "
+        "start, step or resume; true: it starts stepping at once",
+    )
 
     def requested_pace(self, default: float | None) -> float | None:
         """The pace asked for: null (or as_fast_as_possible) is as fast as possible, a pace left
@@ -83,13 +109,18 @@ def requested_pace(spec: RunCreate | GroupCreate, default: float | None) -> floa
 class GroupCreate(Strict):
     """Baseline, ECM and JSDR on the same scenario and noise (the same seed), side by side."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"scenario": "subsea_paper", "seed": 1, "pace": 5.0, "start": True}]})
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"scenario": "subsea_paper", "seed": 1, "pace": 5.0, "start": True}]},
+    )
     scenario: str = Name
     seed: int | None = Field(default=None, ge=0, lt=2**63)
-    pace: float | None = Field(default=None, ge=MIN_PACE, le=MAX_PACE,
-                               description="cycles per second of each run; null: as fast as possible; left "
-                                           "out: the service's default pace")
+    pace: float | None = Field(
+        default=None,
+        ge=MIN_PACE,
+        le=MAX_PACE,
+        description="cycles per second of each run; null: as fast as possible; left out: the service's default pace",
+    )
     as_fast_as_possible: bool = Field(default=False, description="the same as pace: null")
     start: bool = Field(default=False, description="false (the default): created, waiting for start; true: started")
 
@@ -104,8 +135,9 @@ class RunUpdate(Strict):
     @model_validator(mode="after")
     def _something(self) -> RunUpdate:
         if "pace" not in self.model_fields_set and not self.as_fast_as_possible:
-            raise ValueError("give 'pace' (cycles per second, or null for as fast as possible) "
-                             "or 'as_fast_as_possible': true")
+            raise ValueError(
+                "give 'pace' (cycles per second, or null for as fast as possible) or 'as_fast_as_possible': true"
+            )
         return self
 
     @property
@@ -195,9 +227,20 @@ class ValidationOut(BaseModel):
 class Observation(Strict):
     """One cycle of an external plant, as in a replay CSV row."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{
-        "cycle": 1, "u": {"F1": 8.0}, "y": {"Cb": 0.023, "Cc": 0.49, "Cd": 0.031},
-        "dydu": {"Cb": {"F1": -0.0015}, "Cc": {"F1": -0.021}, "Cd": {"F1": -0.0046}}, "d": {}}]})
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "cycle": 1,
+                    "u": {"F1": 8.0},
+                    "y": {"Cb": 0.023, "Cc": 0.49, "Cd": 0.031},
+                    "dydu": {"Cb": {"F1": -0.0015}, "Cc": {"F1": -0.021}, "Cd": {"F1": -0.0046}},
+                    "d": {},
+                }
+            ]
+        },
+    )
     cycle: int = Field(ge=1, le=10**7)
     u: dict[str, Measured] = Field(max_length=50)
     y: dict[str, Measured] = Field(max_length=50)
@@ -207,13 +250,24 @@ class Observation(Strict):
 
 
 #: who acts: only without tokens (loopback mode); with a token, the token's name is the actor
-Actor = Field(default=None, min_length=1, max_length=100,
-              description="who acts, without tokens; with a token the audit names the token's identity")
+Actor = Field(
+    default=None,
+    min_length=1,
+    max_length=100,
+    description="who acts, without tokens; with a token the audit names the token's identity",
+)
 
 
 class Acknowledge(Strict):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"operator": "A. Operator", "comment": "compressor inspection requested"}, {"operator": "A. Operator"}]})
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {"operator": "A. Operator", "comment": "compressor inspection requested"},
+                {"operator": "A. Operator"},
+            ]
+        },
+    )
     operator: str | None = Actor
     comment: str | None = Field(default=None, max_length=2000, description="optional")
 
@@ -222,14 +276,22 @@ class AcknowledgeMany(Acknowledge):
     """Acknowledge the alarms an operator sees: those listed that are unacknowledged change, the
     others are left as they are."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"operator": "A. Operator", "ids": [3, 4, 9], "comment": "seen, following up"}]})
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [{"operator": "A. Operator", "ids": [3, 4, 9], "comment": "seen, following up"}]
+        },
+    )
     ids: list[Annotated[int, Field(ge=1, le=2**62)]] = Field(min_length=1, max_length=10_000)
 
 
 class Shelve(Strict):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"operator": "A. Operator", "comment": "known during maintenance", "minutes": 60}]})
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [{"operator": "A. Operator", "comment": "known during maintenance", "minutes": 60}]
+        },
+    )
     operator: str | None = Actor
     comment: str = Field(min_length=1, max_length=2000, description="why it is shelved (required)")
     minutes: float = Field(gt=0, le=7 * 24 * 60, description="shelved for this long, then it annunciates again")
@@ -243,8 +305,9 @@ class Unshelve(Strict):
 class Retract(Strict):
     """Why an observation is withdrawn (kept in the run's audit trail)."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"comment": "analyser Cc was being recalibrated"}]})
+    model_config = ConfigDict(
+        extra="forbid", json_schema_extra={"examples": [{"comment": "analyser Cc was being recalibrated"}]}
+    )
     comment: str = Field(min_length=1, max_length=2000)
 
 
@@ -318,15 +381,19 @@ class ErrorOut(BaseModel):
 
 
 class Approve(Strict):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"operator": "A. Operator", "comment": "within the day's operating envelope"}]})
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"operator": "A. Operator", "comment": "within the day's operating envelope"}]},
+    )
     operator: str = Field(min_length=1, max_length=100)
     comment: str | None = Field(default=None, max_length=2000)
 
 
 class Reject(Strict):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"operator": "A. Operator", "comment": "feed pump on maintenance: hold"}]})
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={"examples": [{"operator": "A. Operator", "comment": "feed pump on maintenance: hold"}]},
+    )
     operator: str = Field(min_length=1, max_length=100)
     comment: str = Field(min_length=1, max_length=2000, description="why the setpoints are held")
 

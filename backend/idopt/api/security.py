@@ -35,19 +35,28 @@ YAML_TYPES = frozenset({"application/yaml", "application/x-yaml", "text/yaml", "
 SCENARIO_ROUTES = frozenset({"/api/scenarios", "/api/scenarios/validate"})
 #: the page: everything from the service itself, nothing framed. Plotly sets inline style
 #: attributes on its SVG, hence 'unsafe-inline' for styles (never for scripts).
-PAGE_CSP = ("default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; "
-            "font-src 'self' data:; connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; "
-            "frame-ancestors 'none'")
+PAGE_CSP = (
+    "default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; "
+    "font-src 'self' data:; connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; "
+    "frame-ancestors 'none'"
+)
 #: the OpenAPI pages (Swagger UI, ReDoc) run an inline start-up script and may load their assets
 #: from a CDN; they read the API with the caller's own credentials and are never framed.
-DOCS_CSP = ("default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
-            "style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net https://fonts.googleapis.com; "
-            "img-src 'self' data: https://fastapi.tiangolo.com https://cdn.redoc.ly; "
-            "font-src 'self' data: https://fonts.gstatic.com; connect-src 'self'; worker-src 'self' blob:; "
-            "object-src 'none'; base-uri 'none'; frame-ancestors 'none'")
+DOCS_CSP = (
+    "default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
+    "style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net https://fonts.googleapis.com; "
+    "img-src 'self' data: https://fastapi.tiangolo.com https://cdn.redoc.ly; "
+    "font-src 'self' data: https://fonts.gstatic.com; connect-src 'self'; worker-src 'self' blob:; "
+    "object-src 'none'; base-uri 'none'; frame-ancestors 'none'"
+)
 DOCS_PATHS = ("/docs", "/redoc")
-HEADERS = {"x-content-type-options": "nosniff", "x-frame-options": "DENY", "referrer-policy": "no-referrer",
-           "cross-origin-opener-policy": "same-origin", "cross-origin-resource-policy": "same-origin"}
+HEADERS = {
+    "x-content-type-options": "nosniff",
+    "x-frame-options": "DENY",
+    "referrer-policy": "no-referrer",
+    "cross-origin-opener-policy": "same-origin",
+    "cross-origin-resource-policy": "same-origin",
+}
 #: a websocket refused before its handshake: the client sees HTTP 403
 WS_POLICY_VIOLATION = 1008
 
@@ -89,8 +98,9 @@ class RequestGuard:
         allowed_origins: browser origins besides the service's own (``cors_origins``).
     """
 
-    def __init__(self, app: ASGIApp, trust_any_host: object, allowed_hosts: list[str],
-                 allowed_origins: list[str]) -> None:
+    def __init__(
+        self, app: ASGIApp, trust_any_host: object, allowed_hosts: list[str], allowed_origins: list[str]
+    ) -> None:
         self.app = app
         self.trust_any_host = trust_any_host
         self.allowed_hosts = {h.lower() for h in allowed_hosts}
@@ -116,8 +126,10 @@ class RequestGuard:
         name = host_name(host)
         trusted = self.trust_any_host() if callable(self.trust_any_host) else bool(self.trust_any_host)
         if not trusted and not (is_loopback(name) or name in self.allowed_hosts):
-            return 421, (f"this service answers only requests to a loopback address (no tokens are configured); "
-                         f"Host {host!r} is not one: configure tokens (idopt token create) to serve other names")
+            return 421, (
+                f"this service answers only requests to a loopback address (no tokens are configured); "
+                f"Host {host!r} is not one: configure tokens (idopt token create) to serve other names"
+            )
         origin = headers.get("origin")
         if origin is not None:
             secure = scope.get("scheme") in ("https", "wss")
@@ -132,8 +144,10 @@ class RequestGuard:
         if kind is None and not has_body and origin is None:
             return None  # a bodiless command from a program (curl, httpx): not a browser
         if kind not in allowed:
-            return 415, (f"a {scope['method']} here must send Content-Type: {' or '.join(sorted(allowed))}"
-                         f" (got {kind or 'none'})")
+            return 415, (
+                f"a {scope['method']} here must send Content-Type: {' or '.join(sorted(allowed))}"
+                f" (got {kind or 'none'})"
+            )
         return None
 
 
@@ -164,8 +178,13 @@ class SecurityHeaders:
 
 async def _json_error(send: Send, status: int, detail: str) -> None:
     body = json.dumps({"detail": detail}).encode()
-    await send({"type": "http.response.start", "status": status,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())],
+        }
+    )
     await send({"type": "http.response.body", "body": body})
 
 

@@ -43,8 +43,14 @@ class ApprovalStatus(StrEnum):
 
 
 #: the order an operator works alarms in: unacknowledged first, closed last
-ATTENTION_ORDER = {AlarmState.unacknowledged: 0, AlarmState.rtn_unacknowledged: 1, AlarmState.acknowledged: 2,
-                   AlarmState.shelved: 3, AlarmState.suppressed: 4, AlarmState.normal: 5}
+ATTENTION_ORDER = {
+    AlarmState.unacknowledged: 0,
+    AlarmState.rtn_unacknowledged: 1,
+    AlarmState.acknowledged: 2,
+    AlarmState.shelved: 3,
+    AlarmState.suppressed: 4,
+    AlarmState.normal: 5,
+}
 #: the most urgent first
 PRIORITY_ORDER = {Priority.critical: 0, Priority.high: 1, Priority.medium: 2, Priority.low: 3}
 

@@ -81,7 +81,8 @@ class WriterLock:
             raise StorageError(
                 f"another idopt server holds {self.path.parent} (pid {holder.pid}, started {holder.started}"
                 f"{f' on {holder.host}' if holder.host else ''}): one server per data directory; stop it "
-                f"first or give this one another IDOPT_DATA_DIR") from None
+                f"first or give this one another IDOPT_DATA_DIR"
+            ) from None
         self.fd = fd
         self.previous = _read(fd) if os.fstat(fd).st_size else None
         self._write(clean=False)
@@ -148,15 +149,20 @@ def check_sqlite_file(path: Path) -> None:
     except OSError as exc:
         raise StorageError(f"cannot read the database {path}: {exc.strerror}") from None
     if not header:
-        raise StorageError(f"the database {path} is an empty file (0 bytes), not idopt's database: if the history "
-                           f"is elsewhere, restore it there; to start afresh, move this file away")
+        raise StorageError(
+            f"the database {path} is an empty file (0 bytes), not idopt's database: if the history "
+            f"is elsewhere, restore it there; to start afresh, move this file away"
+        )
     if header != SQLITE_HEADER:
-        raise StorageError(f"{path} is not an SQLite database (its first bytes are not SQLite's header); "
-                           f"it was left unchanged")
+        raise StorageError(
+            f"{path} is not an SQLite database (its first bytes are not SQLite's header); it was left unchanged"
+        )
     rows = quick_check(path)
     if rows != ["ok"]:
-        raise StorageError(f"the database {path} is damaged (PRAGMA quick_check: {'; '.join(rows[:3])}); "
-                           f"restore it from a backup (it was left unchanged)")
+        raise StorageError(
+            f"the database {path} is damaged (PRAGMA quick_check: {'; '.join(rows[:3])}); "
+            f"restore it from a backup (it was left unchanged)"
+        )
 
 
 def prepare(url: str, data_dir: Path, own_directory: bool) -> WriterLock | None:
@@ -183,7 +189,8 @@ def is_storage_fault(exc: BaseException) -> bool:
     if isinstance(exc, sa_exc.OperationalError | sa_exc.InterfaceError):
         return True
     return isinstance(exc, sa_exc.DatabaseError) and not isinstance(
-        exc, sa_exc.IntegrityError | sa_exc.DataError | sa_exc.ProgrammingError | sa_exc.NotSupportedError)
+        exc, sa_exc.IntegrityError | sa_exc.DataError | sa_exc.ProgrammingError | sa_exc.NotSupportedError
+    )
 
 
 def fault_text(exc: BaseException) -> str:

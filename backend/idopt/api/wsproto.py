@@ -39,8 +39,11 @@ class BoundedWebSocketProtocol(WebSocketsSansIOProtocol):
         transport.set_write_buffer_limits(high=self.send_buffer)
 
     async def send(self, message: Any) -> None:
-        if (message["type"] in ("websocket.send", "websocket.close") and self.handshake_complete
-                and not self.writable.is_set()):
+        if (
+            message["type"] in ("websocket.send", "websocket.close")
+            and self.handshake_complete
+            and not self.writable.is_set()
+        ):
             try:
                 await asyncio.wait_for(self.writable.wait(), self.send_timeout)
             except TimeoutError:
@@ -54,8 +57,9 @@ class BoundedWebSocketProtocol(WebSocketsSansIOProtocol):
             self.conn.send_close(TOO_SLOW, f"client too slow: nothing read for {self.send_timeout:g} s")
             self.transport.write(b"".join(self.conn.data_to_send()))
             self.close_sent = True
-        self.logger.warning('%s - "WebSocket %s" closed: the client read nothing for %g s', self.peer(),
-                            self.path(), self.send_timeout)
+        self.logger.warning(
+            '%s - "WebSocket %s" closed: the client read nothing for %g s', self.peer(), self.path(), self.send_timeout
+        )
         self.abort_later()
 
     def keepalive_timeout(self) -> None:
@@ -75,8 +79,12 @@ class BoundedWebSocketProtocol(WebSocketsSansIOProtocol):
 
     def _abort_if_open(self) -> None:
         if not self.disconnected:
-            self.logger.warning('%s - "WebSocket %s" aborted: the client took nothing for %g s after the close',
-                                self.peer(), self.path(), self.grace)
+            self.logger.warning(
+                '%s - "WebSocket %s" aborted: the client took nothing for %g s after the close',
+                self.peer(),
+                self.path(),
+                self.grace,
+            )
             self.transport.abort()
 
     def peer(self) -> str:
@@ -91,11 +99,13 @@ class BoundedWebSocketProtocol(WebSocketsSansIOProtocol):
         super().connection_lost(exc)
 
 
-def protocol(send_timeout: float, send_buffer: int = 256 * 1024, grace: float = 2.0
-             ) -> type[BoundedWebSocketProtocol]:
+def protocol(send_timeout: float, send_buffer: int = 256 * 1024, grace: float = 2.0) -> type[BoundedWebSocketProtocol]:
     """The protocol class with these bounds (uvicorn instantiates the class it is given)."""
-    return type("IdoptWebSocketProtocol", (BoundedWebSocketProtocol,),
-                {"send_timeout": send_timeout, "send_buffer": send_buffer, "grace": grace})
+    return type(
+        "IdoptWebSocketProtocol",
+        (BoundedWebSocketProtocol,),
+        {"send_timeout": send_timeout, "send_buffer": send_buffer, "grace": grace},
+    )
 
 
 __all__ = ["BoundedWebSocketProtocol", "protocol"]

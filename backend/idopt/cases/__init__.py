@@ -18,5 +18,13 @@ def get_case_class(name: str) -> type[CaseStudy]:
     return CASES[name]
 
 
-__all__ = ["CASES", "CaseStudy", "Constraint", "CstrCase", "ModelParameterEstimator", "SubseaCase", "Variable",
-           "get_case_class"]
+__all__ = [
+    "CASES",
+    "CaseStudy",
+    "Constraint",
+    "CstrCase",
+    "ModelParameterEstimator",
+    "SubseaCase",
+    "Variable",
+    "get_case_class",
+]

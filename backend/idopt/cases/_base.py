@@ -52,8 +52,7 @@ class ModelParameterEstimator(ABC):
     """
 
     @abstractmethod
-    def update(self, observation: Observation, disturbance: np.ndarray,
-               truth: PlantTruth | None) -> np.ndarray:
+    def update(self, observation: Observation, disturbance: np.ndarray, truth: PlantTruth | None) -> np.ndarray:
         """Return theta for this cycle, shape (n_theta,)."""
 
     def state(self) -> dict:

@@ -102,8 +102,10 @@ class CstrParameters(BaseModel):
     true_model: str = Field(default="M13", description="candidate that the plant equals (for scoring)")
     impurity: Impurity = Field(default=Impurity.measured_mean, description="family-3 impurity source")
     model_table: Literal["code", "paper_table1"] = Field(
-        default="code", description="candidate rate constants: the original code's table or the paper's Table 1 "
-                                    "(docs/method.md); 'models' given explicitly wins")
+        default="code",
+        description="candidate rate constants: the original code's table or the paper's Table 1 "
+        "(docs/method.md); 'models' given explicitly wins",
+    )
     models: dict[str, Kinetics] = Field(default_factory=_default_models, min_length=1, max_length=50)
 
     @model_validator(mode="after")
@@ -160,19 +162,20 @@ class CstrCase(CaseStudy):
         if kinetics.family == 1:
             assert kinetics.k1 is not None and kinetics.k2 is not None  # by Kinetics' validator
             r1, r2 = kinetics.k1 * ca_ * cb, kinetics.k2 * cb**2
-            f = ca.vertcat(feed_a - dil * ca_ - r1, feed_b - dil * cb - r1 - 2 * r2,
-                           -dil * cc + r1, -dil * cd + r2)
+            f = ca.vertcat(feed_a - dil * ca_ - r1, feed_b - dil * cb - r1 - 2 * r2, -dil * cc + r1, -dil * cd + r2)
         elif kinetics.family == 2:
             # "A + B -> 2C" and "C + 2B -> D", both third order as in the original models.
             assert kinetics.k3 is not None and kinetics.k4 is not None
             r3, r4 = kinetics.k3 * ca_ * cb**2, kinetics.k4 * cc * cb**2
-            f = ca.vertcat(feed_a - dil * ca_ - r3, feed_b - dil * cb - r3 - 2 * r4,
-                           -dil * cc + 2 * r3 - r4, -dil * cd + r4)
+            f = ca.vertcat(
+                feed_a - dil * ca_ - r3, feed_b - dil * cb - r3 - 2 * r4, -dil * cc + 2 * r3 - r4, -dil * cd + r4
+            )
         else:
             assert kinetics.k1 is not None
             r1 = kinetics.k1 * ca_ * cb
-            f = ca.vertcat(feed_a - dil * ca_ - r1, feed_b - dil * cb - r1,
-                           -dil * cc + r1, p.f2 * theta / p.volume - dil * cd)
+            f = ca.vertcat(
+                feed_a - dil * ca_ - r1, feed_b - dil * cb - r1, -dil * cc + r1, p.f2 * theta / p.volume - dil * cd
+            )
         return ca.Function(name, [x, u, theta], [f])
 
     def candidate_models(self) -> dict[str, SteadyStateModel]:

@@ -43,9 +43,18 @@ P_CO_MIN_MPA = 10.0  # flow-assurance constraint on the compressor outlet pressu
 M_GAS, M_LIQ, T_RES = 90.0, 30.0, 350.0  # feeds [kg/s] and reservoir temperature [K]
 OUTPUT_STATES = (0, 1, 2, 3, 4, 7, 8, 9)
 #: initial guess of the first plant solve (spec section 9)
-X0_GUESS = (0.987913152093562, 1.49990184193191, 1.46159550354337, 3.4996, 0.988360495898890,
-            0.798712028891691, 0.815176284684305, 0.883677989303943, 0.000383063383885381,
-            1.71361031829183e-05)
+X0_GUESS = (
+    0.987913152093562,
+    1.49990184193191,
+    1.46159550354337,
+    3.4996,
+    0.988360495898890,
+    0.798712028891691,
+    0.815176284684305,
+    0.883677989303943,
+    0.000383063383885381,
+    1.71361031829183e-05,
+)
 
 
 def efficiency_maps(q):
@@ -181,8 +190,10 @@ class SubseaParameters(BaseModel):
 class SubseaCase(CaseStudy):
     name = "subsea"
     parameters_model = SubseaParameters
-    inputs = (Variable("v_ch", "-", 0.5, 1.0, "choke opening"),
-              Variable("N", "-", 0.75, 1.05, "normalized compressor speed"))
+    inputs = (
+        Variable("v_ch", "-", 0.5, 1.0, "choke opening"),
+        Variable("N", "-", 0.75, 1.05, "normalized compressor speed"),
+    )
     outputs = (
         Variable("P_ch", "10 MPa", description="choke outlet pressure"),
         Variable("q_res", "m3/s", description="reservoir fluid flow at choke outlet"),
@@ -193,16 +204,34 @@ class SubseaCase(CaseStudy):
         Variable("q_p", "0.1 m3/s", description="pump inlet flow"),
         Variable("W_p", "kW", description="pump power"),
     )
-    states = tuple(Variable(n, u, lo, hi) for n, u, lo, hi in (
-        ("P_ch", "10 MPa", 1e-6, 1e3), ("q_res", "m3/s", 1e-6, 1e4), ("q_ci", "m3/s", 1e-6, 1e4),
-        ("T_co", "100 K", 1e-2, 100), ("P_co", "10 MPa", 1e-6, 1e5), ("nu", "-", 1e-6, 1.05),
-        ("H", "10 m", 1e-6, 1e4), ("W_c", "10 kW", 1e-12, 1e3), ("q_p", "0.1 m3/s", 1e-6, 1e4),
-        ("W_p", "kW", 1e-12, 1e3)))
+    states = tuple(
+        Variable(n, u, lo, hi)
+        for n, u, lo, hi in (
+            ("P_ch", "10 MPa", 1e-6, 1e3),
+            ("q_res", "m3/s", 1e-6, 1e4),
+            ("q_ci", "m3/s", 1e-6, 1e4),
+            ("T_co", "100 K", 1e-2, 100),
+            ("P_co", "10 MPa", 1e-6, 1e5),
+            ("nu", "-", 1e-6, 1.05),
+            ("H", "10 m", 1e-6, 1e4),
+            ("W_c", "10 kW", 1e-12, 1e3),
+            ("q_p", "0.1 m3/s", 1e-6, 1e4),
+            ("W_p", "kW", 1e-12, 1e3),
+        )
+    )
     disturbances = (Variable("P_res", "MPa", description="reservoir pressure"),)
     #: pressures, flows, temperature and powers are positive; the upper ends are far beyond the station
     measured_ranges: ClassVar[dict[str, tuple[float, float]]] = {
-        "P_ch": (0.0, 100.0), "q_res": (0.0, 1e4), "q_ci": (0.0, 1e4), "T_co": (0.0, 100.0), "P_co": (0.0, 100.0),
-        "W_c": (0.0, 1e3), "q_p": (0.0, 1e4), "W_p": (0.0, 1e3), "P_res": (0.0, 1000.0)}
+        "P_ch": (0.0, 100.0),
+        "q_res": (0.0, 1e4),
+        "q_ci": (0.0, 1e4),
+        "T_co": (0.0, 100.0),
+        "P_co": (0.0, 100.0),
+        "W_c": (0.0, 1e3),
+        "q_p": (0.0, 1e4),
+        "W_p": (0.0, 1e3),
+        "P_res": (0.0, 1000.0),
+    }
     model_names = MODEL_NAMES
     objective_unit = "(m3/s)/(10 W)"  # phi = -q_ci / (1e3 W_c) in the scaled units: W_c in 10 W
     #: |phi| at the healthy plant optimum at 11 MPa
@@ -228,12 +257,14 @@ class SubseaCase(CaseStudy):
     def _model(self, name: str, efficiency, n_theta: int) -> SteadyStateModel:
         x, u, theta = ca.SX.sym("x", 10), ca.SX.sym("u", 2), ca.SX.sym("theta", n_theta)
         f = residuals(x, u, theta[0], lambda q: efficiency(q, theta))
-        return SteadyStateModel(name, ca.Function(name, [x, u, theta], [f]), self._h, self.x_lb, self.x_ub,
-                                nominal_guess=np.array(X0_GUESS))
+        return SteadyStateModel(
+            name, ca.Function(name, [x, u, theta], [f]), self._h, self.x_lb, self.x_ub, nominal_guess=np.array(X0_GUESS)
+        )
 
     def candidate_models(self) -> dict[str, SteadyStateModel]:
-        return {name: self._model(name, lambda q, _th, i=i: efficiency_maps(q)[i], 1)
-                for i, name in enumerate(MODEL_NAMES)}
+        return {
+            name: self._model(name, lambda q, _th, i=i: efficiency_maps(q)[i], 1) for i, name in enumerate(MODEL_NAMES)
+        }
 
     def plant_model(self) -> SteadyStateModel:
         def blended(q, theta):
@@ -277,8 +308,7 @@ class SubseaCase(CaseStudy):
         return -y[2] / (1e3 * y[5])
 
     def constraints(self) -> tuple[Constraint, ...]:
-        return (Constraint("P_co_min", "MPa", P_CO_MIN_MPA, math.inf),
-                Constraint("qN", "m3/s", QN_MIN, QN_MAX))
+        return (Constraint("P_co_min", "MPa", P_CO_MIN_MPA, math.inf), Constraint("qN", "m3/s", QN_MIN, QN_MAX))
 
     def constraint_values(self, u: ca.SX, y: ca.SX) -> ca.SX:
         return ca.vertcat(10 * y[4], y[2] / u[1])

@@ -1,7 +1,7 @@
 """The modifier-adaptation problem P_m (Eq. 6) of one model, and the plant optimum.
 
-    min_{x, u}  phi(u, y_ad(u))     y_ad(u) = H x + eps + lam (u - u_k)
-    s.t.        f_m(x, u, theta) = 0,  operating constraints on y_ad,  bounds on y_ad, x and u.
+min_{x, u}  phi(u, y_ad(u))     y_ad(u) = H x + eps + lam (u - u_k)
+s.t.        f_m(x, u, theta) = 0,  operating constraints on y_ad,  bounds on y_ad, x and u.
 """
 
 from __future__ import annotations
@@ -21,8 +21,7 @@ from idopt.model.shared import Registry
 PLANT_OPTIMA: Registry = Registry(capacity=8192)
 
 
-def modified_outputs(h: np.ndarray, x: ca.SX, u: ca.SX, u_k: ca.SX, eps: ca.SX, lam: ca.SX,
-                     sign: float = 1.0) -> ca.SX:
+def modified_outputs(h: np.ndarray, x: ca.SX, u: ca.SX, u_k: ca.SX, eps: ca.SX, lam: ca.SX, sign: float = 1.0) -> ca.SX:
     """y_ad = H x + sign (eps + lam (u - u_k)); ``sign = -1`` is the as-coded CSTR JSDR error."""
     return ca.mtimes(ca.DM(h), x) + sign * (eps + ca.mtimes(lam, u - u_k))
 
@@ -54,8 +53,7 @@ class EconomicSolution:
 class EconomicProblem:
     """P_m for one model, with parameters p = (eps[n_y], vec(lam)[n_y n_u], u_k[n_u], theta)."""
 
-    def __init__(self, case: CaseStudy, model: SteadyStateModel, output_bounds: bool = True,
-                 rebuild: bool = False):
+    def __init__(self, case: CaseStudy, model: SteadyStateModel, output_bounds: bool = True, rebuild: bool = False):
         self.case, self.model = case, model
         n_x, n_u, n_y, n_th = model.n_x, model.n_u, model.output_matrix.shape[0], model.n_theta
         self.n_x, self.n_u, self.n_y = n_x, n_u, n_y
@@ -66,20 +64,32 @@ class EconomicProblem:
         rows, lower, upper = constraint_rows(case, u, y_ad, output_bounds)
         g = ca.vertcat(model.residual(x, u, theta), *rows)
         self.nlp = ParametricNlp(
-            f"ma_{model.name}", ca.vertcat(x, u), ca.vertcat(eps, ca.vec(lam), u_k, theta),
-            case.objective(u, y_ad), g,
-            np.concatenate([model.x_lb, case.u_lb]), np.concatenate([model.x_ub, case.u_ub]),
-            np.concatenate([np.zeros(n_x), lower]), np.concatenate([np.zeros(n_x), upper]),
+            f"ma_{model.name}",
+            ca.vertcat(x, u),
+            ca.vertcat(eps, ca.vec(lam), u_k, theta),
+            case.objective(u, y_ad),
+            g,
+            np.concatenate([model.x_lb, case.u_lb]),
+            np.concatenate([model.x_ub, case.u_ub]),
+            np.concatenate([np.zeros(n_x), lower]),
+            np.concatenate([np.zeros(n_x), upper]),
             rebuild=rebuild,
         )
 
-    def solve(self, u_k: np.ndarray, theta: np.ndarray, eps: np.ndarray, lam: np.ndarray,
-              x_start: np.ndarray, u_start: np.ndarray | None = None) -> EconomicSolution:
+    def solve(
+        self,
+        u_k: np.ndarray,
+        theta: np.ndarray,
+        eps: np.ndarray,
+        lam: np.ndarray,
+        x_start: np.ndarray,
+        u_start: np.ndarray | None = None,
+    ) -> EconomicSolution:
         """Solve from (x_start, u_start or u_k).  eps: (n_y,), lam: (n_y, n_u)."""
         p = np.concatenate([eps, np.asarray(lam).ravel(order="F"), u_k, theta])
         w0 = np.concatenate([x_start, u_k if u_start is None else u_start])
         res = self.nlp.solve(w0, p)
-        return EconomicSolution(u=res.w[self.n_x:], x=res.w[: self.n_x], phi=res.value, result=res)
+        return EconomicSolution(u=res.w[self.n_x :], x=res.w[: self.n_x], phi=res.value, result=res)
 
 
 class PlantOptimum:
@@ -104,9 +114,13 @@ class PlantOptimum:
             starts = [(u0, self.case.initial_state_guess(u0)) for u0 in (0.5 * (lb + ub), lb, ub)]
             shared = None
             if self.problem.nlp.key is not None:
-                shared = (self.problem.nlp.key, self.model._memo_key, key,
-                          *(b.tobytes() for b in self.problem.nlp.bounds.values()),
-                          *(a.tobytes() for start in starts for a in start))
+                shared = (
+                    self.problem.nlp.key,
+                    self.model._memo_key,
+                    key,
+                    *(b.tobytes() for b in self.problem.nlp.bounds.values()),
+                    *(a.tobytes() for start in starts for a in start),
+                )
             found = PLANT_OPTIMA.get(shared) if shared else None
             self._cache[key] = found if found is not None else self._best(plant_theta, starts)
             if shared:

@@ -109,8 +109,9 @@ def regret(rho: np.ndarray, costs: np.ndarray, chosen: int) -> float:
     return float(max(total, 0.0))
 
 
-def price_of_information(rho: np.ndarray, costs: np.ndarray, chosen: int, horizon: float,
-                         identification_value: float = 0.0) -> Price:
+def price_of_information(
+    rho: np.ndarray, costs: np.ndarray, chosen: int, horizon: float, identification_value: float = 0.0
+) -> Price:
     """lambda = T U(rho) / H(rho) (see the module docstring).
 
     Args:
@@ -174,17 +175,20 @@ def choose(exploit: Terms, explore: Terms, price: float, min_gain: float) -> Cho
     return Choice(explore=bool(ok), loss=loss, gain=gain, value=value, margin=margin)
 
 
-def paper_values(alphas: np.ndarray, expected_costs: np.ndarray, divergences: np.ndarray, cost_scale: float,
-                 divergence_weight: float) -> np.ndarray:
+def paper_values(
+    alphas: np.ndarray, expected_costs: np.ndarray, divergences: np.ndarray, cost_scale: float, divergence_weight: float
+) -> np.ndarray:
     """V(alpha) = alpha E[phi] / s - w (1 - alpha) D of each (alpha, its optimum's E[phi] and D):
     the optimal values the paper's rule (Eq. 16, ``min_value``) compares. Shapes (K,)."""
     a = np.asarray(alphas, dtype=float)
-    return (a * np.asarray(expected_costs, dtype=float) / cost_scale
-            - divergence_weight * (1 - a) * np.asarray(divergences, dtype=float))
+    return a * np.asarray(expected_costs, dtype=float) / cost_scale - divergence_weight * (1 - a) * np.asarray(
+        divergences, dtype=float
+    )
 
 
-def paper_choice(alphas: np.ndarray, expected_costs: np.ndarray, divergences: np.ndarray, cost_scale: float,
-                 divergence_weight: float) -> int:
+def paper_choice(
+    alphas: np.ndarray, expected_costs: np.ndarray, divergences: np.ndarray, cost_scale: float, divergence_weight: float
+) -> int:
     """Index of the alpha with the least V(alpha) (:func:`paper_values`): the paper's rule. It compares
     the level of E[phi] with nats, so adding a constant to phi moves its choice."""
     return int(np.argmin(paper_values(alphas, expected_costs, divergences, cost_scale, divergence_weight)))

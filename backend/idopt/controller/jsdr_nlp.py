@@ -67,8 +67,10 @@ def _relaxable(rows: list[ca.SX], lower: list[float], upper: list[float], active
     """The rows while ``active`` is 1; a feasible constant while it is 0 (a parameter, so the NLP
     is built once for every pattern of enforced models)."""
     r = ca.vertcat(*rows)
-    inside = [lo + 1.0 if math.isinf(hi) else hi - 1.0 if math.isinf(lo) else 0.5 * (lo + hi)
-              for lo, hi in zip(lower, upper, strict=True)]
+    inside = [
+        lo + 1.0 if math.isinf(hi) else hi - 1.0 if math.isinf(lo) else 0.5 * (lo + hi)
+        for lo, hi in zip(lower, upper, strict=True)
+    ]
     return active * r + (1 - active) * ca.DM(inside)
 
 
@@ -90,8 +92,15 @@ class JsdrProblem:
     constraints hold. L^-1 whitens the predicted observations (Sigma = L L^T); as a parameter it
     lets runs with different covariance estimates (another seed) share one solver."""
 
-    def __init__(self, case: CaseStudy, models: list[SteadyStateModel], cholesky: np.ndarray,
-                 settings: JsdrOptions, cost_scale: float, rebuild: bool = False):
+    def __init__(
+        self,
+        case: CaseStudy,
+        models: list[SteadyStateModel],
+        cholesky: np.ndarray,
+        settings: JsdrOptions,
+        cost_scale: float,
+        rebuild: bool = False,
+    ):
         self.case, self.models, self.settings = case, models, settings
         m0 = models[0]
         n_x, n_u, n_y, n_th = m0.n_x, m0.n_u, m0.output_matrix.shape[0], m0.n_theta
@@ -143,13 +152,23 @@ class JsdrProblem:
             ubg += [0.0] * (n_u * (self.n_m - 1))
         expected_cost = sum(rho[i] * costs[i] for i in range(self.n_m))
         divergence = self._divergence(rho, whitened)
-        objective = (alpha * expected_cost / cost_scale
-                     - settings.divergence_weight * (1 - alpha) * divergence)
+        objective = alpha * expected_cost / cost_scale - settings.divergence_weight * (1 - alpha) * divergence
         w, p = ca.vertcat(*w_parts), ca.vertcat(*p_parts, l_inv.nz[:])
         # With an input copy per model, where IPOPT's path decides between local optima (item 15 of
         # docs/method.md), IPOPT keeps its default start, as the original code's.
-        self.nlp = ParametricNlp("jsdr", w, p, objective, ca.vertcat(*g_rows), lbw, ubw, lbg, ubg,
-                                 rebuild=rebuild, fast_start=not self.per_model)
+        self.nlp = ParametricNlp(
+            "jsdr",
+            w,
+            p,
+            objective,
+            ca.vertcat(*g_rows),
+            lbw,
+            ubw,
+            lbg,
+            ubg,
+            rebuild=rebuild,
+            fast_start=not self.per_model,
+        )
         self.terms = ca.Function("jsdr_terms", [w, p], [expected_cost, divergence])
 
     def _divergence(self, rho: ca.SX, whitened: list[ca.SX]) -> ca.SX:
@@ -158,15 +177,25 @@ class JsdrProblem:
         if self.settings.divergence is Divergence.pairwise_kl:
             return ca.SX(sum(rho[i] * rho[j] * kl[i][j] for i in range(n) for j in range(n) if i != j))
         # The tiny constant keeps log finite for a model with zero belief (its term has weight 0).
-        return ca.SX(sum(
-            -rho[i] * ca.log(rho[i] + sum(rho[j] * ca.exp(-kl[i][j]) for j in range(n) if j != i) + 1e-300)
-            for i in range(n)
-        ))
+        return ca.SX(
+            sum(
+                -rho[i] * ca.log(rho[i] + sum(rho[j] * ca.exp(-kl[i][j]) for j in range(n) if j != i) + 1e-300)
+                for i in range(n)
+            )
+        )
 
-    def solve(self, alpha: float, rho: np.ndarray, u_k: np.ndarray, thetas: np.ndarray,
-              eps: np.ndarray, lam: np.ndarray, start: list[SteadyState],
-              x_start: np.ndarray | None = None,
-              u_bounds: tuple[np.ndarray, np.ndarray] | None = None) -> JsdrSolution:
+    def solve(
+        self,
+        alpha: float,
+        rho: np.ndarray,
+        u_k: np.ndarray,
+        thetas: np.ndarray,
+        eps: np.ndarray,
+        lam: np.ndarray,
+        start: list[SteadyState],
+        x_start: np.ndarray | None = None,
+        u_bounds: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> JsdrSolution:
         """Solve at one alpha from u_k and the models' steady states at u_k.
 
         Args:
@@ -194,7 +223,7 @@ class JsdrProblem:
             lbx, ubx = self.nlp.bounds["lbx"].copy(), self.nlp.bounds["ubx"].copy()
             block = self.n_x + self.n_u + self.n_x * self.n_u  # per model: x_m, u_m, S_m
             for s0 in [i * block + self.n_x for i in range(self.n_m)] if self.per_model else [0]:
-                lbx[s0: s0 + self.n_u], ubx[s0: s0 + self.n_u] = u_bounds
+                lbx[s0 : s0 + self.n_u], ubx[s0 : s0 + self.n_u] = u_bounds
             res = self.nlp.solve(w0v, pv, {"lbx": lbx, "ubx": ubx})
-        u = res.w[self.n_x: self.n_x + self.n_u] if self.per_model else res.w[: self.n_u]  # u_1, as coded
+        u = res.w[self.n_x : self.n_x + self.n_u] if self.per_model else res.w[: self.n_u]  # u_1, as coded
         return JsdrSolution(alpha=alpha, u=u, value=res.value, result=res)

@@ -18,8 +18,9 @@ class Modifiers:
         self.epsilon = np.zeros((n_models, n_y))
         self.lam = np.zeros((n_models, n_y, n_u))
 
-    def update(self, y_plant: np.ndarray, dydu_plant: np.ndarray, y_models: np.ndarray,
-               dydu_models: np.ndarray) -> None:
+    def update(
+        self, y_plant: np.ndarray, dydu_plant: np.ndarray, y_models: np.ndarray, dydu_models: np.ndarray
+    ) -> None:
         """First-order filter towards the raw mismatch.
 
         Args:

@@ -89,8 +89,9 @@ class SharedSolver:
         self.compiled = False
         self.library: compiled.Library | None = None
         if settings.compile is not numerics.CompileMode.off:
-            self.library = compiled.library(key, self._functions, settings.cache_dir,
-                                            wait=settings.compile is numerics.CompileMode.wait)
+            self.library = compiled.library(
+                key, self._functions, settings.cache_dir, wait=settings.compile is numerics.CompileMode.wait
+            )
             self.switch_if_ready()
         if not self.compiled:
             self.pool.prime(self._interpreted())  # built now: a run's set-up, not its first cycle, pays
@@ -115,8 +116,9 @@ class SharedSolver:
         try:
             instance = self._from_library()
         except RuntimeError as exc:  # e.g. a library of another CasADi build: stay interpreted
-            log.warning("NLP %s: compiled library %s unusable (%s); staying interpreted", self.name,
-                        self.library.path, exc)
+            log.warning(
+                "NLP %s: compiled library %s unusable (%s); staying interpreted", self.name, self.library.path, exc
+            )
             self.library = None
             return
         self.pool.rebuild_with(self._from_library)
@@ -141,12 +143,28 @@ class ParametricNlp:
             profile, for a problem whose local optimum depends on IPOPT's path).
     """
 
-    def __init__(self, name: str, w: ca.SX, p: ca.SX, f: ca.SX, g: ca.SX, lbw, ubw, lbg, ubg,
-                 rebuild: bool = False, fast_start: bool = True):
+    def __init__(
+        self,
+        name: str,
+        w: ca.SX,
+        p: ca.SX,
+        f: ca.SX,
+        g: ca.SX,
+        lbw,
+        ubw,
+        lbg,
+        ubg,
+        rebuild: bool = False,
+        fast_start: bool = True,
+    ):
         self.name = name
         self._problem = {"x": w, "p": p, "f": f, "g": g}
-        self.bounds = {"lbx": np.asarray(lbw, float), "ubx": np.asarray(ubw, float),
-                       "lbg": np.asarray(lbg, float), "ubg": np.asarray(ubg, float)}
+        self.bounds = {
+            "lbx": np.asarray(lbw, float),
+            "ubx": np.asarray(ubw, float),
+            "lbg": np.asarray(lbg, float),
+            "ubg": np.asarray(ubg, float),
+        }
         self.rebuild = rebuild
         self.numerics = numerics.current()
         ipopt = self.numerics.ipopt if fast_start else numerics.BASE_IPOPT_OPTIONS
@@ -160,7 +178,8 @@ class ParametricNlp:
             with SYMBOLIC_LOCK:
                 key = self.key = content_key(ca.Function("nlp", [w, p], [f, g]), sorted(self.options.items()))
             self._solver = SOLVERS.get_or_create(
-                key, lambda: SharedSolver(name, self._problem, self.options, key, self.numerics))
+                key, lambda: SharedSolver(name, self._problem, self.options, key, self.numerics)
+            )
         else:
             self._solver = SharedSolver(name, self._problem, self.options, "", self.numerics)
 
@@ -182,8 +201,9 @@ class ParametricNlp:
         with shared.pool.lend() as solver:  # stats() belong to this instance's last call
             return self._solve_with(solver, w0, p, is_compiled, limits)
 
-    def _solve_with(self, solver: ca.Function, w0: np.ndarray, p: np.ndarray, is_compiled: bool,
-                    limits: dict[str, np.ndarray]) -> NlpResult:
+    def _solve_with(
+        self, solver: ca.Function, w0: np.ndarray, p: np.ndarray, is_compiled: bool, limits: dict[str, np.ndarray]
+    ) -> NlpResult:
         start = time.perf_counter()
         try:
             sol = solver(x0=np.clip(w0, limits["lbx"], limits["ubx"]), p=p, **limits)
@@ -198,5 +218,12 @@ class ParametricNlp:
         success = bool(stats["success"]) and bool(np.all(np.isfinite(w))) and bool(np.isfinite(value))
         if not success:
             log.info("NLP %s: %s", self.name, stats["return_status"])
-        return NlpResult(w, value, success, str(stats["return_status"]), seconds, int(stats.get("iter_count", 0)),
-                         SolveTimings.from_stats(stats, seconds, is_compiled))
+        return NlpResult(
+            w,
+            value,
+            success,
+            str(stats["return_status"]),
+            seconds,
+            int(stats.get("iter_count", 0)),
+            SolveTimings.from_stats(stats, seconds, is_compiled),
+        )

@@ -108,8 +108,14 @@ class AlarmTracker:
         def keyed(d: dict[tuple[str, str], Any]) -> list[list[Any]]:
             return [[k[0], k[1], v] for k, v in d.items()]
 
-        return {"active": list(self.active.values()), "next_id": self.next_id, "pending": keyed(self.pending),
-                "absent": keyed(self.absent), "activations": keyed(self.activations), "ids": keyed(self.ids)}
+        return {
+            "active": list(self.active.values()),
+            "next_id": self.next_id,
+            "pending": keyed(self.pending),
+            "absent": keyed(self.absent),
+            "activations": keyed(self.activations),
+            "ids": keyed(self.ids),
+        }
 
     def restore(self, state: dict[str, Any]) -> None:
         """Continue from :meth:`state` (a state stored before delays existed has only ``active``)."""
@@ -148,8 +154,14 @@ class AlarmTracker:
                 continue
             seen.add(key)
             record: dict[str, Any] = {
-                "id": self._id(key), "cycle": cycle, "kind": cond.kind.value, "source": cond.source,
-                "priority": cond.priority.value, "message": cond.message, "values": dict(cond.values)}
+                "id": self._id(key),
+                "cycle": cycle,
+                "kind": cond.kind.value,
+                "source": cond.source,
+                "priority": cond.priority.value,
+                "message": cond.message,
+                "values": dict(cond.values),
+            }
             if key in self.active:
                 self.absent.pop(key, None)
                 old = self.active[key]
@@ -182,8 +194,9 @@ class AlarmTracker:
                 continue
             self.absent.pop(key, None)
             del self.active[key]
-            events.append({**raised, "event": "cleared", "cycle": cycle,
-                           "message": f"returned to normal: {raised['message']}"})
+            events.append(
+                {**raised, "event": "cleared", "cycle": cycle, "message": f"returned to normal: {raised['message']}"}
+            )
         return events
 
 

@@ -49,8 +49,9 @@ def transition_matrix(settings, n: int) -> np.ndarray | None:
 def estimate_covariance(case: CaseStudy, scenario, u0: np.ndarray, step: np.ndarray, seed: int) -> np.ndarray:
     """Sigma from N independent plant observations at u0 (each: centre and probes), own noise stream."""
     n = scenario.covariance.estimate.observations
-    plant = SimulatedPlant(case, SeededNoise(seed, STREAM_COVARIANCE), scenario.noise.sigma, step, u0,
-                           relative=scenario.noise.relative)
+    plant = SimulatedPlant(
+        case, SeededNoise(seed, STREAM_COVARIANCE), scenario.noise.sigma, step, u0, relative=scenario.noise.relative
+    )
     d0 = case.disturbance_at(1)
     samples = [plant.observe(i + 1, u0, plant_cycle=1, disturbance=d0).observation.vector() for i in range(n)]
     return sample_covariance(np.array(samples))
@@ -114,20 +115,30 @@ def initial_input(case: CaseStudy, sc) -> np.ndarray:
 
 def probe_steps(case: CaseStudy, sc) -> np.ndarray:
     """The finite-difference probe step h of each input, shape (n_u,)."""
-    return np.array([sc.probe_step[n] if isinstance(sc.probe_step, dict) else sc.probe_step
-                     for n in case.input_names], dtype=float)
+    return np.array(
+        [sc.probe_step[n] if isinstance(sc.probe_step, dict) else sc.probe_step for n in case.input_names], dtype=float
+    )
 
 
-def simulated_plant(scenario, seed: int | None = None, noise_file: str | None = None,
-                    horizon: int | None = None) -> tuple[SimulatedPlant, str | None]:
+def simulated_plant(
+    scenario, seed: int | None = None, noise_file: str | None = None, horizon: int | None = None
+) -> tuple[SimulatedPlant, str | None]:
     """The scenario's simulated plant, exactly as a run of it steps it (its noise and schedules),
     for serving it elsewhere (``idopt plant-server``); and the recorded-noise file it reads."""
     sc = scenario
     with SYMBOLIC_LOCK:
         case = get_case_class(sc.case).from_parameters(sc.plant)
-        plant, noise_source = _plant(case, sc, initial_input(case, sc), probe_steps(case, sc),
-                                     sc.seed if seed is None else int(seed), horizon or sc.cycles, noise_file,
-                                     None, False)
+        plant, noise_source = _plant(
+            case,
+            sc,
+            initial_input(case, sc),
+            probe_steps(case, sc),
+            sc.seed if seed is None else int(seed),
+            horizon or sc.cycles,
+            noise_file,
+            None,
+            False,
+        )
     assert isinstance(plant, SimulatedPlant)
     return plant, noise_source
 
@@ -143,14 +154,23 @@ def _plant(case: CaseStudy, sc, u0, step, seed, horizon, noise_file, observation
     noise = RecordedNoise(noise_path, inputs, outputs) if noise_path else SeededNoise(seed)
     if isinstance(noise, RecordedNoise) and noise.cycles < horizon:
         raise RunError(f"recorded noise {noise_path} has {noise.cycles} cycles; the run needs {horizon}")
-    return SimulatedPlant(case, noise, sc.noise.sigma, step, u0, sc.noise.relative), \
-        (str(noise_path) if noise_path else None)
+    return SimulatedPlant(case, noise, sc.noise.sigma, step, u0, sc.noise.relative), (
+        str(noise_path) if noise_path else None
+    )
 
 
-def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | None = None,
-             cycles: int | None = None, observations: list[RecordedCycle] | None = None,
-             external: bool = False, rebuild_nlps: bool = False, plant: Plant | None = None,
-             policy: Policy | None = None) -> RunParts:
+def assemble(
+    scenario,
+    algorithm: AlgorithmName,
+    seed: int,
+    noise_file: str | None = None,
+    cycles: int | None = None,
+    observations: list[RecordedCycle] | None = None,
+    external: bool = False,
+    rebuild_nlps: bool = False,
+    plant: Plant | None = None,
+    policy: Policy | None = None,
+) -> RunParts:
     """The parts of a run of ``scenario``; ``plant`` and ``policy`` replace the scenario's own."""
     sc = scenario
     with SYMBOLIC_LOCK:  # the models, NLPs and plant are built here
@@ -162,10 +182,13 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
         if observations is not None:
             horizon = min(horizon, len(observations)) if cycles else len(observations)
         noise_source = None
-        if sc.nlp_start == NlpStart.plant_state and (external or observations is not None
-                                                     or (plant is not None and not plant.simulated)):
-            raise RunError("nlp_start 'plant_state' needs a simulated plant (the noise-free plant state); "
-                           "set nlp_start: model_states for a replay or an external plant")
+        if sc.nlp_start == NlpStart.plant_state and (
+            external or observations is not None or (plant is not None and not plant.simulated)
+        ):
+            raise RunError(
+                "nlp_start 'plant_state' needs a simulated plant (the noise-free plant state); "
+                "set nlp_start: model_states for a replay or an external plant"
+            )
         if plant is None:
             plant, noise_source = _plant(case, sc, u0, step, seed, horizon, noise_file, observations, external)
 
@@ -183,8 +206,7 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
 
         names = [m.name for m in models]
         b = sc.belief
-        prior = (np.full(len(names), 1 / len(names)) if b.prior == "uniform"
-                 else np.array([b.prior[n] for n in names]))
+        prior = np.full(len(names), 1 / len(names)) if b.prior == "uniform" else np.array([b.prior[n] for n in names])
         skip = SkipRule(b.skip.threshold, b.skip.scale) if b.skip else None
         belief = Belief(names, prior, b.floor, transition_matrix(b.transition, len(names)), skip)
         modifiers = Modifiers(len(models), len(outputs), len(inputs), sc.filters.k_eps, sc.filters.k_lambda)
@@ -192,13 +214,23 @@ def assemble(scenario, algorithm: AlgorithmName, seed: int, noise_file: str | No
             spec = POLICIES[algorithm.value]
             settings = getattr(sc, spec.name) if spec.settings is not None else None
             try:
-                policy = spec.build(Build(case, models, settings, observation_model, seed, horizon, rebuild_nlps,
-                                          sc.on_solver_failure))
+                policy = spec.build(
+                    Build(case, models, settings, observation_model, seed, horizon, rebuild_nlps, sc.on_solver_failure)
+                )
             except ValueError as exc:  # settings the scenario allowed but this run cannot use
                 raise RunError(str(exc)) from None
         return RunParts(
-            case=case, models=models, u0=u0, step=step, horizon=horizon, plant=plant, noise_source=noise_source,
-            observation_model=observation_model, belief=belief, modifiers=modifiers,
-            estimator=case.parameter_estimator(), policy=policy,
+            case=case,
+            models=models,
+            u0=u0,
+            step=step,
+            horizon=horizon,
+            plant=plant,
+            noise_source=noise_source,
+            observation_model=observation_model,
+            belief=belief,
+            modifiers=modifiers,
+            estimator=case.parameter_estimator(),
+            policy=policy,
             optimum=PlantOptimum(case) if plant.simulated else None,
         )

@@ -40,8 +40,9 @@ class AlarmConditions:
             least total modifier, so its degraded-state alarm says that and is not gated by a belief.
     """
 
-    def __init__(self, case: CaseStudy, observation_model: GaussianObservationModel, settings, shutdown,
-                 uses_belief: bool = True):
+    def __init__(
+        self, case: CaseStudy, observation_model: GaussianObservationModel, settings, shutdown, uses_belief: bool = True
+    ):
         self.case = case
         self.uses_belief = uses_belief
         self.settings = settings
@@ -62,16 +63,28 @@ class AlarmConditions:
     def rules(self) -> AlarmRules:
         """The on/off-delays and chattering rule of the scenario's ``alarms`` section."""
         s = self.settings
-        return AlarmRules(delays={k: Delays(on=d.on_delay, off=d.off_delay) for k, d in s.delays.items()},
-                          chatter_activations=s.chatter_activations, chatter_window=s.chatter_window,
-                          chatter_off_delay=s.chatter_off_delay)
+        return AlarmRules(
+            delays={k: Delays(on=d.on_delay, off=d.off_delay) for k, d in s.delays.items()},
+            chatter_activations=s.chatter_activations,
+            chatter_window=s.chatter_window,
+            chatter_off_delay=s.chatter_off_delay,
+        )
 
-    def evaluate(self, *, solver_status: str | None, shut_down_at: int | None, identified: str | None,
-                 input_held: bool = True,
-                 belief: dict[str, float] | None, mahalanobis2: np.ndarray | None,
-                 u: np.ndarray | None, y: np.ndarray | None, margins: dict[str, float],
-                 total_modifier: dict[str, float] | None = None,
-                 active: frozenset[tuple[str, str]] = frozenset()) -> list[Condition]:
+    def evaluate(
+        self,
+        *,
+        solver_status: str | None,
+        shut_down_at: int | None,
+        identified: str | None,
+        input_held: bool = True,
+        belief: dict[str, float] | None,
+        mahalanobis2: np.ndarray | None,
+        u: np.ndarray | None,
+        y: np.ndarray | None,
+        margins: dict[str, float],
+        total_modifier: dict[str, float] | None = None,
+        active: frozenset[tuple[str, str]] = frozenset(),
+    ) -> list[Condition]:
         """The conditions that hold.
 
         Args:
@@ -88,33 +101,60 @@ class AlarmConditions:
         out = []
         if solver_status is not None and solver_status != "ok":
             then = "input held at the previous value" if input_held else "the point IPOPT returned was applied"
-            out.append(Condition(AlarmKind.solver_failure, Priority.medium, f"solver failure ({solver_status}); {then}",
-                                 {"status": solver_status}))
+            out.append(
+                Condition(
+                    AlarmKind.solver_failure,
+                    Priority.medium,
+                    f"solver failure ({solver_status}); {then}",
+                    {"status": solver_status},
+                )
+            )
         if shut_down_at is not None:
-            out.append(Condition(AlarmKind.shutdown, Priority.critical,
-                                 f"plant shut down: {self.shutdown.model} identified "
-                                 f"{self.shutdown.consecutive} cycles in a row",
-                                 {"shutdown_cycle": shut_down_at}))
+            out.append(
+                Condition(
+                    AlarmKind.shutdown,
+                    Priority.critical,
+                    f"plant shut down: {self.shutdown.model} identified {self.shutdown.consecutive} cycles in a row",
+                    {"shutdown_cycle": shut_down_at},
+                )
+            )
         severity = self.case.model_alarm_priority().get(identified) if identified else None
         degraded_active = (AlarmKind.degraded_state.value, "") in active
         if severity is not None and identified is not None and not self.uses_belief:
             values: dict[str, float | str] = {"model": identified}
             if total_modifier and identified in total_modifier:
                 values["total_modifier"] = float(total_modifier[identified])
-            out.append(Condition(AlarmKind.degraded_state, Priority(severity),
-                                 f"degraded state {identified} identified (least total modifier)", values,
-                                 source=identified))
+            out.append(
+                Condition(
+                    AlarmKind.degraded_state,
+                    Priority(severity),
+                    f"degraded state {identified} identified (least total modifier)",
+                    values,
+                    source=identified,
+                )
+            )
         elif severity is not None and identified is not None and belief is not None:
             p = belief[identified]
             floor = self.settings.degraded_belief - (self.settings.degraded_belief_deadband if degraded_active else 0)
             if p >= floor:
-                out.append(Condition(AlarmKind.degraded_state, Priority(severity),
-                                     f"degraded state {identified} identified (belief {p:.2f})",
-                                     {"model": identified, "belief": p}, source=identified))
+                out.append(
+                    Condition(
+                        AlarmKind.degraded_state,
+                        Priority(severity),
+                        f"degraded state {identified} identified (belief {p:.2f})",
+                        {"model": identified, "belief": p},
+                        source=identified,
+                    )
+                )
         if mahalanobis2 is not None and np.all(mahalanobis2 > self.outside_limit):
-            out.append(Condition(AlarmKind.outside_model_set, Priority.medium,
-                                 "no candidate model explains the observation",
-                                 {"min_mahalanobis2": float(np.min(mahalanobis2)), "limit": self.outside_limit}))
+            out.append(
+                Condition(
+                    AlarmKind.outside_model_set,
+                    Priority.medium,
+                    "no candidate model explains the observation",
+                    {"min_mahalanobis2": float(np.min(mahalanobis2)), "limit": self.outside_limit},
+                )
+            )
         if margins and self._jacobian is not None and u is not None and y is not None:
             dcdy = np.asarray(self._jacobian(u, y))
             c_sigma = np.sqrt((dcdy**2) @ self.output_sigma**2)
@@ -124,7 +164,13 @@ class AlarmConditions:
                 held = (AlarmKind.constraint_violation.value, name) in active
                 if margin < -(clear if held else deadband) * s:
                     c = next(c for c in self.case.constraints() if c.name == name)
-                    out.append(Condition(AlarmKind.constraint_violation, Priority.high,
-                                         f"{name} outside [{c.lower}, {c.upper}] {c.unit} by {-margin:.4g}",
-                                         {"margin": margin, "deadband": deadband * s}, source=name))
+                    out.append(
+                        Condition(
+                            AlarmKind.constraint_violation,
+                            Priority.high,
+                            f"{name} outside [{c.lower}, {c.upper}] {c.unit} by {-margin:.4g}",
+                            {"margin": margin, "deadband": deadband * s},
+                            source=name,
+                        )
+                    )
         return out

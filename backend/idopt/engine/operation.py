@@ -63,8 +63,13 @@ class Operation:
         if self.state.consecutive >= rule.consecutive:
             self.state.shutdown_cycle = cycle
             self.shutdown_cycles.append(cycle)
-            log.info("cycle %d: plant shut down after %d consecutive %s", cycle, rule.consecutive, rule.model,
-                     extra={"cycle": cycle})
+            log.info(
+                "cycle %d: plant shut down after %d consecutive %s",
+                cycle,
+                rule.consecutive,
+                rule.model,
+                extra={"cycle": cycle},
+            )
 
     def after(self, cycle: int) -> After:
         """The decision after cycle ``cycle``: a repair, the end of the run, or neither."""

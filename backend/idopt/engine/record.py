@@ -53,8 +53,11 @@ class TruthRecord(Record):
     """Noise-free facts of a simulated plant at the operating point; never seen by the policy."""
 
     state: str = Field(description="the plant's true state at its age: a model name, or 'A->B' while it blends")
-    health: Named = Field(default_factory=dict, description="weight of each candidate model in the plant (blend "
-                          "weights); empty in records stored before this field existed")
+    health: Named = Field(
+        default_factory=dict,
+        description="weight of each candidate model in the plant (blend "
+        "weights); empty in records stored before this field existed",
+    )
     y: Named = Field(description="noise-free outputs")
     phi: float = Field(description="economic cost at the applied input with the noise-free outputs")
     constraint_margins: Named = Field(default_factory=dict, description="margins of the true constraint values")
@@ -68,12 +71,19 @@ class InformationRecord(Record):
     entropy_prior: float = Field(description="H of the belief the measurement updated (after the Markov prediction)")
     entropy: float = Field(description="H of the belief after the update")
     gain: float = Field(description="entropy_prior - entropy: the information realised")
-    js: float = Field(description="JS of the predictions at the applied input under the prior belief: the "
-                                  "information expected (variational approximation, <= entropy_prior)")
-    saturation: Number = Field(default=None, description="js / entropy_prior: near 1, any input would settle "
-                                                         "the belief (null: prior entropy 0)")
-    pairwise_kl: dict[str, float] = Field(default_factory=dict, description="KL(N_m || N_n) = 1/2 |dz|^2_Sigma "
-                                          "of the predictions at the applied input, per pair 'm|n' (m before n)")
+    js: float = Field(
+        description="JS of the predictions at the applied input under the prior belief: the "
+        "information expected (variational approximation, <= entropy_prior)"
+    )
+    saturation: Number = Field(
+        default=None,
+        description="js / entropy_prior: near 1, any input would settle the belief (null: prior entropy 0)",
+    )
+    pairwise_kl: dict[str, float] = Field(
+        default_factory=dict,
+        description="KL(N_m || N_n) = 1/2 |dz|^2_Sigma "
+        "of the predictions at the applied input, per pair 'm|n' (m before n)",
+    )
 
 
 class OptimumRecord(Record):
@@ -96,8 +106,10 @@ class InputBand(Record):
 if TYPE_CHECKING:  # the union is built from the registry at run time
     PolicyDetails = Record
 else:
-    PolicyDetails = Annotated[Union[tuple(spec.details for spec in POLICIES.values())],  # noqa: UP007
-                              Field(discriminator="kind")]
+    PolicyDetails = Annotated[
+        Union[tuple(spec.details for spec in POLICIES.values())],  # noqa: UP007
+        Field(discriminator="kind"),
+    ]
 
 
 class CycleRecord(Record):
@@ -107,17 +119,21 @@ class CycleRecord(Record):
     plant_cycle: int = Field(description="the plant's age in cycles (restarts at a repair)")
     plant_state: PlantState
     true_state: str | None = Field(
-        default=None, description="the plant's true state (simulated) or the given label (replay); null if unknown")
+        default=None, description="the plant's true state (simulated) or the given label (replay); null if unknown"
+    )
     disturbance: Named = Field(default_factory=dict, description="known disturbances of the cycle")
     u_applied: Named = Field(description="input applied at this cycle")
     y_measured: Named | None = None
     dydu_measured: dict[str, Named] | None = Field(
-        default=None, description="gradient estimate, {output: {input: value}}")
+        default=None, description="gradient estimate, {output: {input: value}}"
+    )
     belief: Named | None = Field(default=None, description="posterior over the models after this cycle")
     belief_skipped: bool = Field(default=False, description="the as-coded skip rule left the belief unchanged")
     belief_monitor_only: bool = Field(
-        default=False, description="true when the policy does not identify or decide by this belief (the "
-        "baseline: least total modifier); the belief is then a monitor, not its identification (see identified)")
+        default=False,
+        description="true when the policy does not identify or decide by this belief (the "
+        "baseline: least total modifier); the belief is then a monitor, not its identification (see identified)",
+    )
     identified: str | None = None
     u_target: Named | None = Field(default=None, description="the policy's target u* before the input filter")
     u_next: Named = Field(description="input for the next cycle (held at a failure)")
@@ -132,12 +148,15 @@ class CycleRecord(Record):
     truth: TruthRecord | None = Field(default=None, description="simulated plants only")
     optimum: OptimumRecord | None = Field(default=None, description="simulated plants only")
     economic_gap: Number = Field(
-        default=None, description="truth.phi - optimum.phi; at a shut-down cycle 0 - optimum.phi (a stopped "
-        "plant produces nothing: the optimum's whole value is lost)")
+        default=None,
+        description="truth.phi - optimum.phi; at a shut-down cycle 0 - optimum.phi (a stopped "
+        "plant produces nothing: the optimum's whole value is lost)",
+    )
     alarms: list[AlarmEvent] = Field(default_factory=list)
     seconds: Number = Field(default=None, description="wall-clock seconds of the cycle (null with --no-timings)")
     phi_vs_baseline: Number = Field(
-        default=None, description="service only: phi minus that of the group's baseline run at this cycle")
+        default=None, description="service only: phi minus that of the group's baseline run at this cycle"
+    )
 
     @property
     def running(self) -> bool:
@@ -151,7 +170,9 @@ class CycleRecord(Record):
 
 #: record fields left out of the live stream (large, and the page does not draw them)
 NOT_STREAMED: dict[str, Any] = {
-    "dydu_measured": True, "mahalanobis2": True, "information": {"pairwise_kl": True},
+    "dydu_measured": True,
+    "mahalanobis2": True,
+    "information": {"pairwise_kl": True},
     "policy": {"alphas": True, "expected_cost": True},
 }
 
@@ -209,7 +230,10 @@ class RunResult(Record):
     shutdown_model: str | None = None
     summary: RunSummary
     observations: str | None = Field(default=None, description="replay: the observations file")
-    numerics: dict | None = Field(default=None, description="how the NLPs were solved: the numerics profile "
-                                                            "and its IPOPT options (idopt.model.numerics)")
+    numerics: dict | None = Field(
+        default=None,
+        description="how the NLPs were solved: the numerics profile and its IPOPT options (idopt.model.numerics)",
+    )
     resolved_scenario: dict[str, Any] | None = Field(
-        default=None, description="the scenario exactly as run, every field explicit (idopt run of it repeats the run)")
+        default=None, description="the scenario exactly as run, every field explicit (idopt run of it repeats the run)"
+    )

@@ -50,15 +50,25 @@ class Run:
             :class:`idopt.plant.Plant` or :class:`idopt.controller.policies.Policy`).
     """
 
-    def __init__(self, scenario, algorithm: str | None = None, seed: int | None = None,
-                 noise_file: str | None = None, cycles: int | None = None,
-                 observations: list[RecordedCycle] | None = None, external: bool = False,
-                 rebuild_nlps: bool = False, plant: Plant | None = None, policy: Policy | None = None):
+    def __init__(
+        self,
+        scenario,
+        algorithm: str | None = None,
+        seed: int | None = None,
+        noise_file: str | None = None,
+        cycles: int | None = None,
+        observations: list[RecordedCycle] | None = None,
+        external: bool = False,
+        rebuild_nlps: bool = False,
+        plant: Plant | None = None,
+        policy: Policy | None = None,
+    ):
         self.scenario = sc = scenario
         self.algorithm = AlgorithmName(algorithm or sc.algorithm)
         self.seed = sc.seed if seed is None else int(seed)
-        parts = assemble(sc, self.algorithm, self.seed, noise_file, cycles, observations, external, rebuild_nlps,
-                         plant, policy)
+        parts = assemble(
+            sc, self.algorithm, self.seed, noise_file, cycles, observations, external, rebuild_nlps, plant, policy
+        )
         self.case, self.models, self.plant, self.policy = parts.case, parts.models, parts.plant, parts.policy
         self.names = [m.name for m in self.models]
         self.inputs, self.outputs = self.case.input_names, self.case.output_names
@@ -66,10 +76,16 @@ class Run:
         self.observation_model = parts.observation_model
         self.belief, self.modifiers, self.estimator = parts.belief, parts.modifiers, parts.estimator
         self.operation = Operation(sc.shutdown, sc.maintenance, self.horizon, can_repair=self.plant.applies_inputs)
-        self.conditions = AlarmConditions(self.case, self.observation_model, sc.alarms, sc.shutdown,
-                                          uses_belief=identifies_by_belief(self.algorithm))
-        self.recorder = Recorder(self.case, self.names, parts.optimum, sc.filters.k_u,
-                                 belief_monitor_only=not identifies_by_belief(self.algorithm))
+        self.conditions = AlarmConditions(
+            self.case, self.observation_model, sc.alarms, sc.shutdown, uses_belief=identifies_by_belief(self.algorithm)
+        )
+        self.recorder = Recorder(
+            self.case,
+            self.names,
+            parts.optimum,
+            sc.filters.k_u,
+            belief_monitor_only=not identifies_by_belief(self.algorithm),
+        )
         self.alarms = AlarmTracker(self.conditions.rules())
         self.cycle = 0
         self.u = self.u0.copy()
@@ -132,10 +148,12 @@ class Run:
         k = self.cycle
         identified, belief = self.belief.map_estimate(), self.belief.as_dict()
         alarms = self._alarms(solver_status=None, identified=identified, belief=belief)
-        record = self.recorder.failed_plant(k, self.plant_cycle, np.asarray(u, dtype=float), belief, identified,
-                                            reason, alarms)
-        record = record.model_copy(update={"solver": SolverOutcome(status="observation_withheld", seconds=0.0,
-                                                                   message=reason)})
+        record = self.recorder.failed_plant(
+            k, self.plant_cycle, np.asarray(u, dtype=float), belief, identified, reason, alarms
+        )
+        record = record.model_copy(
+            update={"solver": SolverOutcome(status="observation_withheld", seconds=0.0, message=reason)}
+        )
         self.records.append(record)
         self.finished = self.operation.after(k) is After.end
         return record
@@ -146,20 +164,27 @@ class Run:
         except PlantFailure as exc:
             log.warning("cycle %d: %s", k, exc, extra={"cycle": k})
             identified = self.belief.map_estimate()
-            alarms = self._alarms(solver_status="plant_solve_failed", identified=identified,
-                                  belief=self.belief.as_dict())
-            return self.recorder.failed_plant(k, self.plant_cycle, self.u, self.belief.as_dict(), identified,
-                                              str(exc), alarms)
+            alarms = self._alarms(
+                solver_status="plant_solve_failed", identified=identified, belief=self.belief.as_dict()
+            )
+            return self.recorder.failed_plant(
+                k, self.plant_cycle, self.u, self.belief.as_dict(), identified, str(exc), alarms
+            )
         obs = reading.observation
         self.observations_log.append((obs, reading.label))
         u_k = obs.u
         theta = self.estimator.update(obs, obs.disturbance, reading.truth)
         thetas = np.tile(theta, (len(self.models), 1))
         # as coded, every model solve and NLP starts from the noise-free plant state
-        starts = (np.tile(reading.truth.x, (len(self.models), 1))
-                  if self.scenario.nlp_start == NlpStart.plant_state and reading.truth is not None else None)
-        predictions = [m.solve(u_k, theta, x)
-                       for m, x in zip(self.models, self._model_x if starts is None else starts, strict=True)]
+        starts = (
+            np.tile(reading.truth.x, (len(self.models), 1))
+            if self.scenario.nlp_start == NlpStart.plant_state and reading.truth is not None
+            else None
+        )
+        predictions = [
+            m.solve(u_k, theta, x)
+            for m, x in zip(self.models, self._model_x if starts is None else starts, strict=True)
+        ]
         failed_models = [n for n, p in zip(self.names, predictions, strict=True) if not p.success]
         for i, p in enumerate(predictions):
             if p.success:
@@ -174,18 +199,30 @@ class Run:
             log_lik = self.observation_model.log_density(residuals)
             skip = self.belief.skip
             scaled = self.observation_model.log_density(residuals, skip.scale) if skip else None
-            expected = measurement_information(self.belief.predicted(),
-                                               self.observation_model.whiten(residuals))  # KL needs differences only
+            expected = measurement_information(
+                self.belief.predicted(), self.observation_model.whiten(residuals)
+            )  # KL needs differences only
             self.belief.step(log_lik, scaled)
             information = self._information(expected)
-            self.modifiers.update(obs.y, obs.dydu, np.array([p.y for p in predictions]),
-                                  np.array([p.dydu for p in predictions]))
-            ctx = CycleContext(k, obs, self._decision_thetas(k, theta, thetas), predictions, self.modifiers,
-                               self.belief, starts, input_gain=self._input_filter(k, obs))
+            self.modifiers.update(
+                obs.y, obs.dydu, np.array([p.y for p in predictions]), np.array([p.dydu for p in predictions])
+            )
+            ctx = CycleContext(
+                k,
+                obs,
+                self._decision_thetas(k, theta, thetas),
+                predictions,
+                self.modifiers,
+                self.belief,
+                starts,
+                input_gain=self._input_filter(k, obs),
+            )
             decision = self.policy.decide(ctx)
             if decision.stop:  # on_solver_failure: stop, as the original code did
-                raise SolverFailure(f"cycle {k}: the {self.algorithm.value} solve failed ({decision.status}); "
-                                    f"the run stops (on_solver_failure: {self.scenario.on_solver_failure})")
+                raise SolverFailure(
+                    f"cycle {k}: the {self.algorithm.value} solve failed ({decision.status}); "
+                    f"the run stops (on_solver_failure: {self.scenario.on_solver_failure})"
+                )
 
         k_u = self._input_filter(k, obs) if decision.input_gain is None else decision.input_gain
         # On a failure the input is held: no move without a solver behind it.
@@ -195,30 +232,69 @@ class Run:
         self.operation.identified(k, decision.identified)
         belief = self.belief.as_dict()
         margins = self.case.constraint_margins(obs.u, obs.y)
-        alarms = self._alarms(solver_status=decision.status, identified=decision.identified, belief=belief,
-                              mahalanobis2=mahalanobis2, u=obs.u, y=obs.y, margins=margins,
-                              held=decision.u_target is None,
-                              total_modifier=getattr(decision.details, "total_modifier", None))
-        return self.recorder.operating(k, self.plant_cycle, reading, belief, self.belief.last_skipped, decision,
-                                       u_next, mahalanobis2, alarms, information)
+        alarms = self._alarms(
+            solver_status=decision.status,
+            identified=decision.identified,
+            belief=belief,
+            mahalanobis2=mahalanobis2,
+            u=obs.u,
+            y=obs.y,
+            margins=margins,
+            held=decision.u_target is None,
+            total_modifier=getattr(decision.details, "total_modifier", None),
+        )
+        return self.recorder.operating(
+            k,
+            self.plant_cycle,
+            reading,
+            belief,
+            self.belief.last_skipped,
+            decision,
+            u_next,
+            mahalanobis2,
+            alarms,
+            information,
+        )
 
     def _information(self, expected: MeasurementInformation) -> InformationRecord:
         """The cycle's information record: the expectation at u_k and the belief's realised change."""
         after = entropy(self.belief.probabilities)
         n = len(self.names)
         kl = {f"{self.names[i]}|{self.names[j]}": float(expected.kl[i, j]) for i in range(n) for j in range(i + 1, n)}
-        return InformationRecord(entropy_prior=expected.entropy_prior, entropy=after,
-                                 gain=expected.entropy_prior - after, js=expected.js,
-                                 saturation=expected.saturation, pairwise_kl=kl)
+        return InformationRecord(
+            entropy_prior=expected.entropy_prior,
+            entropy=after,
+            gain=expected.entropy_prior - after,
+            js=expected.js,
+            saturation=expected.saturation,
+            pairwise_kl=kl,
+        )
 
-    def _alarms(self, solver_status: str | None, identified: str | None = None, belief: dict | None = None,
-                mahalanobis2: np.ndarray | None = None, u: np.ndarray | None = None, y: np.ndarray | None = None,
-                margins: dict | None = None, held: bool = True,
-                total_modifier: dict | None = None) -> list[dict]:
+    def _alarms(
+        self,
+        solver_status: str | None,
+        identified: str | None = None,
+        belief: dict | None = None,
+        mahalanobis2: np.ndarray | None = None,
+        u: np.ndarray | None = None,
+        y: np.ndarray | None = None,
+        margins: dict | None = None,
+        held: bool = True,
+        total_modifier: dict | None = None,
+    ) -> list[dict]:
         conditions = self.conditions.evaluate(
-            solver_status=solver_status, input_held=held, shut_down_at=self.operation.state.shutdown_cycle,
-            identified=identified, belief=belief, mahalanobis2=mahalanobis2, u=u, y=y, margins=margins or {},
-            total_modifier=total_modifier, active=frozenset(self.alarms.active_keys()))
+            solver_status=solver_status,
+            input_held=held,
+            shut_down_at=self.operation.state.shutdown_cycle,
+            identified=identified,
+            belief=belief,
+            mahalanobis2=mahalanobis2,
+            u=u,
+            y=y,
+            margins=margins or {},
+            total_modifier=total_modifier,
+            active=frozenset(self.alarms.active_keys()),
+        )
         return self.alarms.evaluate(self.cycle, conditions)
 
     def _upcoming_disturbance(self, k: int) -> np.ndarray:
@@ -228,8 +304,11 @@ class Run:
     def _input_filter(self, k: int, obs: Observation) -> float:
         """K_u, except 1 (the whole move) when a fed-forward known disturbance changes at k+1: a
         scheduled step is not noise, and filtering it holds the plant off its constraints for cycles."""
-        if (self.scenario.feedforward_disturbance and self.case.disturbances
-                and not np.allclose(self._upcoming_disturbance(k), obs.disturbance)):
+        if (
+            self.scenario.feedforward_disturbance
+            and self.case.disturbances
+            and not np.allclose(self._upcoming_disturbance(k), obs.disturbance)
+        ):
             return 1.0
         return self.scenario.filters.k_u
 
@@ -256,12 +335,16 @@ class Run:
             return [None if not np.isfinite(v) else float(v) for v in np.ravel(a)]
 
         return {
-            "cycle": self.cycle, "finished": self.finished, "u": self.u.tolist(),
+            "cycle": self.cycle,
+            "finished": self.finished,
+            "u": self.u.tolist(),
             "plant": self.plant.state(),
             "model_x": [np.asarray(x).tolist() for x in self._model_x],
             "belief_log_p": finite(self.belief.log_p),
-            "epsilon": self.modifiers.epsilon.tolist(), "lam": self.modifiers.lam.tolist(),
-            "estimator": self.estimator.state(), "alarms": self.alarms.state(),
+            "epsilon": self.modifiers.epsilon.tolist(),
+            "lam": self.modifiers.lam.tolist(),
+            "estimator": self.estimator.state(),
+            "alarms": self.alarms.state(),
             "operation": self.operation.to_state(),
         }
 
@@ -292,12 +375,20 @@ class Run:
     def result(self) -> RunResult:
         """The run so far (the ``--out`` file)."""
         return RunResult(
-            scenario=self.scenario.name, case=self.case.name, algorithm=self.algorithm.value,
-            method=self.scenario.method.value, seed=self.seed, noise=self.noise_source, models=self.names,
-            inputs=self.inputs, outputs=self.outputs,
-            constraints=[ConstraintInfo(name=c.name, unit=c.unit, lower=c.lower, upper=c.upper)
-                         for c in self.case.constraints()],
-            cycles=self.records, shutdown_cycle=self.shutdown_cycles[0] if self.shutdown_cycles else None,
+            scenario=self.scenario.name,
+            case=self.case.name,
+            algorithm=self.algorithm.value,
+            method=self.scenario.method.value,
+            seed=self.seed,
+            noise=self.noise_source,
+            models=self.names,
+            inputs=self.inputs,
+            outputs=self.outputs,
+            constraints=[
+                ConstraintInfo(name=c.name, unit=c.unit, lower=c.lower, upper=c.upper) for c in self.case.constraints()
+            ],
+            cycles=self.records,
+            shutdown_cycle=self.shutdown_cycles[0] if self.shutdown_cycles else None,
             shutdown_cycles=list(self.shutdown_cycles),
             shutdown_model=self.scenario.shutdown.model if self.scenario.shutdown else None,
             summary=summarize(self.case, self.records, self.names),

@@ -1,7 +1,7 @@
 """The JSON Schemas of the run file and of one cycle record, exported for the page and for users.
 
-    python -m idopt.engine.schema            # write docs/schema/{cycle,run}.json
-    python -m idopt.engine.schema --check    # exit 1 if the committed files are not current
+python -m idopt.engine.schema            # write docs/schema/{cycle,run}.json
+python -m idopt.engine.schema --check    # exit 1 if the committed files are not current
 """
 
 from __future__ import annotations
@@ -21,8 +21,10 @@ MODELS: dict[str, type[BaseModel]] = {"cycle.json": CycleRecord, "run.json": Run
 
 def schemas() -> dict[str, str]:
     """File name -> JSON text of each schema (serialization mode: what the files and the API hold)."""
-    return {name: json.dumps(model.model_json_schema(mode="serialization"), indent=1, sort_keys=True) + "\n"
-            for name, model in MODELS.items()}
+    return {
+        name: json.dumps(model.model_json_schema(mode="serialization"), indent=1, sort_keys=True) + "\n"
+        for name, model in MODELS.items()
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

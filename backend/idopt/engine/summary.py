@@ -46,24 +46,33 @@ def summarize(case: CaseStudy, records: list[CycleRecord], models: list[str]) ->
     for state, start, end, ids in phases(records):
         counts = Counter(m for m in ids if m is not None)
         pure = state in models
-        table.append(PhaseSummary(
-            state=state, start=start, end=end, cycles=len(ids),
-            most_identified=counts.most_common(1)[0][0] if counts else None,
-            identified_counts=dict(counts),
-            fraction_correct=(sum(m == state for m in ids) / len(ids)) if pure else None,
-            first_correct_cycle=first_cycle(ids, state, start) if pure else None,
-            held_from_cycle=held_from(ids, state, start) if pure else None,
-        ))
+        table.append(
+            PhaseSummary(
+                state=state,
+                start=start,
+                end=end,
+                cycles=len(ids),
+                most_identified=counts.most_common(1)[0][0] if counts else None,
+                identified_counts=dict(counts),
+                fraction_correct=(sum(m == state for m in ids) / len(ids)) if pure else None,
+                first_correct_cycle=first_cycle(ids, state, start) if pure else None,
+                held_from_cycle=held_from(ids, state, start) if pure else None,
+            )
+        )
     running = [r for r in records if r.running]
     gaps = [r.economic_gap for r in running if r.economic_gap is not None]
     production = [r.production for r in records if r.production is not None]
     failures = sum(1 for r in running if r.solver.status != "ok")
     raised = Counter(a.kind for r in records for a in r.alarms if a.event == "raised")
     return RunSummary(
-        phases=table, cycles=len(records), operating_cycles=len(running),
+        phases=table,
+        cycles=len(records),
+        operating_cycles=len(running),
         mean_economic_gap=float(np.mean(gaps)) if gaps else None,
         total_economic_gap=float(np.sum(gaps)) if gaps else None,
         objective_unit=case.objective_unit,
         total_production=float(np.sum(production)) if production else None,
-        production_unit=case.production_unit, solver_failures=failures, alarms_raised=dict(raised),
+        production_unit=case.production_unit,
+        solver_failures=failures,
+        alarms_raised=dict(raised),
     )

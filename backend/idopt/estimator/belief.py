@@ -56,8 +56,9 @@ def apply_floor(log_p: np.ndarray, floor: float) -> np.ndarray:
 
 def predict(log_p: np.ndarray, transition: np.ndarray) -> np.ndarray:
     """Markov prediction rho^- = T^T rho, with T[i, j] = P(model j at k | model i at k-1)."""
-    log_t = np.log(np.asarray(transition, dtype=float), where=transition > 0,
-                   out=np.full(np.shape(transition), -np.inf))
+    log_t = np.log(
+        np.asarray(transition, dtype=float), where=transition > 0, out=np.full(np.shape(transition), -np.inf)
+    )
     return normalize_log(logsumexp(normalize_log(log_p)[:, None] + log_t, axis=0))
 
 
@@ -81,8 +82,14 @@ class Belief:
         skip: optional :class:`SkipRule` (as-coded subsea only).
     """
 
-    def __init__(self, names: list[str], prior: np.ndarray, floor: float | None = None,
-                 transition: np.ndarray | None = None, skip: SkipRule | None = None):
+    def __init__(
+        self,
+        names: list[str],
+        prior: np.ndarray,
+        floor: float | None = None,
+        transition: np.ndarray | None = None,
+        skip: SkipRule | None = None,
+    ):
         self.names = list(names)
         self.prior = np.asarray(prior, dtype=float)
         self.log_p = normalize_log(np.log(self.prior))
@@ -113,7 +120,8 @@ class Belief:
         if self.transition is not None:
             self.log_p = predict(self.log_p, self.transition)
         self.last_skipped = bool(
-            self.skip is not None and log_density_scaled is not None
+            self.skip is not None
+            and log_density_scaled is not None
             and logsumexp(log_density_scaled) <= np.log(self.skip.threshold)
         )
         if self.last_skipped:

@@ -50,8 +50,11 @@ class GaussianObservationModel:
 
     def log_density(self, residuals: np.ndarray, scale: float = 1.0) -> np.ndarray:
         """log N(sqrt(scale) r; 0, scale Sigma) per row, shape (M,). ``scale`` only shifts it."""
-        return (-0.5 * self.mahalanobis2(residuals) - 0.5 * self.dim * np.log(2 * np.pi)
-                - 0.5 * (self.log_det + self.dim * np.log(scale)))
+        return (
+            -0.5 * self.mahalanobis2(residuals)
+            - 0.5 * self.dim * np.log(2 * np.pi)
+            - 0.5 * (self.log_det + self.dim * np.log(scale))
+        )
 
     def outlier_threshold(self, p_value: float) -> float:
         """Mahalanobis^2 above which an observation is improbable at level p (chi-square, d dof)."""
@@ -81,6 +84,7 @@ def sample_covariance(samples: np.ndarray) -> np.ndarray:
     """Unbiased sample covariance of observations, shape (N, d) -> (d, d)."""
     samples = np.asarray(samples, dtype=float)
     if samples.shape[0] <= samples.shape[1]:
-        raise CovarianceError(f"need more observations than the {samples.shape[1]} entries of f; "
-                              f"got {samples.shape[0]}")
+        raise CovarianceError(
+            f"need more observations than the {samples.shape[1]} entries of f; got {samples.shape[0]}"
+        )
     return np.cov(samples, rowvar=False, ddof=1)

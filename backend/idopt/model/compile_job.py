@@ -30,8 +30,9 @@ def compile_library(cc: str, source: Path, target: Path) -> int:
                 return 0
             partial = folder / "nlp.so"
             try:
-                done = subprocess.run([cc, *FLAGS, str(source), "-o", str(partial)], capture_output=True,
-                                      text=True, timeout=TIMEOUT_S)
+                done = subprocess.run(
+                    [cc, *FLAGS, str(source), "-o", str(partial)], capture_output=True, text=True, timeout=TIMEOUT_S
+                )
                 reason = f"{cc} exit {done.returncode}: {done.stderr.strip()[-1000:]}"
                 ok = done.returncode == 0 and partial.is_file()
             except subprocess.TimeoutExpired:

@@ -83,8 +83,9 @@ class Library:
         self._done.set()
 
 
-def library(key: str, functions: Callable[[], list[ca.Function]], cache_dir: Path,
-            wait: bool = False) -> Library | None:
+def library(
+    key: str, functions: Callable[[], list[ca.Function]], cache_dir: Path, wait: bool = False
+) -> Library | None:
     """The compiled library of the problem ``key``, compiled if need be; None where none will exist.
 
     Args:
@@ -106,12 +107,20 @@ def library(key: str, functions: Callable[[], list[ca.Function]], cache_dir: Pat
     if fresh:
         failed = path.with_suffix(".failed")
         if cc is None:
-            _say_once("no-compiler", "no C compiler found (gcc or cc; or set CC): the NLP functions stay "
-                      "interpreted, which is slower; install gcc to compile them")
+            _say_once(
+                "no-compiler",
+                "no C compiler found (gcc or cc; or set CC): the NLP functions stay "
+                "interpreted, which is slower; install gcc to compile them",
+            )
             lib._finish(False)
         elif failed.is_file():
-            _say_once(f"failed-{name}", "an earlier compile of %s failed (%s); the NLP functions stay interpreted "
-                      "(delete that file to try again)", path, failed.read_text().strip()[:300])
+            _say_once(
+                f"failed-{name}",
+                "an earlier compile of %s failed (%s); the NLP functions stay interpreted "
+                "(delete that file to try again)",
+                path,
+                failed.read_text().strip()[:300],
+            )
             lib._finish(False)
         elif wait:
             _compile(lib, cc, functions)
@@ -154,9 +163,13 @@ def _compile(lib: Library, cc: str, functions: Callable[[], list[ca.Function]]) 
             for fn in functions():
                 generator.add(fn)
             source = generator.generate(folder + os.sep)
-        job = subprocess.Popen([sys.executable, compile_job.__file__, cc, source, str(lib.path)],
-                               stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               start_new_session=True)  # outlives this process if it must
+        job = subprocess.Popen(
+            [sys.executable, compile_job.__file__, cc, source, str(lib.path)],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )  # outlives this process if it must
         job.wait()
         ok = lib.path.is_file()
         if ok:
@@ -164,10 +177,18 @@ def _compile(lib: Library, cc: str, functions: Callable[[], list[ca.Function]]) 
         else:
             failed = lib.path.with_suffix(".failed")
             reason = failed.read_text().strip()[-500:] if failed.is_file() else f"exit {job.returncode}"
-            _say_once(f"failed-{lib.path.name}", "compiling NLP functions into %s failed (%s); they stay "
-                      "interpreted", lib.path, reason)
+            _say_once(
+                f"failed-{lib.path.name}",
+                "compiling NLP functions into %s failed (%s); they stay interpreted",
+                lib.path,
+                reason,
+            )
     except (OSError, RuntimeError) as exc:
-        _say_once(f"oserror-{lib.path.parent}", "cannot compile NLP functions into %s (%s); they stay "
-                  "interpreted (IDOPT_CACHE_DIR sets the folder)", lib.path.parent, exc)
+        _say_once(
+            f"oserror-{lib.path.parent}",
+            "cannot compile NLP functions into %s (%s); they stay interpreted (IDOPT_CACHE_DIR sets the folder)",
+            lib.path.parent,
+            exc,
+        )
     finally:
         lib._finish(ok)

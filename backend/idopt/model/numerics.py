@@ -94,8 +94,10 @@ class Numerics:
     def describe(self) -> dict:
         """JSON-ready, for the run file: the profile and every IPOPT option it sets. Not whether
         functions were compiled: that changes no number of the run."""
-        return {"profile": self.profile.value,
-                "ipopt": {k.removeprefix("ipopt."): v for k, v in self.ipopt.items() if k.startswith("ipopt.")}}
+        return {
+            "profile": self.profile.value,
+            "ipopt": {k.removeprefix("ipopt."): v for k, v in self.ipopt.items() if k.startswith("ipopt.")},
+        }
 
 
 def _choice(variable: str, kind: type[E], default: E) -> E:
@@ -114,5 +116,10 @@ def current() -> Numerics:
     cache_dir = Path(os.environ["IDOPT_CACHE_DIR"]) if os.environ.get("IDOPT_CACHE_DIR") else default_cache_dir()
     if profile is Profile.reference:
         return Numerics(profile, dict(BASE_IPOPT_OPTIONS), CompileMode.off, share=False, cache_dir=cache_dir)
-    return Numerics(profile, {**BASE_IPOPT_OPTIONS, **FAST_IPOPT_OPTIONS},
-                    _choice("IDOPT_COMPILE", CompileMode, CompileMode.background), share=True, cache_dir=cache_dir)
+    return Numerics(
+        profile,
+        {**BASE_IPOPT_OPTIONS, **FAST_IPOPT_OPTIONS},
+        _choice("IDOPT_COMPILE", CompileMode, CompileMode.background),
+        share=True,
+        cache_dir=cache_dir,
+    )

@@ -50,8 +50,7 @@ class SteadyState:
     status: str
 
     def copy(self) -> SteadyState:
-        return dataclasses.replace(self, x=self.x.copy(), y=self.y.copy(), dxdu=self.dxdu.copy(),
-                                   dydu=self.dydu.copy())
+        return dataclasses.replace(self, x=self.x.copy(), y=self.y.copy(), dxdu=self.dxdu.copy(), dydu=self.dydu.copy())
 
 
 class ModelFunctions:
@@ -75,14 +74,18 @@ class ModelFunctions:
 
     def _rootfinder(self) -> ca.Function:
         with SYMBOLIC_LOCK:
-            return ca.rootfinder(f"{self.name}_root", "newton", self.residual_of_x,
-                                 {"error_on_fail": False, "max_iter": 100, "show_eval_warnings": False})
+            return ca.rootfinder(
+                f"{self.name}_root",
+                "newton",
+                self.residual_of_x,
+                {"error_on_fail": False, "max_iter": 100, "show_eval_warnings": False},
+            )
 
     def _feasibility_solver(self) -> ca.Function:
         with SYMBOLIC_LOCK:
             x = ca.SX.sym("x", self.n_x)
             p = ca.SX.sym("p", self.residual_of_x.size1_in(1))
-            f = self.residual(x, p[: self.n_u], p[self.n_u:])
+            f = self.residual(x, p[: self.n_u], p[self.n_u :])
             return ca.nlpsol(f"{self.name}_feasibility", "ipopt", {"x": x, "p": p, "f": 0, "g": f}, IPOPT_OPTIONS)
 
     @property
@@ -186,8 +189,9 @@ class SteadyStateModel:
         f = np.asarray(self._functions.residual_of_x(x, p)).ravel()
         return bool(np.all(np.isfinite(f)) and np.max(np.abs(f)) < RESIDUAL_TOLERANCE)
 
-    def at(self, x: np.ndarray, u: np.ndarray, theta: np.ndarray, success: bool = True,
-           status: str = "given") -> SteadyState:
+    def at(
+        self, x: np.ndarray, u: np.ndarray, theta: np.ndarray, success: bool = True, status: str = "given"
+    ) -> SteadyState:
         """Outputs and sensitivities at a known steady state ``x``."""
         jx, ju = (np.asarray(j) for j in self._functions.jacobians(x, u, theta))
         try:

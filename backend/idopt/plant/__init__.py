@@ -7,5 +7,15 @@ from idopt.plant.observation import Observation, PlantTruth, Reading
 from idopt.plant.protocol import Plant, PlantFailure, PlantUnavailable
 from idopt.plant.recorded import RecordedCycle, RecordedPlant, ReplayError
 
-__all__ = ["ExternalPlant", "Observation", "Plant", "PlantFailure", "PlantTruth", "PlantUnavailable", "Reading",
-           "RecordedCycle", "RecordedPlant", "ReplayError"]
+__all__ = [
+    "ExternalPlant",
+    "Observation",
+    "Plant",
+    "PlantFailure",
+    "PlantTruth",
+    "PlantUnavailable",
+    "Reading",
+    "RecordedCycle",
+    "RecordedPlant",
+    "ReplayError",
+]

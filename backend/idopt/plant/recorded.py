@@ -105,8 +105,9 @@ def read_observations(path: str | Path, case: Signature) -> list[RecordedCycle]:
             raise ReplayError(f"{path}:{line}: {exc}") from None
         label = (row.get("label") or "").strip() or None
         if label is not None and not all(part in case.model_names for part in label.split("->")):
-            raise ReplayError(f"{path}:{line}: label {label!r} is not a model of {case.name} "
-                              f"(or a blend 'A->B' of two)")
+            raise ReplayError(
+                f"{path}:{line}: label {label!r} is not a model of {case.name} (or a blend 'A->B' of two)"
+            )
         recorded.append(RecordedCycle(obs, label))
     if not recorded:
         raise ReplayError(f"{path}: no observations")

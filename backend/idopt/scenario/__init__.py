@@ -10,5 +10,14 @@ from idopt.scenario.loader import (
 )
 from idopt.scenario.schema import AlgorithmName, Method, Scenario
 
-__all__ = ["AlgorithmName", "Method", "Scenario", "ScenarioError", "ScenarioProblem", "load_scenario",
-           "parse_scenario", "reference_dir", "scenarios_dir"]
+__all__ = [
+    "AlgorithmName",
+    "Method",
+    "Scenario",
+    "ScenarioError",
+    "ScenarioProblem",
+    "load_scenario",
+    "parse_scenario",
+    "reference_dir",
+    "scenarios_dir",
+]

@@ -63,8 +63,11 @@ def _case_checks(sc) -> list[ScenarioProblem]:
     out = []
     inputs = {v.name: v for v in case.inputs}
     if set(sc.initial_input) != set(inputs):
-        out.append(ScenarioProblem("initial_input", f"expected exactly the inputs {sorted(inputs)}, "
-                                                    f"got {sorted(sc.initial_input)}"))
+        out.append(
+            ScenarioProblem(
+                "initial_input", f"expected exactly the inputs {sorted(inputs)}, got {sorted(sc.initial_input)}"
+            )
+        )
     for name, value in sc.initial_input.items():
         v = inputs.get(name)
         if v is not None and not v.lower <= value <= v.upper:
@@ -76,14 +79,22 @@ def _case_checks(sc) -> list[ScenarioProblem]:
         span = v.upper - v.lower
         if h is not None and math.isfinite(span) and not 1e-9 * span <= h <= span / 2:
             loc = f"probe_step.{name}" if isinstance(sc.probe_step, dict) else "probe_step"
-            out.append(ScenarioProblem(loc, f"the step for {name} must lie in [{1e-9 * span:.3g}, {span / 2:.3g}] "
-                                            f"{v.unit} (half the input's range [{v.lower}, {v.upper}] at most)"))
+            out.append(
+                ScenarioProblem(
+                    loc,
+                    f"the step for {name} must lie in [{1e-9 * span:.3g}, {span / 2:.3g}] "
+                    f"{v.unit} (half the input's range [{v.lower}, {v.upper}] at most)",
+                )
+            )
     models = list(case.model_names)
     if isinstance(sc.belief.prior, dict) and set(sc.belief.prior) != set(models):
         out.append(ScenarioProblem("belief.prior", f"expected a probability for each model {models}"))
     tr = sc.belief.transition
-    if tr is not None and tr.matrix is not None and (
-            len(tr.matrix) != len(models) or any(len(r) != len(models) for r in tr.matrix)):
+    if (
+        tr is not None
+        and tr.matrix is not None
+        and (len(tr.matrix) != len(models) or any(len(r) != len(models) for r in tr.matrix))
+    ):
         out.append(ScenarioProblem("belief.transition.matrix", f"must be {len(models)} x {len(models)}"))
     if sc.shutdown is not None and sc.shutdown.model not in models:
         out.append(ScenarioProblem("shutdown.model", f"must be one of {models}"))
@@ -93,8 +104,11 @@ def _case_checks(sc) -> list[ScenarioProblem]:
     measured = {*inputs, *case.output_names, *(d.name for d in case.disturbances)}
     for name, (lo, hi) in sc.measurement_ranges.items():
         if name not in measured:
-            out.append(ScenarioProblem(f"measurement_ranges.{name}", f"not a measured variable; expected one of "
-                                                                     f"{sorted(measured)}"))
+            out.append(
+                ScenarioProblem(
+                    f"measurement_ranges.{name}", f"not a measured variable; expected one of {sorted(measured)}"
+                )
+            )
         elif not lo < hi:
             out.append(ScenarioProblem(f"measurement_ranges.{name}", "must be [lower, upper] with lower < upper"))
     out += [ScenarioProblem(f"plant.{loc}", msg) for loc, msg in case.check_parameters()]
@@ -116,8 +130,13 @@ def expand_shorthands(data: dict) -> dict:
     return data
 
 
-def parse_scenario(data: object, source: str = "<scenario>", base_dir: str | Path = ".",
-                   settings: Settings | None = None, confine: bool = False) -> Scenario:
+def parse_scenario(
+    data: object,
+    source: str = "<scenario>",
+    base_dir: str | Path = ".",
+    settings: Settings | None = None,
+    confine: bool = False,
+) -> Scenario:
     """Validate scenario data (a mapping) with its method presets; raise :class:`ScenarioError`.
     Reference files resolve in ``settings.reference_dir`` (default: this process's settings).
     ``confine``: the data files it names must lie in ``base_dir``, the scenarios folder or the
@@ -127,13 +146,16 @@ def parse_scenario(data: object, source: str = "<scenario>", base_dir: str | Pat
     data = expand_shorthands(data)
     case, method = data.get("case"), data.get("method", Method.paper.value)
     merged = deep_merge(preset(str(case), str(method)), data) if isinstance(case, str) else data
-    context = {"base_dir": Path(base_dir), "reference_dir": reference_dir(settings),
-               "roots": [scenarios_dir(settings)], "confine": confine}
+    context = {
+        "base_dir": Path(base_dir),
+        "reference_dir": reference_dir(settings),
+        "roots": [scenarios_dir(settings)],
+        "confine": confine,
+    }
     try:
         sc = _ADAPTER.validate_python(merged, context=context)
     except ValidationError as exc:
-        problems = [ScenarioProblem(_loc(e["loc"]), e["msg"].removeprefix("Value error, "))
-                    for e in exc.errors()]
+        problems = [ScenarioProblem(_loc(e["loc"]), e["msg"].removeprefix("Value error, ")) for e in exc.errors()]
         raise ScenarioError(source, problems) from None
     problems = _case_checks(sc)
     if problems:
@@ -150,8 +172,9 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
         candidate = scenarios_dir() / f"{name_or_path}{suffix}"
         if candidate.is_file():
             return candidate
-    raise ScenarioError(str(name_or_path), [ScenarioProblem("", f"no scenario file or named scenario "
-                                                                f"in {scenarios_dir()}")])
+    raise ScenarioError(
+        str(name_or_path), [ScenarioProblem("", f"no scenario file or named scenario in {scenarios_dir()}")]
+    )
 
 
 #: YAML's C parser where PyYAML has it (it does on every platform with wheels)
@@ -191,10 +214,19 @@ def check_yaml_events(text: str, source: str) -> None:
 
     for event in yaml.parse(text, Loader=_Loader):
         if isinstance(event, yaml.AliasEvent):
-            fail(path(), f"{_at(event.start_mark)}YAML aliases (*{event.anchor}) are not accepted in a scenario; "
-                         f"write the value out")
-        if not isinstance(event, yaml.ScalarEvent | yaml.MappingStartEvent | yaml.SequenceStartEvent
-                          | yaml.MappingEndEvent | yaml.SequenceEndEvent):
+            fail(
+                path(),
+                f"{_at(event.start_mark)}YAML aliases (*{event.anchor}) are not accepted in a scenario; "
+                f"write the value out",
+            )
+        if not isinstance(
+            event,
+            yaml.ScalarEvent
+            | yaml.MappingStartEvent
+            | yaml.SequenceStartEvent
+            | yaml.MappingEndEvent
+            | yaml.SequenceEndEvent,
+        ):
             continue
         if isinstance(event, yaml.MappingEndEvent | yaml.SequenceEndEvent):
             stack.pop()
@@ -209,8 +241,7 @@ def check_yaml_events(text: str, source: str) -> None:
                 fail(path(), f"{_at(event.start_mark)}mapping keys must be plain names")
             if event.value in frame[2]:
                 frame[3] = None
-                fail(path(event.value), f"{_at(event.start_mark)}duplicate key {event.value!r}: give each "
-                                        f"field once")
+                fail(path(event.value), f"{_at(event.start_mark)}duplicate key {event.value!r}: give each field once")
             frame[2].add(event.value)
             frame[1], frame[3] = False, event.value
             continue
@@ -231,8 +262,9 @@ def read_scenario_text(text: str, source: str) -> object:
         return yaml.load(text, Loader=_Loader)  # a safe loader; aliases were refused above
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
-        raise ScenarioError(source, [ScenarioProblem("", f"{_at(mark)}not valid YAML: "
-                                                         f"{getattr(exc, 'problem', exc)}")]) from None
+        raise ScenarioError(
+            source, [ScenarioProblem("", f"{_at(mark)}not valid YAML: {getattr(exc, 'problem', exc)}")]
+        ) from None
 
 
 def set_path(data: dict, path: str, value) -> dict:

@@ -90,9 +90,10 @@ CASE_PRESETS: dict[str, dict[str, dict]] = {
                     {"cycles": [201, None], "model": "D2"},
                 ],
                 # "oscillates between 11 MPa and 12 MPa every 50 SS periods" (Fig. 8)
-                "reservoir_pressure": {"segments": [{"cycles": [1, 50], "value": 11.0},
-                                                    {"cycles": [51, 100], "value": 12.0}],
-                                       "repeat_every": 100},
+                "reservoir_pressure": {
+                    "segments": [{"cycles": [1, 50], "value": 11.0}, {"cycles": [51, 100], "value": 12.0}],
+                    "repeat_every": 100,
+                },
             },
         },
         "as_coded": {
@@ -117,12 +118,18 @@ CASE_PRESETS: dict[str, dict[str, dict]] = {
                     {"cycles": [201, None], "model": "D2"},
                 ],
                 # MATLAB square(0.1 k): period 20 pi cycles
-                "reservoir_pressure": {"segments": [
-                    {"cycles": [1, 31], "value": 11.0}, {"cycles": [32, 62], "value": 12.0},
-                    {"cycles": [63, 94], "value": 11.0}, {"cycles": [95, 125], "value": 12.0},
-                    {"cycles": [126, 157], "value": 11.0}, {"cycles": [158, 188], "value": 12.0},
-                    {"cycles": [189, 219], "value": 11.0}, {"cycles": [220, 251], "value": 12.0},
-                ]},
+                "reservoir_pressure": {
+                    "segments": [
+                        {"cycles": [1, 31], "value": 11.0},
+                        {"cycles": [32, 62], "value": 12.0},
+                        {"cycles": [63, 94], "value": 11.0},
+                        {"cycles": [95, 125], "value": 12.0},
+                        {"cycles": [126, 157], "value": 11.0},
+                        {"cycles": [158, 188], "value": 12.0},
+                        {"cycles": [189, 219], "value": 11.0},
+                        {"cycles": [220, 251], "value": 12.0},
+                    ]
+                },
             },
         },
     },

@@ -48,8 +48,11 @@ class Strict(BaseModel):
 
 
 class NoiseSettings(Strict):
-    sigma: float = Field(gt=0, le=1e6, description="measurement noise standard deviation (output units), "
-                                                    "or a fraction of |y| when relative")
+    sigma: float = Field(
+        gt=0,
+        le=1e6,
+        description="measurement noise standard deviation (output units), or a fraction of |y| when relative",
+    )
     relative: bool = Field(default=False, description="sigma is a fraction of the current |y|")
     recorded: DataFile = Field(default=None, description="recorded standard normals; replaces the seeded noise")
 
@@ -63,9 +66,11 @@ class FilterSettings(Strict):
 
 
 class CovarianceEstimate(Strict):
-    observations: int = Field(ge=2, le=MAX_COVARIANCE_OBSERVATIONS,
-                              description="independent plant observations at the initial input (each one is "
-                                          "a plant solve at start-up)")
+    observations: int = Field(
+        ge=2,
+        le=MAX_COVARIANCE_OBSERVATIONS,
+        description="independent plant observations at the initial input (each one is a plant solve at start-up)",
+    )
 
 
 class CovarianceSettings(Strict):
@@ -74,8 +79,11 @@ class CovarianceSettings(Strict):
 
     file: DataFile = None
     estimate: CovarianceEstimate | None = None
-    exact: bool = Field(default=False, description="the noise model's true Sigma at the initial input (diagonal: "
-                                                   "independent draws per output and evaluation)")
+    exact: bool = Field(
+        default=False,
+        description="the noise model's true Sigma at the initial input (diagonal: "
+        "independent draws per output and evaluation)",
+    )
 
     _resolve = field_validator("file", mode="after")(resolve_data_file)
 
@@ -137,8 +145,13 @@ class BeliefSettings(Strict):
 
 #: on- and off-delay (cycles) of each alarm kind by default: a degraded state must be identified
 #: 3 cycles in a row to alarm and be gone 5; a solver failure or a shutdown alarms at once
-DEFAULT_ALARM_DELAYS = {"degraded_state": (3, 5), "constraint_violation": (2, 3), "outside_model_set": (2, 3),
-                        "solver_failure": (1, 2), "shutdown": (1, 1)}
+DEFAULT_ALARM_DELAYS = {
+    "degraded_state": (3, 5),
+    "constraint_violation": (2, 3),
+    "outside_model_set": (2, 3),
+    "solver_failure": (1, 2),
+    "shutdown": (1, 1),
+}
 
 
 class AlarmDelay(Strict):
@@ -147,25 +160,39 @@ class AlarmDelay(Strict):
 
 
 class AlarmSettings(Strict):
-    outside_model_set_p_value: float = Field(default=1e-3, gt=0, lt=1,
-                                             description="chi-square level below which no model explains f")
-    constraint_deadband_sigmas: float = Field(default=3.0, ge=0, le=100,
-                                              description="violation only beyond this many noise sigmas")
-    constraint_clear_sigmas: float = Field(default=1.0, ge=0, description="an active violation returns to normal "
-                                           "only within this many sigmas of the limit (deadband)")
-    degraded_belief: float = Field(default=0.5, ge=0, le=1, description="a belief policy's degraded-state alarm "
-                                   "needs at least this belief in the identified model")
-    degraded_belief_deadband: float = Field(default=0.2, ge=0, le=1, description="an active degraded-state alarm "
-                                            "holds down to degraded_belief minus this")
+    outside_model_set_p_value: float = Field(
+        default=1e-3, gt=0, lt=1, description="chi-square level below which no model explains f"
+    )
+    constraint_deadband_sigmas: float = Field(
+        default=3.0, ge=0, le=100, description="violation only beyond this many noise sigmas"
+    )
+    constraint_clear_sigmas: float = Field(
+        default=1.0,
+        ge=0,
+        description="an active violation returns to normal only within this many sigmas of the limit (deadband)",
+    )
+    degraded_belief: float = Field(
+        default=0.5,
+        ge=0,
+        le=1,
+        description="a belief policy's degraded-state alarm needs at least this belief in the identified model",
+    )
+    degraded_belief_deadband: float = Field(
+        default=0.2, ge=0, le=1, description="an active degraded-state alarm holds down to degraded_belief minus this"
+    )
     delays: dict[str, AlarmDelay] = Field(
-        default_factory=lambda: {k: AlarmDelay(on_delay=on, off_delay=off)
-                                 for k, (on, off) in DEFAULT_ALARM_DELAYS.items()},
-        description="on- and off-delay in cycles per alarm kind (a kind left out keeps its default)")
-    chatter_activations: int = Field(default=3, ge=2, description="activations within chatter_window that make "
-                                     "an alarm chattering (latched)")
+        default_factory=lambda: {
+            k: AlarmDelay(on_delay=on, off_delay=off) for k, (on, off) in DEFAULT_ALARM_DELAYS.items()
+        },
+        description="on- and off-delay in cycles per alarm kind (a kind left out keeps its default)",
+    )
+    chatter_activations: int = Field(
+        default=3, ge=2, description="activations within chatter_window that make an alarm chattering (latched)"
+    )
     chatter_window: int = Field(default=50, ge=1, description="cycles over which activations are counted")
-    chatter_off_delay: int = Field(default=20, ge=1, description="cycles without its condition a chattering "
-                                   "alarm needs to return to normal")
+    chatter_off_delay: int = Field(
+        default=20, ge=1, description="cycles without its condition a chattering alarm needs to return to normal"
+    )
 
     @field_validator("delays")
     @classmethod
@@ -179,17 +206,19 @@ class AlarmSettings(Strict):
 
 class ShutdownSettings(Strict):
     model: str = Field(description="the identified model that counts towards a shutdown")
-    consecutive: int = Field(ge=1, le=MAX_CYCLES,
-                             description="consecutive identifications that shut the plant down")
+    consecutive: int = Field(ge=1, le=MAX_CYCLES, description="consecutive identifications that shut the plant down")
 
 
 class MaintenanceSettings(Strict):
-    cycle: int | None = Field(default=None, ge=1, le=MAX_CYCLES, description="scheduled maintenance: ends the run "
-                                                              "unless replace_and_continue")
-    replace_and_continue: bool = Field(default=False, description="maintenance replaces the degraded "
-                                                                  "unit and the run goes on")
-    after_shutdown: int | None = Field(default=None, ge=1, le=MAX_CYCLES,
-                                       description="cycles from a shutdown to its repair (replace_and_continue)")
+    cycle: int | None = Field(
+        default=None, ge=1, le=MAX_CYCLES, description="scheduled maintenance: ends the run unless replace_and_continue"
+    )
+    replace_and_continue: bool = Field(
+        default=False, description="maintenance replaces the degraded unit and the run goes on"
+    )
+    after_shutdown: int | None = Field(
+        default=None, ge=1, le=MAX_CYCLES, description="cycles from a shutdown to its repair (replace_and_continue)"
+    )
 
 
 class CommonScenario(Strict):
@@ -204,27 +233,33 @@ class CommonScenario(Strict):
     initial_input: dict[str, float] = Field(max_length=20)
     noise: NoiseSettings
     probe_step: float | Annotated[dict[str, float], Field(max_length=20)] = Field(
-        description="finite-difference step h per input (in (0, half the input's range])")
+        description="finite-difference step h per input (in (0, half the input's range])"
+    )
     filters: FilterSettings
     covariance: CovarianceSettings
     belief: BeliefSettings = Field(default_factory=BeliefSettings)
     nlp_start: NlpStart = Field(
         default=NlpStart.model_states,
         description="start of every model solve and NLP: the models' own steady states at u_k, or the "
-                    "noise-free plant state (as coded; a simulated plant only)")
+        "noise-free plant state (as coded; a simulated plant only)",
+    )
     on_solver_failure: OnFailure = Field(
         default=OnFailure.hold,
         description="a failed solve: hold the input and alarm, apply the point IPOPT returned (baseline, ECM; "
-                    "JSDR stops), or stop the run (as the original code did)")
+        "JSDR stops), or stop the run (as the original code did)",
+    )
     feedforward_disturbance: bool = Field(
-        default=True, description="optimize u_{k+1} for the known disturbance of cycle k+1 (else that of cycle k)")
+        default=True, description="optimize u_{k+1} for the known disturbance of cycle k+1 (else that of cycle k)"
+    )
     alarms: AlarmSettings = Field(default_factory=AlarmSettings)
     shutdown: ShutdownSettings | None = None
     maintenance: MaintenanceSettings = Field(default_factory=MaintenanceSettings)
     measurement_ranges: dict[str, tuple[float, float]] = Field(
-        default_factory=dict, max_length=100,
+        default_factory=dict,
+        max_length=100,
         description="advisory input: {variable: [lower, upper]} of plausible measured inputs, outputs and "
-                    "disturbances; an observation outside is refused (the case's physical ranges always apply)")
+        "disturbances; an observation outside is refused (the case's physical ranges always apply)",
+    )
 
     @field_validator("probe_step")
     @classmethod
@@ -237,8 +272,10 @@ class CommonScenario(Strict):
 
 #: the common fields and one section per policy of the registry that has settings (``baseline``, ``jsdr``)
 ScenarioBase: type[CommonScenario] = create_model(  # type: ignore[call-overload]  # fields from the registry
-    "ScenarioBase", __base__=CommonScenario,
-    **{name: (spec.settings, ...) for name, spec in POLICIES.items() if spec.settings is not None})
+    "ScenarioBase",
+    __base__=CommonScenario,
+    **{name: (spec.settings, ...) for name, spec in POLICIES.items() if spec.settings is not None},
+)
 
 
 def _has_defaults(model: type[BaseModel]) -> bool:
@@ -249,14 +286,19 @@ def case_scenario(case: type[CaseStudy]) -> type[CommonScenario]:
     """The scenario model of one case study: the common fields, ``case`` and its ``plant`` section."""
     params = case.parameters_model
     plant = (params, Field(default_factory=params)) if _has_defaults(params) else (params, ...)
-    return create_model(f"{case.name.capitalize()}Scenario", __base__=ScenarioBase,
-                        case=(Literal[case.name], ...), plant=plant)  # type: ignore[arg-type]
+    return create_model(
+        f"{case.name.capitalize()}Scenario",
+        __base__=ScenarioBase,
+        case=(Literal[case.name], ...),  # type: ignore[arg-type]
+        plant=plant,
+    )
 
 
 #: a scenario of any registered case study, told apart by its ``case`` field
 SCENARIO_MODELS = {name: case_scenario(cls) for name, cls in CASES.items()}
 
 if TYPE_CHECKING:  # the models above are made at run time; to a type checker a scenario is this
+
     class Scenario(CommonScenario):
         case: str
         plant: Any

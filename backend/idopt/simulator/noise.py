@@ -75,8 +75,9 @@ class RecordedNoise(NoiseSource):
             )
         z = np.asarray(data.get("z"), dtype=float)
         if z.ndim != 3 or z.shape[1:] != (len(expected), len(output_names)) or not np.all(np.isfinite(z)):
-            raise RecordedNoiseError(f"{self.path}: z must be finite, shape (cycles, {len(expected)}, "
-                                     f"{len(output_names)}); got {z.shape}")
+            raise RecordedNoiseError(
+                f"{self.path}: z must be finite, shape (cycles, {len(expected)}, {len(output_names)}); got {z.shape}"
+            )
         self.z = z
 
     @property

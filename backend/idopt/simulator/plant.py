@@ -21,8 +21,15 @@ class SimulatedPlant:
         u0: initial input, used to solve the initial plant state.
     """
 
-    def __init__(self, case: CaseStudy, noise: NoiseSource, sigma: float, step: np.ndarray,
-                 u0: np.ndarray, relative: bool = False):
+    def __init__(
+        self,
+        case: CaseStudy,
+        noise: NoiseSource,
+        sigma: float,
+        step: np.ndarray,
+        u0: np.ndarray,
+        relative: bool = False,
+    ):
         self.case = case
         self.model = case.plant_model()
         self.noise = noise
@@ -47,12 +54,12 @@ class SimulatedPlant:
     def restore(self, state: dict) -> None:
         self.x = np.array(state["x"], dtype=float)
 
-    def steady_state(self, u: np.ndarray, plant_cycle: int, disturbance: np.ndarray,
-                     guess: np.ndarray) -> SteadyState:
+    def steady_state(self, u: np.ndarray, plant_cycle: int, disturbance: np.ndarray, guess: np.ndarray) -> SteadyState:
         return self.model.solve(u, self.case.plant_theta(plant_cycle, disturbance), guess)
 
-    def observe(self, cycle: int, u: np.ndarray, plant_cycle: int | None = None,
-                disturbance: np.ndarray | None = None) -> Reading:
+    def observe(
+        self, cycle: int, u: np.ndarray, plant_cycle: int | None = None, disturbance: np.ndarray | None = None
+    ) -> Reading:
         """Run the plant at u (centre) and at the 2 n_u probes; return the observation and truth.
 
         ``plant_cycle`` is the age of the plant for its health schedule (it restarts after a
@@ -79,9 +86,9 @@ class SimulatedPlant:
         z = self.noise.standard_normals(cycle, *y_true.shape)
         sigma = self.sigma * np.abs(y_true) if self.relative else self.sigma
         y_meas = y_true + sigma * z
-        gradient = np.column_stack([
-            (y_meas[1 + 2 * j] - y_meas[2 + 2 * j]) / (2 * self.step[j]) for j in range(len(u))
-        ])
+        gradient = np.column_stack(
+            [(y_meas[1 + 2 * j] - y_meas[2 + 2 * j]) / (2 * self.step[j]) for j in range(len(u))]
+        )
         observation = Observation(cycle, u, y_meas[0], gradient, disturbance)
         label = self.case.plant_label(plant_cycle)
         truth = PlantTruth(centre.x, centre.y, centre.dydu, label, self.case.plant_health(plant_cycle), plant_cycle)

@@ -41,49 +41,109 @@ class Step:
 
 JSDR_STEPS = (
     Step("divergence", "6", "JSDR divergence: pairwise KL -> JS (Eq. 13)", ("jsdr.divergence",), ("jsdr",)),
-    Step("units", "7", "JSDR units: phi raw, KL x 1e-4 -> phi / |phi*|, JS x 1",
-         ("jsdr.cost_scale", "jsdr.divergence_weight"), ("jsdr",)),
-    Step("constraints", "9", "JSDR constraints: every model, raw bounds -> models with belief >= 1e-3, output bounds",
-         ("jsdr.output_bounds", "jsdr.constraint_belief"), ("jsdr",)),
+    Step(
+        "units",
+        "7",
+        "JSDR units: phi raw, KL x 1e-4 -> phi / |phi*|, JS x 1",
+        ("jsdr.cost_scale", "jsdr.divergence_weight"),
+        ("jsdr",),
+    ),
+    Step(
+        "constraints",
+        "9",
+        "JSDR constraints: every model, raw bounds -> models with belief >= 1e-3, output bounds",
+        ("jsdr.output_bounds", "jsdr.constraint_belief"),
+        ("jsdr",),
+    ),
     Step("inputs", "15", "JSDR inputs: a copy per model -> one shared input (Eq. 15)", ("jsdr.inputs",), ("jsdr",)),
     Step("alpha", "8", "JSDR alpha rule -> least V*(alpha) over {0.05, 0.95}", ("jsdr.alpha",), ("jsdr",)),
 )
 
 STEPS: dict[str, tuple[Step, ...]] = {
     "subsea": (
-        Step("noise", "13", "noise: additive 0.01 on scaled states -> 0.5 % of the value",
-             ("noise.sigma", "noise.relative")),
-        Step("schedule", "13", "schedules: as-run degradation and square wave, 250 cycles -> Eq. 18, "
-             "50-cycle switching, 220 cycles", ("plant.degradation", "plant.reservoir_pressure", "cycles",
-                                                 "maintenance.cycle")),
-        Step("feedforward", "11", "known disturbance: optimize for cycle k -> for cycle k + 1",
-             ("feedforward_disturbance",)),
+        Step(
+            "noise",
+            "13",
+            "noise: additive 0.01 on scaled states -> 0.5 % of the value",
+            ("noise.sigma", "noise.relative"),
+        ),
+        Step(
+            "schedule",
+            "13",
+            "schedules: as-run degradation and square wave, 250 cycles -> Eq. 18, 50-cycle switching, 220 cycles",
+            ("plant.degradation", "plant.reservoir_pressure", "cycles", "maintenance.cycle"),
+        ),
+        Step(
+            "feedforward",
+            "11",
+            "known disturbance: optimize for cycle k -> for cycle k + 1",
+            ("feedforward_disturbance",),
+        ),
         Step("nlp_start", "14", "solver start: noise-free plant state -> each model's own state", ("nlp_start",)),
-        Step("solver_failure", "16", "a failed NLP: stop the run -> hold the input with an alarm",
-             ("on_solver_failure",)),
-        Step("total_modifier", "2", "baseline total modifier: squared -> Frobenius norms (Eq. 7)",
-             ("baseline.total_modifier",), ("baseline",)),
-        Step("covariance", "3", "covariance: recorded matrix -> estimated from 100 observations",
-             ("covariance",), ("ecm", "jsdr")),
-        Step("belief", "4", "belief: skip rule and floor -> Markov chain H -> D1 -> D2, p = 0.02",
-             ("belief",), ("ecm", "jsdr")),
+        Step(
+            "solver_failure", "16", "a failed NLP: stop the run -> hold the input with an alarm", ("on_solver_failure",)
+        ),
+        Step(
+            "total_modifier",
+            "2",
+            "baseline total modifier: squared -> Frobenius norms (Eq. 7)",
+            ("baseline.total_modifier",),
+            ("baseline",),
+        ),
+        Step(
+            "covariance",
+            "3",
+            "covariance: recorded matrix -> estimated from 100 observations",
+            ("covariance",),
+            ("ecm", "jsdr"),
+        ),
+        Step(
+            "belief",
+            "4",
+            "belief: skip rule and floor -> Markov chain H -> D1 -> D2, p = 0.02",
+            ("belief",),
+            ("ecm", "jsdr"),
+        ),
         *JSDR_STEPS,
     ),
     "cstr": (
         Step("initial_input", "12", "start: F1 = 10 -> 8 L/min (Table 2)", ("initial_input",)),
-        Step("feedforward", "11", "known disturbance (none in the CSTR: no effect, not run)",
-             ("feedforward_disturbance",), ()),
-        Step("impurity", "10", "impurity C_D,in: true plant -> running mean of the measured C_D",
-             ("plant.impurity",)),
+        Step(
+            "feedforward",
+            "11",
+            "known disturbance (none in the CSTR: no effect, not run)",
+            ("feedforward_disturbance",),
+            (),
+        ),
+        Step("impurity", "10", "impurity C_D,in: true plant -> running mean of the measured C_D", ("plant.impurity",)),
         Step("nlp_start", "14", "solver start: noise-free plant state -> each model's own state", ("nlp_start",)),
-        Step("solver_failure", "16", "a failed NLP: apply IPOPT's returned point (JSDR: stop) -> hold the input "
-             "with an alarm", ("on_solver_failure",)),
-        Step("total_modifier", "2", "baseline total modifier: squared -> Frobenius norms (Eq. 7)",
-             ("baseline.total_modifier",), ("baseline",)),
-        Step("covariance", "3", "covariance: recorded matrix -> estimated from 100 observations",
-             ("covariance",), ("ecm", "jsdr")),
-        Step("signs", "5", "JSDR signs of the modifier and the sensitivity: -1 -> +1",
-             ("jsdr.modifier_sign", "jsdr.sensitivity_sign"), ("jsdr",)),
+        Step(
+            "solver_failure",
+            "16",
+            "a failed NLP: apply IPOPT's returned point (JSDR: stop) -> hold the input with an alarm",
+            ("on_solver_failure",),
+        ),
+        Step(
+            "total_modifier",
+            "2",
+            "baseline total modifier: squared -> Frobenius norms (Eq. 7)",
+            ("baseline.total_modifier",),
+            ("baseline",),
+        ),
+        Step(
+            "covariance",
+            "3",
+            "covariance: recorded matrix -> estimated from 100 observations",
+            ("covariance",),
+            ("ecm", "jsdr"),
+        ),
+        Step(
+            "signs",
+            "5",
+            "JSDR signs of the modifier and the sensitivity: -1 -> +1",
+            ("jsdr.modifier_sign", "jsdr.sensitivity_sign"),
+            ("jsdr",),
+        ),
         *JSDR_STEPS,
     ),
 }
@@ -116,17 +176,23 @@ def recorded_streams(case: str) -> dict[str, str]:
     """The recorded stream of each algorithm's original run (the stream its figure came from)."""
     if case == "cstr":
         return dict.fromkeys(("baseline", "ecm", "jsdr"), reference_path("noise/cstr_recorded.json"))
-    return {"baseline": reference_path("noise/subsea_recorded.json"),
-            "ecm": reference_path("noise/subsea_recorded.json"),
-            "jsdr": reference_path("noise/subsea_jsdr_recorded.json")}
+    return {
+        "baseline": reference_path("noise/subsea_recorded.json"),
+        "ecm": reference_path("noise/subsea_recorded.json"),
+        "jsdr": reference_path("noise/subsea_jsdr_recorded.json"),
+    }
 
 
 #: the subsea settings of the paper's runs (spec subsea.md section 15, item 3)
 SUBSEA_SETTINGS = (
-    Setting("jsdr_run_settings",
-            "settings of the paper's baseline and JSDR runs: sigma 0.01, K_eps 0.75, K_lambda 0.5"),
-    Setting("ecm_run_settings", "settings of the paper's ECM run: sigma 0.005, K_eps = K_lambda = 1",
-            {"noise.sigma": 0.005, "filters.k_eps": 1.0, "filters.k_lambda": 1.0}),
+    Setting(
+        "jsdr_run_settings", "settings of the paper's baseline and JSDR runs: sigma 0.01, K_eps 0.75, K_lambda 0.5"
+    ),
+    Setting(
+        "ecm_run_settings",
+        "settings of the paper's ECM run: sigma 0.005, K_eps = K_lambda = 1",
+        {"noise.sigma": 0.005, "filters.k_eps": 1.0, "filters.k_lambda": 1.0},
+    ),
 )
 
 
@@ -179,8 +245,16 @@ class Ablation(Study):
     "setting": key}``.
     """
 
-    def __init__(self, case: str, algorithms: list[str], seeds: list[int], out_dir: str | Path,
-                 recorded: bool = True, overrides: tuple[tuple[str, object], ...] = (), settle: int = 20):
+    def __init__(
+        self,
+        case: str,
+        algorithms: list[str],
+        seeds: list[int],
+        out_dir: str | Path,
+        recorded: bool = True,
+        overrides: tuple[tuple[str, object], ...] = (),
+        settle: int = 20,
+    ):
         if case not in STEPS:
             raise ValueError(f"ablation: unknown case {case!r}; expected one of {list(STEPS)}")
         self.case = case
@@ -204,8 +278,10 @@ class Ablation(Study):
             meta = {"step": index, "key": key, "setting": setting}
             group = f"{alg} | {key}" if setting == "walk" else f"{alg} | {setting}"
             if setting != "jsdr_run_settings":  # its seeded runs are the walk's start
-                out += [Task(alg_data, self.base_dir, alg, s, group, {**meta, "stream": "seeds"}, self.settle)
-                        for s in self.seeds]
+                out += [
+                    Task(alg_data, self.base_dir, alg, s, group, {**meta, "stream": "seeds"}, self.settle)
+                    for s in self.seeds
+                ]
             if self.recorded:
                 streams = [("recorded", self.streams[alg])]
                 if setting != "walk" and self.case == "subsea":  # the confound: every stream
@@ -214,8 +290,9 @@ class Ablation(Study):
                     if setting == "jsdr_run_settings" and stream == self.streams[alg]:
                         continue  # the walk's as-coded run on the recorded stream is this run
                     rec = set_path(alg_data, "noise.recorded", stream)
-                    out.append(Task(rec, self.base_dir, alg, 1, f"{group} | {label}",
-                                    {**meta, "stream": label}, self.settle))
+                    out.append(
+                        Task(rec, self.base_dir, alg, 1, f"{group} | {label}", {**meta, "stream": label}, self.settle)
+                    )
         return out
 
     def tasks(self) -> list[Task]:
@@ -236,14 +313,25 @@ class Ablation(Study):
 
     def describe(self) -> dict:
         """The walk as data (for the report): steps in order with their fields and algorithms."""
-        return {"case": self.case, "steps": [
-            {"index": i, "key": s.key if s else "as_coded", "decision": s.decision if s else "-",
-             "label": s.label if s else "as_coded: the original code's method", "fields": list(s.fields) if s else [],
-             "algorithms": list(s.algorithms) if s else list(self.algorithms)}
-            for i, (s, _) in enumerate(walk(self.case))],
+        return {
+            "case": self.case,
+            "steps": [
+                {
+                    "index": i,
+                    "key": s.key if s else "as_coded",
+                    "decision": s.decision if s else "-",
+                    "label": s.label if s else "as_coded: the original code's method",
+                    "fields": list(s.fields) if s else [],
+                    "algorithms": list(s.algorithms) if s else list(self.algorithms),
+                }
+                for i, (s, _) in enumerate(walk(self.case))
+            ],
             "settings": [{"key": s.key, "label": s.label, "overrides": s.overrides} for s in SUBSEA_SETTINGS]
-            if self.case == "subsea" else [],
-            "streams": self.streams, "seeds": self.seeds}
+            if self.case == "subsea"
+            else [],
+            "streams": self.streams,
+            "seeds": self.seeds,
+        }
 
 
 def _alpha_walked(index: int, case: str) -> bool:

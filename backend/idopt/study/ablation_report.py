@@ -13,13 +13,23 @@ from idopt.study.statistics import compare, fmt_interval, fmt_p, survival_of
 
 #: metrics of the table per case: (metric, heading); times to an event get a KM median
 TABLE_METRICS = {
-    "subsea": (("shutdown_cycle", "shutdown"), ("label_delay_D1", "D1 delay"), ("label_delay_D2", "D2 delay"),
-               ("premature_shutdown_plant", "premature"), ("mean_economic_gap", "gap")),
-    "cstr": (("held_from_cycle", "M13 held from"), ("fraction_correct_after_settle", "correct after 20"),
-             ("mean_economic_gap", "gap")),
+    "subsea": (
+        ("shutdown_cycle", "shutdown"),
+        ("label_delay_D1", "D1 delay"),
+        ("label_delay_D2", "D2 delay"),
+        ("premature_shutdown_plant", "premature"),
+        ("mean_economic_gap", "gap"),
+    ),
+    "cstr": (
+        ("held_from_cycle", "M13 held from"),
+        ("fraction_correct_after_settle", "correct after 20"),
+        ("mean_economic_gap", "gap"),
+    ),
 }
-STREAM_NOTE = {"subsea": "baseline and ECM: the baseline's stream, as the paper's ECM run; JSDR: its own",
-               "cstr": "the stream the recorded baseline and ECM runs share"}
+STREAM_NOTE = {
+    "subsea": "baseline and ECM: the baseline's stream, as the paper's ECM run; JSDR: its own",
+    "cstr": "the stream the recorded baseline and ECM runs share",
+}
 #: the metrics whose step-to-step change is tested
 EFFECT_METRICS = {"subsea": ("shutdown_cycle", "mean_economic_gap"), "cstr": ("held_from_cycle", "mean_economic_gap")}
 
@@ -38,8 +48,11 @@ def recorded_cell(row: dict | None, case: str) -> str:
         return "-"
     m = row["metrics"]
     if case == "subsea":
-        parts = [f"shutdown {_num(m.get('shutdown_cycle'))}" if _finite(m.get("shutdown_cycle")) else "no shutdown",
-                 f"D1 +{_num(m.get('label_delay_D1'))}", f"D2 +{_num(m.get('label_delay_D2'))}"]
+        parts = [
+            f"shutdown {_num(m.get('shutdown_cycle'))}" if _finite(m.get("shutdown_cycle")) else "no shutdown",
+            f"D1 +{_num(m.get('label_delay_D1'))}",
+            f"D2 +{_num(m.get('label_delay_D2'))}",
+        ]
         if _finite(m.get("shutdown_plant_weight")):
             parts.append(f"D2 weight {m['shutdown_plant_weight']:.2f}")
         return ", ".join(parts)
@@ -87,8 +100,16 @@ def ablation_rows(rows: list[dict], walk: dict) -> list[dict]:
             recorded = next((r for r in rows if r["group"] == f"{alg} | {step['key']} | recorded"), None)
             if not seeded and recorded is None:
                 continue
-            entry = {"algorithm": alg, "index": step["index"], "key": step["key"], "decision": step["decision"],
-                     "label": step["label"], "recorded": recorded, "seeded": seeded, "previous": previous}
+            entry = {
+                "algorithm": alg,
+                "index": step["index"],
+                "key": step["key"],
+                "decision": step["decision"],
+                "label": step["label"],
+                "recorded": recorded,
+                "seeded": seeded,
+                "previous": previous,
+            }
             out.append(entry)
             previous = seeded
     return out
@@ -100,12 +121,18 @@ def ablation_markdown(rows: list[dict], walk: dict) -> str:
     # the recorded streams only: no seeded columns
     metrics: tuple[tuple[str, str], ...] = TABLE_METRICS[case] if n else ()
     effects: tuple[str, ...] = EFFECT_METRICS[case] if n else ()
-    header = (["algorithm", "step (method.md #)", "recorded stream"] + [f"{h} ({n} seeds)" for _, h in metrics]
-              + [f"Δ {e} vs previous step [95 % CI], Wilcoxon p" for e in effects])
+    header = (
+        ["algorithm", "step (method.md #)", "recorded stream"]
+        + [f"{h} ({n} seeds)" for _, h in metrics]
+        + [f"Δ {e} vs previous step [95 % CI], Wilcoxon p" for e in effects]
+    )
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for e in ablation_rows(rows, walk):
-        cells = [e["algorithm"], f"{e['key']} ({e['decision']}): {e['label']}" if e["index"] else e["label"],
-                 recorded_cell(e["recorded"], case)]
+        cells = [
+            e["algorithm"],
+            f"{e['key']} ({e['decision']}): {e['label']}" if e["index"] else e["label"],
+            recorded_cell(e["recorded"], case),
+        ]
         cells += [seeded_cell(e["seeded"], m) for m, _ in metrics]
         cells += [effect_cell(e["previous"], e["seeded"], m) if e["index"] else "-" for m in effects]
         lines.append("| " + " | ".join(cells) + " |")
@@ -117,9 +144,15 @@ def confound_markdown(rows: list[dict], walk: dict) -> str:
     if not walk.get("settings"):
         return ""
     algs = list(dict.fromkeys(r["algorithm"] for r in rows))
-    streams = sorted({r["sweep_value"]["stream"] for r in rows
-                      if isinstance(r.get("sweep_value"), dict) and r["sweep_value"].get("setting") != "walk"
-                      and r["sweep_value"]["stream"] != "seeds"})
+    streams = sorted(
+        {
+            r["sweep_value"]["stream"]
+            for r in rows
+            if isinstance(r.get("sweep_value"), dict)
+            and r["sweep_value"].get("setting") != "walk"
+            and r["sweep_value"]["stream"] != "seeds"
+        }
+    )
     names = {"jsdr": "JSDR α = 0.95"}
     header = ["settings", "noise", *[names.get(a, a) for a in algs]]
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
@@ -128,8 +161,11 @@ def confound_markdown(rows: list[dict], walk: dict) -> str:
             cells = [setting["label"], stream.replace("recorded ", "recorded stream ")]
             for a in algs:
                 r = next((r for r in rows if r["group"] == f"{a} | {setting['key']} | {stream}"), None)
-                if r is None and setting["key"] == "jsdr_run_settings" \
-                        and stream == "recorded " + Path(walk["streams"][a]).stem:
+                if (
+                    r is None
+                    and setting["key"] == "jsdr_run_settings"
+                    and stream == "recorded " + Path(walk["streams"][a]).stem
+                ):
                     r = next((r for r in rows if r["group"] == f"{a} | as_coded | recorded"), None)
                 cells.append(recorded_cell(r, "subsea") if r else "-")
             lines.append("| " + " | ".join(cells) + " |")
@@ -152,12 +188,15 @@ def write_ablation(out_dir: Path, rows: list[dict], walk: dict, command: str, se
     confound = confound_markdown(rows, walk)
     if confound:
         text += ["\n## The settings of the paper's runs (as_coded)\n", confound]
-    text += ["\n## One decision point at a time\n", ablation_markdown(rows, walk),
-             f"\nRecorded stream: one run on the original runs' noise ({STREAM_NOTE[walk['case']]}). "
-             "Seeds: KM median (events/runs) of times to an event, premature = shut down while the plant's "
-             "D2 weight < 0.5 (count/runs), gap = mean over seeds of the mean economic gap per "
-             "operating cycle. Δ: paired difference to the previous step of the same algorithm, mean [BCa "
-             "bootstrap 95 %], Wilcoxon signed-rank p (censored shutdowns rank last).\n"]
+    text += [
+        "\n## One decision point at a time\n",
+        ablation_markdown(rows, walk),
+        f"\nRecorded stream: one run on the original runs' noise ({STREAM_NOTE[walk['case']]}). "
+        "Seeds: KM median (events/runs) of times to an event, premature = shut down while the plant's "
+        "D2 weight < 0.5 (count/runs), gap = mean over seeds of the mean economic gap per "
+        "operating cycle. Δ: paired difference to the previous step of the same algorithm, mean [BCa "
+        "bootstrap 95 %], Wilcoxon signed-rank p (censored shutdowns rank last).\n",
+    ]
     md = "".join(text)
     (out_dir / "ablation.md").write_text(md)
     (out_dir / "walk.json").write_text(json.dumps(walk, indent=1, default=str))
@@ -167,6 +206,15 @@ def write_ablation(out_dir: Path, rows: list[dict], walk: dict, command: str, se
         w.writerow(["group", "algorithm", "step", "setting", "stream", "seed", *metrics])
         for r in rows:
             sv = r["sweep_value"]
-            w.writerow([r["group"], r["algorithm"], sv["key"], sv["setting"], sv["stream"], r["seed"],
-                        *[csv_cell(r["metrics"], m) for m in metrics]])
+            w.writerow(
+                [
+                    r["group"],
+                    r["algorithm"],
+                    sv["key"],
+                    sv["setting"],
+                    sv["stream"],
+                    r["seed"],
+                    *[csv_cell(r["metrics"], m) for m in metrics],
+                ]
+            )
     return md

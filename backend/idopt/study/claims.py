@@ -45,8 +45,11 @@ SUBSEA_JSDR = (("jsdr.alpha", 0.95),)
 AS_CODED: dict[str, dict[str, dict[str, tuple[tuple[str, object], ...]]]] = {
     "as_coded_recorded": {
         "cstr": {alg: () for alg in ALGORITHMS},
-        "subsea": {"baseline": (), "ecm": (),
-                   "jsdr": (*SUBSEA_JSDR, ("noise.recorded", "reference:noise/subsea_jsdr_recorded.json"))},
+        "subsea": {
+            "baseline": (),
+            "ecm": (),
+            "jsdr": (*SUBSEA_JSDR, ("noise.recorded", "reference:noise/subsea_jsdr_recorded.json")),
+        },
     },
     "as_coded_seeded": {
         "cstr": {alg: SEEDED for alg in ALGORITHMS},
@@ -98,6 +101,7 @@ class Claim:
 
 # --- verdict and statistics -----------------------------------------------------------------------
 
+
 def verdict(outcomes: dict[str, Outcome]) -> str:
     """holds / holds only under X / does not hold, from the sources' outcomes."""
     paper = outcomes.get("paper")
@@ -134,8 +138,9 @@ def _finite(x) -> bool:
     return x is not None and not (isinstance(x, float) and math.isnan(x))
 
 
-def per_run(ev: Evidence, case: str, algorithm: str, stat: Callable[[dict], float],
-            ok: Callable[[float], bool], unit: str = "") -> dict[str, Outcome]:
+def per_run(
+    ev: Evidence, case: str, algorithm: str, stat: Callable[[dict], float], ok: Callable[[float], bool], unit: str = ""
+) -> dict[str, Outcome]:
     """A claim about each run: ``stat`` of a row, ``ok`` of the statistic."""
     out = {}
     for source in SOURCES:
@@ -150,13 +155,22 @@ def per_run(ev: Evidence, case: str, algorithm: str, stat: Callable[[dict], floa
         else:
             finite = [v for v in values if _finite(v)]
             mean = _num(float(np.mean(finite))) if finite else "-"
-            out[source] = Outcome(f"{sum(good)}/{len(good)} seeds (mean {mean}{unit}; {shown})",
-                                  sum(good) >= HOLD_FRACTION * len(good))
+            out[source] = Outcome(
+                f"{sum(good)}/{len(good)} seeds (mean {mean}{unit}; {shown})", sum(good) >= HOLD_FRACTION * len(good)
+            )
     return out
 
 
-def paired(ev: Evidence, case: str, a: str, b: str, stat: Callable[[dict], float], sign: int,
-           tolerance: float | None = None, unit: str = "") -> dict[str, Outcome]:
+def paired(
+    ev: Evidence,
+    case: str,
+    a: str,
+    b: str,
+    stat: Callable[[dict], float],
+    sign: int,
+    tolerance: float | None = None,
+    unit: str = "",
+) -> dict[str, Outcome]:
     """A comparison of algorithm ``a`` with ``b`` on ``stat``: ``sign`` -1 claims a < b, +1 a > b
     (each with p < ALPHA_LEVEL), 0 a practical equivalence: |mean difference| <= ``tolerance``
     (p is shown; a consistent but negligible difference can be significant)."""
@@ -180,8 +194,7 @@ def paired(ev: Evidence, case: str, a: str, b: str, stat: Callable[[dict], float
             continue
         p = wilcoxon_p(sa, sb)
         holds = abs(mean) <= tol if sign == 0 else (mean * sign > 0 and p < ALPHA_LEVEL)
-        out[source] = Outcome(f"{a} - {b}: mean {_num(mean)}{unit} over {len(diffs)} seeds, p = {_num(p, 2)}",
-                              holds, p)
+        out[source] = Outcome(f"{a} - {b}: mean {_num(mean)}{unit} over {len(diffs)} seeds, p = {_num(p, 2)}", holds, p)
     return out
 
 
@@ -207,6 +220,7 @@ def _num(v, digits: int = 3) -> str:
 
 # --- trajectory helpers ---------------------------------------------------------------------------
 
+
 def _t(row: dict) -> dict:
     return row["trajectory"]
 
@@ -216,8 +230,11 @@ def _at(row: dict, key: str | tuple[str, str], first: int = 1, last: int | None 
     t = _t(row)
     series = t[key] if not isinstance(key, tuple) else t[key[0]][key[1]]
     keep = t.get("running") or [True] * len(t["cycle"])
-    return [v for k, v, r in zip(t["cycle"], series, keep, strict=True)
-            if k >= first and (last is None or k <= last) and (r or not running)]
+    return [
+        v
+        for k, v, r in zip(t["cycle"], series, keep, strict=True)
+        if k >= first and (last is None or k <= last) and (r or not running)
+    ]
 
 
 def switches(ids: list) -> int:
@@ -251,9 +268,19 @@ PLANT_MODEL = "M13"
 def cstr_baseline_discards_families_2_3(ev: Evidence) -> dict[str, Outcome]:
     """Baseline: the last cycle whose identified model is of family 2 or 3 (0: never); holds for
     a run when it is at most 5."""
+
     def last_wrong(r):
-        return float(max((k for k, i in zip(_t(r)["cycle"], _t(r)["identified"], strict=True)
-                          if i is not None and i not in FAMILY1), default=0))
+        return float(
+            max(
+                (
+                    k
+                    for k, i in zip(_t(r)["cycle"], _t(r)["identified"], strict=True)
+                    if i is not None and i not in FAMILY1
+                ),
+                default=0,
+            )
+        )
+
     return per_run(ev, "cstr", "baseline", last_wrong, lambda v: v <= 5)
 
 
@@ -267,14 +294,18 @@ def cstr_baseline_converges_to_optimum(ev: Evidence) -> dict[str, Outcome]:
     """Baseline: median |F1 - F1*| over the last 20 cycles (L/min, F1* the true plant optimum)
     below 0.5 L/min (about 10 % of F1* = 4.72), while a model other than M13 is identified in
     some of those cycles (80 % of the seeds each)."""
+
     def dist(r):
         u, opt = _at(r, ("u_applied", "F1"), 31), _at(r, ("optimum_u", "F1"), 31)
         return float(np.median([abs(a - b) for a, b in zip(u, opt, strict=True) if b is not None]))
 
     def wrong(r):
         return _mean([i != PLANT_MODEL for i in _at(r, "identified", 31)])
-    return combine(per_run(ev, "cstr", "baseline", dist, lambda v: v < 0.5, " L/min"),
-                   per_run(ev, "cstr", "baseline", wrong, lambda v: v > 0, " of cycles on a wrong model"))
+
+    return combine(
+        per_run(ev, "cstr", "baseline", dist, lambda v: v < 0.5, " L/min"),
+        per_run(ev, "cstr", "baseline", wrong, lambda v: v > 0, " of cycles on a wrong model"),
+    )
 
 
 def cstr_ecm_identifies_best_model(ev: Evidence) -> dict[str, Outcome]:
@@ -285,8 +316,13 @@ def cstr_ecm_identifies_best_model(ev: Evidence) -> dict[str, Outcome]:
 
 def cstr_ecm_alternates_early(ev: Evidence) -> dict[str, Outcome]:
     """ECM: distinct family-1 models identified in cycles 1-15; holds for a run with at least 2."""
-    return per_run(ev, "cstr", "ecm", lambda r: float(len({i for i in _at(r, "identified", 1, 15) if i in FAMILY1})),
-                   lambda v: v >= 2)
+    return per_run(
+        ev,
+        "cstr",
+        "ecm",
+        lambda r: float(len({i for i in _at(r, "identified", 1, 15) if i in FAMILY1})),
+        lambda v: v >= 2,
+    )
 
 
 def cstr_ecm_f1_like_baseline(ev: Evidence) -> dict[str, Outcome]:
@@ -302,21 +338,29 @@ def cstr_jsdr_first_input_explores(ev: Evidence) -> dict[str, Outcome]:
 
 def cstr_jsdr_discards_wrong_structures(ev: Evidence) -> dict[str, Outcome]:
     """JSDR: belief of families 2 and 3 together after cycle 2; holds for a run below 0.01."""
+
     def wrong(r):
         return float(sum(v[1] or 0.0 for m, v in _t(r)["belief"].items() if m not in FAMILY1))
+
     return per_run(ev, "cstr", "jsdr", wrong, lambda v: v < 0.01)
 
 
 def cstr_jsdr_then_production_steps(ev: Evidence) -> dict[str, Outcome]:
     """JSDR: fraction of cycles 3-50 whose applied α is at least 0.5; holds for a run at 0.8 or more."""
-    return per_run(ev, "cstr", "jsdr", lambda r: _mean([a >= 0.5 for a in _at(r, "alpha", 3) if a is not None]),
-                   lambda v: v >= 0.8)
+    return per_run(
+        ev, "cstr", "jsdr", lambda r: _mean([a >= 0.5 for a in _at(r, "alpha", 3) if a is not None]), lambda v: v >= 0.8
+    )
 
 
 def cstr_m12_m13_most_likely(ev: Evidence) -> dict[str, Outcome]:
     """JSDR: belief of M12 and M13 together at the last cycle; holds for a run at 0.9 or more."""
-    return per_run(ev, "cstr", "jsdr", lambda r: (_t(r)["belief"]["M12"][-1] or 0) + (_t(r)["belief"]["M13"][-1] or 0),
-                   lambda v: v >= 0.9)
+    return per_run(
+        ev,
+        "cstr",
+        "jsdr",
+        lambda r: (_t(r)["belief"]["M12"][-1] or 0) + (_t(r)["belief"]["M13"][-1] or 0),
+        lambda v: v >= 0.9,
+    )
 
 
 def cstr_aggressive_moves_improve_tracking(ev: Evidence) -> dict[str, Outcome]:
@@ -334,10 +378,18 @@ def cstr_ecm_jsdr_improve_selection(ev: Evidence) -> dict[str, Outcome]:
     for alg in ("ecm", "jsdr"):
         base_gap = [r["metrics"]["mean_economic_gap"] for r in ev.runs("cstr", "paper", "baseline")]
         tol = 0.2 * abs(_mean(base_gap)) if base_gap else 0.0
-        parts += [paired(ev, "cstr", alg, "baseline", lambda r: r["metrics"]["fraction_correct_after_settle"], 1),
-                  paired(ev, "cstr", alg, "baseline", lambda r: r["metrics"]["mean_economic_gap"], 0, tol),
-                  per_run(ev, "cstr", alg, lambda r: float(switches(_at(r, "identified", 21))), lambda v: v <= 2,
-                          f" changes ({alg})")]
+        parts += [
+            paired(ev, "cstr", alg, "baseline", lambda r: r["metrics"]["fraction_correct_after_settle"], 1),
+            paired(ev, "cstr", alg, "baseline", lambda r: r["metrics"]["mean_economic_gap"], 0, tol),
+            per_run(
+                ev,
+                "cstr",
+                alg,
+                lambda r: float(switches(_at(r, "identified", 21))),
+                lambda v: v <= 2,
+                f" changes ({alg})",
+            ),
+        ]
     return combine(*parts)
 
 
@@ -349,6 +401,7 @@ def cstr_jsdr_beyond_ecm(ev: Evidence) -> dict[str, Outcome]:
 
 # --- subsea claims --------------------------------------------------------------------------------
 
+
 def _d1_phase(r: dict, key: str) -> list:
     t = _t(r)
     return [v for v, s, run in zip(t[key], t["true_state"], t["running"], strict=True) if s == "D1" and run]
@@ -359,10 +412,17 @@ def subsea_ecm_beats_baseline_on_d1(ev: Evidence) -> dict[str, Outcome]:
     than the baseline; ECM changes its identification at most twice there and its belief of D1
     reaches 0.99 (in 80 % of the seeds)."""
     frac = paired(ev, "subsea", "ecm", "baseline", lambda r: _mean([i == "D1" for i in _d1_phase(r, "identified")]), 1)
-    steady = per_run(ev, "subsea", "ecm", lambda r: float(switches(_d1_phase(r, "identified"))), lambda v: v <= 2,
-                     " changes")
-    sure = per_run(ev, "subsea", "ecm", lambda r: max((b for b in _d1_phase_belief(r) if b is not None), default=0.0),
-                   lambda v: v >= 0.99, " max belief D1")
+    steady = per_run(
+        ev, "subsea", "ecm", lambda r: float(switches(_d1_phase(r, "identified"))), lambda v: v <= 2, " changes"
+    )
+    sure = per_run(
+        ev,
+        "subsea",
+        "ecm",
+        lambda r: max((b for b in _d1_phase_belief(r) if b is not None), default=0.0),
+        lambda v: v >= 0.99,
+        " max belief D1",
+    )
     return combine(frac, steady, sure)
 
 
@@ -374,9 +434,11 @@ def _d1_phase_belief(r: dict) -> list:
 def subsea_premature_shutdowns(ev: Evidence) -> dict[str, Outcome]:
     """A premature shutdown is one while the plant's D2 weight is below 0.5 (its truth). Holds
     when the baseline and ECM shut down prematurely and JSDR does not (each in 80 % of the seeds)."""
-    return combine(per_run(ev, "subsea", "baseline", premature_shutdown, lambda v: v == 1.0, " (baseline)"),
-                   per_run(ev, "subsea", "ecm", premature_shutdown, lambda v: v == 1.0, " (ecm)"),
-                   per_run(ev, "subsea", "jsdr", premature_shutdown, lambda v: v == 0.0, " (jsdr)"))
+    return combine(
+        per_run(ev, "subsea", "baseline", premature_shutdown, lambda v: v == 1.0, " (baseline)"),
+        per_run(ev, "subsea", "ecm", premature_shutdown, lambda v: v == 1.0, " (ecm)"),
+        per_run(ev, "subsea", "jsdr", premature_shutdown, lambda v: v == 0.0, " (jsdr)"),
+    )
 
 
 def subsea_vch_similar_except_near_140(ev: Evidence) -> dict[str, Outcome]:
@@ -389,8 +451,10 @@ def subsea_vch_similar_except_near_140(ev: Evidence) -> dict[str, Outcome]:
             continue
         values = []
         for j, b in zip(jr, br, strict=True):
-            d = [abs(x - y) if x is not None and y is not None else None
-                 for x, y in zip(_t(j)["u_applied"]["v_ch"], _t(b)["u_applied"]["v_ch"], strict=False)]
+            d = [
+                abs(x - y) if x is not None and y is not None else None
+                for x, y in zip(_t(j)["u_applied"]["v_ch"], _t(b)["u_applied"]["v_ch"], strict=False)
+            ]
             run = [x and y for x, y in zip(_t(j)["running"], _t(b)["running"], strict=False)]
             near = _mean([v for k, v in enumerate(d, 1) if 130 <= k <= 150 and run[k - 1]])
             before = _mean([v for k, v in enumerate(d, 1) if k < 130 and run[k - 1]])
@@ -405,29 +469,42 @@ def subsea_vch_similar_except_near_140(ev: Evidence) -> dict[str, Outcome]:
 def subsea_pco_always_active(ev: Evidence) -> dict[str, Outcome]:
     """Every algorithm: fraction of operating cycles whose true P_co margin is within 1 % of the
     10 MPa bound (|margin| <= 0.1 MPa); holds for a run at 0.9 or more."""
-    parts = [per_run(ev, "subsea", alg, lambda r: _mean([abs(m) <= 0.1 for m in _at(r, ("true_margins", "P_co_min"))
-                                                          if m is not None]), lambda v: v >= 0.9, f" ({alg})")
-             for alg in ALGORITHMS]
+    parts = [
+        per_run(
+            ev,
+            "subsea",
+            alg,
+            lambda r: _mean([abs(m) <= 0.1 for m in _at(r, ("true_margins", "P_co_min")) if m is not None]),
+            lambda v: v >= 0.9,
+            f" ({alg})",
+        )
+        for alg in ALGORITHMS
+    ]
     return combine(*parts)
 
 
 def subsea_band_widens_after_160(ev: Evidence) -> dict[str, Outcome]:
     """JSDR: mean width of the α band in v_ch over cycles 161-200 divided by that over cycles
     1-160 (operating); holds for a run above 2 (NaN when the run shut down before 161)."""
+
     def ratio(r):
-        w = [None if lo is None else hi - lo
-             for lo, hi in zip(_t(r)["u_band_lower"]["v_ch"], _t(r)["u_band_upper"]["v_ch"], strict=True)]
+        w = [
+            None if lo is None else hi - lo
+            for lo, hi in zip(_t(r)["u_band_lower"]["v_ch"], _t(r)["u_band_upper"]["v_ch"], strict=True)
+        ]
         cycles = list(zip(_t(r)["cycle"], w, _t(r)["running"], strict=True))
         after = _mean([v for k, v, on in cycles if 161 <= k <= 200 and on])
         before = _mean([v for k, v, on in cycles if k <= 160 and on])
         return after / before if before > 0 else math.nan
+
     return per_run(ev, "subsea", "jsdr", ratio, lambda v: v > 2)
 
 
 def subsea_jsdr_mostly_production_steps(ev: Evidence) -> dict[str, Outcome]:
     """JSDR: fraction of operating cycles with applied α at least 0.5; holds for a run above 0.5."""
-    return per_run(ev, "subsea", "jsdr", lambda r: _mean([a >= 0.5 for a in _at(r, "alpha") if a is not None]),
-                   lambda v: v > 0.5)
+    return per_run(
+        ev, "subsea", "jsdr", lambda r: _mean([a >= 0.5 for a in _at(r, "alpha") if a is not None]), lambda v: v > 0.5
+    )
 
 
 def subsea_shutdown_loses_production(ev: Evidence) -> dict[str, Outcome]:
@@ -459,58 +536,183 @@ def subsea_jsdr_identification_costs(ev: Evidence) -> dict[str, Outcome]:
 def subsea_degradation_identified_rapidly(ev: Evidence) -> dict[str, Outcome]:
     """ECM and JSDR: cycles from the onset of the change to D1 to its first identification
     (label_delay_D1: the schedule's onset); holds for a run within 25 cycles (half the 50-cycle blend)."""
-    return combine(*[per_run(ev, "subsea", alg, lambda r: r["metrics"].get("label_delay_D1", math.nan),
-                             lambda v: v <= 25, f" cycles ({alg})") for alg in ("ecm", "jsdr")])
+    return combine(
+        *[
+            per_run(
+                ev,
+                "subsea",
+                alg,
+                lambda r: r["metrics"].get("label_delay_D1", math.nan),
+                lambda v: v <= 25,
+                f" cycles ({alg})",
+            )
+            for alg in ("ecm", "jsdr")
+        ]
+    )
 
 
 CLAIMS: tuple[Claim, ...] = (
-    Claim("cstr-1", "cstr", "6.1.2", "Alg. 1 easily discards the model structures M2 and M3",
-          cstr_baseline_discards_families_2_3),
-    Claim("cstr-2", "cstr", "6.1.2", "the remaining models M11, M12 and M13 are indistinguishable with this approach "
-          "(chattering, 6.1.3)", cstr_baseline_chatters_in_family_1),
-    Claim("cstr-3", "cstr", "6.1.2", "[F1] converges to the plant optimum even when the algorithm chooses an "
-          "incorrect model", cstr_baseline_converges_to_optimum),
-    Claim("cstr-4", "cstr", "6.1.2", "we can properly identify the best model structure after a certain number of "
-          "iterations", cstr_ecm_identifies_best_model),
-    Claim("cstr-5", "cstr", "6.1.2", "ECM alternates between structures M11, M12, and M13 in the beginning",
-          cstr_ecm_alternates_early),
-    Claim("cstr-6", "cstr", "6.1.2", "the computed F1 does not deviate significantly from the baseline case",
-          cstr_ecm_f1_like_baseline),
-    Claim("cstr-7", "cstr", "6.1.2", "the first input is chosen in a region where the model predictions differ the "
-          "most (α → 0)", cstr_jsdr_first_input_explores),
-    Claim("cstr-8", "cstr", "6.1.2", "after iteration 2, we discard all models with the wrong structure",
-          cstr_jsdr_discards_wrong_structures),
-    Claim("cstr-9", "cstr", "6.1.2", "Next, JSDR favors the production optimization steps (α → 1)",
-          cstr_jsdr_then_production_steps),
+    Claim(
+        "cstr-1",
+        "cstr",
+        "6.1.2",
+        "Alg. 1 easily discards the model structures M2 and M3",
+        cstr_baseline_discards_families_2_3,
+    ),
+    Claim(
+        "cstr-2",
+        "cstr",
+        "6.1.2",
+        "the remaining models M11, M12 and M13 are indistinguishable with this approach (chattering, 6.1.3)",
+        cstr_baseline_chatters_in_family_1,
+    ),
+    Claim(
+        "cstr-3",
+        "cstr",
+        "6.1.2",
+        "[F1] converges to the plant optimum even when the algorithm chooses an incorrect model",
+        cstr_baseline_converges_to_optimum,
+    ),
+    Claim(
+        "cstr-4",
+        "cstr",
+        "6.1.2",
+        "we can properly identify the best model structure after a certain number of iterations",
+        cstr_ecm_identifies_best_model,
+    ),
+    Claim(
+        "cstr-5",
+        "cstr",
+        "6.1.2",
+        "ECM alternates between structures M11, M12, and M13 in the beginning",
+        cstr_ecm_alternates_early,
+    ),
+    Claim(
+        "cstr-6",
+        "cstr",
+        "6.1.2",
+        "the computed F1 does not deviate significantly from the baseline case",
+        cstr_ecm_f1_like_baseline,
+    ),
+    Claim(
+        "cstr-7",
+        "cstr",
+        "6.1.2",
+        "the first input is chosen in a region where the model predictions differ the most (α → 0)",
+        cstr_jsdr_first_input_explores,
+    ),
+    Claim(
+        "cstr-8",
+        "cstr",
+        "6.1.2",
+        "after iteration 2, we discard all models with the wrong structure",
+        cstr_jsdr_discards_wrong_structures,
+    ),
+    Claim(
+        "cstr-9",
+        "cstr",
+        "6.1.2",
+        "Next, JSDR favors the production optimization steps (α → 1)",
+        cstr_jsdr_then_production_steps,
+    ),
     Claim("cstr-10", "cstr", "6.1.2", "the most likely models, M12 and M13", cstr_m12_m13_most_likely),
-    Claim("cstr-11", "cstr", "6.1.2", "the first input moves are very aggressive ... which incidentally improves the "
-          "optimal value tracking", cstr_aggressive_moves_improve_tracking),
-    Claim("cstr-12", "cstr", "6.1.3", "By using the ECM and the JSDR, we can significantly improve the model "
-          "selection without affecting the production optimization performance ... significant chattering did not "
-          "appear", cstr_ecm_jsdr_improve_selection),
-    Claim("cstr-13", "cstr", "6.1.3", "the importance of exploring the feasible input space in order to improve the "
-          "selection (JSDR beyond ECM)", cstr_jsdr_beyond_ecm),
-    Claim("subsea-1", "subsea", "6.2.2", "ECM is superior to the baseline case regarding the medium degradation (D1) "
-          "... able to differentiate H and D1 with probability → 1", subsea_ecm_beats_baseline_on_d1),
-    Claim("subsea-2", "subsea", "6.2.2", "both the baseline and ECM are very conservative for the identification of "
-          "... D2 ... the other approaches ... indicate the need of a shut down", subsea_premature_shutdowns),
-    Claim("subsea-3", "subsea", "6.2.2", "the profiles of the three approaches are similar, except near the 140th SS "
-          "period", subsea_vch_similar_except_near_140),
-    Claim("subsea-4", "subsea", "6.2.2", "the compressor outlet pressure constraint is always active",
-          subsea_pco_always_active),
+    Claim(
+        "cstr-11",
+        "cstr",
+        "6.1.2",
+        "the first input moves are very aggressive ... which incidentally improves the optimal value tracking",
+        cstr_aggressive_moves_improve_tracking,
+    ),
+    Claim(
+        "cstr-12",
+        "cstr",
+        "6.1.3",
+        "By using the ECM and the JSDR, we can significantly improve the model "
+        "selection without affecting the production optimization performance ... significant chattering did not "
+        "appear",
+        cstr_ecm_jsdr_improve_selection,
+    ),
+    Claim(
+        "cstr-13",
+        "cstr",
+        "6.1.3",
+        "the importance of exploring the feasible input space in order to improve the selection (JSDR beyond ECM)",
+        cstr_jsdr_beyond_ecm,
+    ),
+    Claim(
+        "subsea-1",
+        "subsea",
+        "6.2.2",
+        "ECM is superior to the baseline case regarding the medium degradation (D1) "
+        "... able to differentiate H and D1 with probability → 1",
+        subsea_ecm_beats_baseline_on_d1,
+    ),
+    Claim(
+        "subsea-2",
+        "subsea",
+        "6.2.2",
+        "both the baseline and ECM are very conservative for the identification of "
+        "... D2 ... the other approaches ... indicate the need of a shut down",
+        subsea_premature_shutdowns,
+    ),
+    Claim(
+        "subsea-3",
+        "subsea",
+        "6.2.2",
+        "the profiles of the three approaches are similar, except near the 140th SS period",
+        subsea_vch_similar_except_near_140,
+    ),
+    Claim(
+        "subsea-4",
+        "subsea",
+        "6.2.2",
+        "the compressor outlet pressure constraint is always active",
+        subsea_pco_always_active,
+    ),
     Claim("subsea-5", "subsea", "6.2.2", "After iteration 160, this region widens", subsea_band_widens_after_160),
-    Claim("subsea-6", "subsea", "6.2.2", "the JSDR approach still favors production optimization steps ... (α → 1)",
-          subsea_jsdr_mostly_production_steps),
-    Claim("subsea-7", "subsea", "6.2.2", "the premature shut down of the plant ... leads to a loss of an opportunity "
-          "to extract oil", subsea_shutdown_loses_production),
-    Claim("subsea-8", "subsea", "6.2.2", "the ECM underperforms in the beginning, due to initial exploration",
-          subsea_ecm_underperforms_early),
-    Claim("subsea-9", "subsea", "6.2.2", "the economic performance of the ECM is nearly identical to the baseline case",
-          subsea_ecm_economics_close),
-    Claim("subsea-10", "subsea", "6.2.2", "Such improvement on the model structure identification comes with an "
-          "associated penalization to the economic performance", subsea_jsdr_identification_costs),
-    Claim("subsea-11", "subsea", "Abstract", "yielding rapid identification of system degradation",
-          subsea_degradation_identified_rapidly),
+    Claim(
+        "subsea-6",
+        "subsea",
+        "6.2.2",
+        "the JSDR approach still favors production optimization steps ... (α → 1)",
+        subsea_jsdr_mostly_production_steps,
+    ),
+    Claim(
+        "subsea-7",
+        "subsea",
+        "6.2.2",
+        "the premature shut down of the plant ... leads to a loss of an opportunity to extract oil",
+        subsea_shutdown_loses_production,
+    ),
+    Claim(
+        "subsea-8",
+        "subsea",
+        "6.2.2",
+        "the ECM underperforms in the beginning, due to initial exploration",
+        subsea_ecm_underperforms_early,
+    ),
+    Claim(
+        "subsea-9",
+        "subsea",
+        "6.2.2",
+        "the economic performance of the ECM is nearly identical to the baseline case",
+        subsea_ecm_economics_close,
+    ),
+    Claim(
+        "subsea-10",
+        "subsea",
+        "6.2.2",
+        "Such improvement on the model structure identification comes with an "
+        "associated penalization to the economic performance",
+        subsea_jsdr_identification_costs,
+    ),
+    Claim(
+        "subsea-11",
+        "subsea",
+        "Abstract",
+        "yielding rapid identification of system degradation",
+        subsea_degradation_identified_rapidly,
+    ),
 )
 
 

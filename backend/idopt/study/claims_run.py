@@ -29,13 +29,29 @@ def studies(seeds: Sequence[int], out_dir: Path, cases: Sequence[str] = CASES) -
                 by_override.setdefault(overrides, []).append(alg)
             source_seeds = [0] if source == "as_coded_recorded" else seeds  # the recorded noise has no seed
             for i, (overrides, algs) in enumerate(by_override.items()):
-                out.append((case, source, Study(f"{case}_as_coded", algs, source_seeds,
-                                                out_dir / f"{case}_{source}_{i}", overrides=overrides)))
+                out.append(
+                    (
+                        case,
+                        source,
+                        Study(
+                            f"{case}_as_coded",
+                            algs,
+                            source_seeds,
+                            out_dir / f"{case}_{source}_{i}",
+                            overrides=overrides,
+                        ),
+                    )
+                )
     return out
 
 
-def collect(seeds: Sequence[int], out_dir: Path, workers: int = 1,
-            progress: Callable[[dict, bool], None] | None = None, cases: Sequence[str] = CASES) -> Evidence:
+def collect(
+    seeds: Sequence[int],
+    out_dir: Path,
+    workers: int = 1,
+    progress: Callable[[dict, bool], None] | None = None,
+    cases: Sequence[str] = CASES,
+) -> Evidence:
     """Run (or reuse) every study; the rows per case, source and algorithm, sorted by seed, with the
     common window of every run of a case, source and seed."""
     gathered: dict[tuple[str, str], list[dict]] = {}
@@ -51,16 +67,27 @@ def collect(seeds: Sequence[int], out_dir: Path, workers: int = 1,
     return ev
 
 
-def markdown(findings: list[Finding], command: str, seconds: float, seeds: Sequence[int], computed: int = 0,
-             stored: int = 0, workers: int = 1, earlier: Sequence[dict] = ()) -> str:
+def markdown(
+    findings: list[Finding],
+    command: str,
+    seconds: float,
+    seeds: Sequence[int],
+    computed: int = 0,
+    stored: int = 0,
+    workers: int = 1,
+    earlier: Sequence[dict] = (),
+) -> str:
     """``docs/claims.md``: the command and its time, a table per case study, how each check works.
 
     ``earlier``: the suites that computed the stored runs this one read (command, seconds,
     runs_computed, workers), whose times are reported too."""
     reused = f", {stored} of them read from the runs folder" if stored else ""
-    before = "".join(f" The stored runs were computed by `{e['command']}`: {e['runs_computed']} runs in "
-                     f"{e['seconds'] / 60:.1f} min wall-clock with {e['workers']} worker process"
-                     f"{'es' if e['workers'] > 1 else ''}." for e in earlier)
+    before = "".join(
+        f" The stored runs were computed by `{e['command']}`: {e['runs_computed']} runs in "
+        f"{e['seconds'] / 60:.1f} min wall-clock with {e['workers']} worker process"
+        f"{'es' if e['workers'] > 1 else ''}."
+        for e in earlier
+    )
     lines = [
         "# The paper's claims, checked",
         "",
@@ -85,13 +112,19 @@ def markdown(findings: list[Finding], command: str, seconds: float, seeds: Seque
         rows = [f for f in findings if f.claim.case == case]
         if not rows:
             continue
-        lines += [f"## {'CSTR (case study 1)' if case == 'cstr' else 'Subsea compression (case study 2)'}", "",
-                  "| claim | § | as_coded, recorded | as_coded, seeded | paper | verdict |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            f"## {'CSTR (case study 1)' if case == 'cstr' else 'Subsea compression (case study 2)'}",
+            "",
+            "| claim | § | as_coded, recorded | as_coded, seeded | paper | verdict |",
+            "|---|---|---|---|---|---|",
+        ]
         for f in rows:
             cells = [_cell(f.outcomes.get(s)) for s in SOURCES]
-            lines.append(f"| **{f.claim.key}** “{f.claim.quote}” | {f.claim.section} | " + " | ".join(cells)
-                         + f" | **{f.verdict}** |")
+            lines.append(
+                f"| **{f.claim.key}** “{f.claim.quote}” | {f.claim.section} | "
+                + " | ".join(cells)
+                + f" | **{f.verdict}** |"
+            )
         lines.append("")
     lines += ["## How each claim is checked", ""]
     lines += [f"- **{f.claim.key}** ({f.claim.check.__name__}): {f.claim.how}" for f in findings]
@@ -112,8 +145,14 @@ def _seeds(seeds: Sequence[int]) -> str:
     return ", ".join(map(str, seeds))
 
 
-def run_suite(seeds: Sequence[int], out_dir: Path, doc: Path, command: str, workers: int = 1,
-              progress: Callable[[dict, bool], None] | None = None) -> list[Finding]:
+def run_suite(
+    seeds: Sequence[int],
+    out_dir: Path,
+    doc: Path,
+    command: str,
+    workers: int = 1,
+    progress: Callable[[dict, bool], None] | None = None,
+) -> list[Finding]:
     """Collect, evaluate every claim, write the document; return the findings."""
     import time
 

@@ -38,18 +38,38 @@ class Job:
 
 
 SENSITIVITY = (
-    ("markov_p", "subsea_paper", "belief.transition.probability=0,0.005,0.02,0.1",
-     "Markov transition probability p of the belief (paper method: 0.02)"),
-    ("covariance_exact", "subsea_paper", 'covariance={"estimate": {"observations": 100}},{"exact": true}',
-     "covariance: estimated from 100 observations vs the noise model's true one"),
-    ("covariance_samples", "subsea_paper", "covariance.estimate.observations=30,100,300,1000",
-     "number of observations of the covariance estimate"),
+    (
+        "markov_p",
+        "subsea_paper",
+        "belief.transition.probability=0,0.005,0.02,0.1",
+        "Markov transition probability p of the belief (paper method: 0.02)",
+    ),
+    (
+        "covariance_exact",
+        "subsea_paper",
+        'covariance={"estimate": {"observations": 100}},{"exact": true}',
+        "covariance: estimated from 100 observations vs the noise model's true one",
+    ),
+    (
+        "covariance_samples",
+        "subsea_paper",
+        "covariance.estimate.observations=30,100,300,1000",
+        "number of observations of the covariance estimate",
+    ),
     ("k_u", "subsea_paper", "filters.k_u=0.25,0.5,1", "input filter gain K_u"),
     ("probe_step", "subsea_paper", "probe_step=0.02,0.05,0.1", "finite-difference step h"),
-    ("cstr_covariance_exact", "cstr_paper", 'covariance={"estimate": {"observations": 100}},{"exact": true}',
-     "CSTR covariance: estimated from 100 observations vs the noise model's true one"),
-    ("cstr_covariance_samples", "cstr_paper", "covariance.estimate.observations=30,100,300,1000",
-     "CSTR number of observations of the covariance estimate"),
+    (
+        "cstr_covariance_exact",
+        "cstr_paper",
+        'covariance={"estimate": {"observations": 100}},{"exact": true}',
+        "CSTR covariance: estimated from 100 observations vs the noise model's true one",
+    ),
+    (
+        "cstr_covariance_samples",
+        "cstr_paper",
+        "covariance.estimate.observations=30,100,300,1000",
+        "CSTR number of observations of the covariance estimate",
+    ),
     ("cstr_k_u", "cstr_paper", "filters.k_u=0.25,0.5,1", "CSTR input filter gain K_u"),
     ("cstr_probe_step", "cstr_paper", "probe_step=0.25,0.75,1.5", "CSTR finite-difference step h [L/min]"),
 )
@@ -58,20 +78,29 @@ JOBS: tuple[Job, ...] = (
     Job("ablation_subsea", "ablate", "subsea", "Subsea: as_coded -> paper, one decision point at a time"),
     Job("ablation_cstr", "ablate", "cstr", "CSTR: as_coded -> paper, one decision point at a time"),
     Job("cstr_code", "study", "cstr_paper", "CSTR, paper method, the code's model table"),
-    Job("cstr_table1", "study", "cstr_paper", "CSTR, paper method, the paper's Table 1",
-        overrides=(("plant.model_table", "paper_table1"),)),
+    Job(
+        "cstr_table1",
+        "study",
+        "cstr_paper",
+        "CSTR, paper method, the paper's Table 1",
+        overrides=(("plant.model_table", "paper_table1"),),
+    ),
     Job("subsea_headline", "study", "subsea_paper", "Subsea, paper method", seeds="headline"),
-    *(Job(f"sensitivity_{key}", "study", scenario, title, algorithms=("ecm",), seeds="sensitivity", sweep=sweep)
-      for key, scenario, sweep, title in SENSITIVITY),
+    *(
+        Job(f"sensitivity_{key}", "study", scenario, title, algorithms=("ecm",), seeds="sensitivity", sweep=sweep)
+        for key, scenario, sweep, title in SENSITIVITY
+    ),
 )
 
 
 #: the seed counts issue 13 asks for (the full run): ablations and CSTR studies, the subsea headline, sweeps
 FULL_SEEDS = {"main": 20, "headline": 50, "sensitivity": 10}
 #: the command of the full run (docs/results.md quotes it with its extrapolated time)
-FULL_COMMAND = (f"idopt evidence --seeds {FULL_SEEDS['main']} --headline-seeds {FULL_SEEDS['headline']} "
-                f"--sensitivity-seeds {FULL_SEEDS['sensitivity']} --workers 1 --out out/evidence && "
-                "idopt results out/evidence")
+FULL_COMMAND = (
+    f"idopt evidence --seeds {FULL_SEEDS['main']} --headline-seeds {FULL_SEEDS['headline']} "
+    f"--sensitivity-seeds {FULL_SEEDS['sensitivity']} --workers 1 --out out/evidence && "
+    "idopt results out/evidence"
+)
 
 
 def seed_list(n: int) -> list[int]:
@@ -87,8 +116,15 @@ def job_tasks(job: Job, n: int) -> int:
     return len(job.algorithms) * values * n
 
 
-def run_job(job: Job, out: Path, seeds: dict[str, int], workers: int, scheduler=None,
-            cycles: int | None = None, progress: Callable[[str, dict, bool], None] | None = None) -> dict:
+def run_job(
+    job: Job,
+    out: Path,
+    seeds: dict[str, int],
+    workers: int,
+    scheduler=None,
+    cycles: int | None = None,
+    progress: Callable[[str, dict, bool], None] | None = None,
+) -> dict:
     """Run (or resume) one job; write its outputs and timing.json; return the timing."""
     folder = out / job.name
     overrides = list(job.overrides)
@@ -116,9 +152,15 @@ def run_job(job: Job, out: Path, seeds: dict[str, int], workers: int, scheduler=
         rows = study.run(workers=workers, scheduler=scheduler, progress=count)
         elapsed = time.perf_counter() - started
         write_outputs(folder, job.title, command, rows)
-    timing = {"job": job.name, "command": command, "runs": len(rows), "run_now": reused.count(False),
-              "seconds": round(elapsed, 1), "workers": workers if scheduler is None else "dask",
-              "seeds": n}
+    timing = {
+        "job": job.name,
+        "command": command,
+        "runs": len(rows),
+        "run_now": reused.count(False),
+        "seconds": round(elapsed, 1),
+        "workers": workers if scheduler is None else "dask",
+        "seeds": n,
+    }
     previous = folder / "timing.json"
     if previous.is_file() and timing["run_now"] == 0:
         timing = json.loads(previous.read_text())  # all stored: keep the time of the run that made them
@@ -139,10 +181,17 @@ def _command(job: Job, n: int, workers: int, cycles: int | None) -> str:
     return " ".join(parts + sets)
 
 
-def run_pipeline(out: str | Path, seeds: int = FULL_SEEDS["main"], headline_seeds: int = FULL_SEEDS["headline"],
-                 sensitivity_seeds: int = FULL_SEEDS["sensitivity"],
-                 workers: int = 2, scheduler=None, cycles: int | None = None, only: list[str] | None = None,
-                 progress: Callable[[str, dict, bool], None] | None = None) -> list[dict]:
+def run_pipeline(
+    out: str | Path,
+    seeds: int = FULL_SEEDS["main"],
+    headline_seeds: int = FULL_SEEDS["headline"],
+    sensitivity_seeds: int = FULL_SEEDS["sensitivity"],
+    workers: int = 2,
+    scheduler=None,
+    cycles: int | None = None,
+    only: list[str] | None = None,
+    progress: Callable[[str, dict, bool], None] | None = None,
+) -> list[dict]:
     """Every job of :data:`JOBS` (or those named in ``only``), in order; returns their timings."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -140,15 +140,17 @@ def plant_metrics(result: RunResult, settle: int) -> dict:
     if result.shutdown_model is not None:
         shutdown = result.shutdown_cycle
         record = next((c for c in result.cycles if c.cycle == shutdown), None)
-        weight = (record.truth.health.get(result.shutdown_model) if record is not None and record.truth is not None
-                  else None)
+        weight = (
+            record.truth.health.get(result.shutdown_model) if record is not None and record.truth is not None else None
+        )
         crossing = next((c.cycle for c, d in scored if d == result.shutdown_model), None)
         if shutdown is None:
             m["premature_shutdown"] = 0.0
         elif weight is not None:
             m["premature_shutdown"] = float(weight < 0.5)
-        m["shutdown_after_crossing"] = (shutdown - crossing if shutdown is not None and crossing is not None
-                                        else math.nan)
+        m["shutdown_after_crossing"] = (
+            shutdown - crossing if shutdown is not None and crossing is not None else math.nan
+        )
     return m
 
 
@@ -197,8 +199,10 @@ def label_metrics(result: RunResult) -> dict:
     m: dict = {
         "label_fraction_correct": float(np.mean([c.identified == c.true_state for c in pure])) if pure else math.nan,
         "label_false_identifications": sum(
-            1 for c in running if c.identified is not None and c.true_state is not None
-            and c.identified not in _allowed(c.true_state)),
+            1
+            for c in running
+            if c.identified is not None and c.true_state is not None and c.identified not in _allowed(c.true_state)
+        ),
     }
     for state, onset in state_changes(cycles):
         first = next((c.cycle for c in running if c.cycle >= onset and c.identified == state), None)
@@ -227,8 +231,11 @@ def run_metrics(result: RunResult, settle: int = 20) -> dict:
     # The whole horizon: a shut-down cycle's gap is the optimum's whole value (a stopped plant's cost is 0).
     horizon = [c.economic_gap for c in cycles if c.economic_gap is not None]
     m["horizon_mean_economic_gap"] = float(np.mean(horizon)) if horizon else math.nan
-    lost = [c.optimum.production for c in cycles if not c.running and c.optimum is not None
-            and c.optimum.production is not None]
+    lost = [
+        c.optimum.production
+        for c in cycles
+        if not c.running and c.optimum is not None and c.optimum.production is not None
+    ]
     if result.shutdown_cycle is not None or lost:
         m["lost_production"] = float(np.sum(lost))
     production = [c.truth.production for c in cycles if c.truth is not None and c.truth.production is not None]
@@ -237,9 +244,10 @@ def run_metrics(result: RunResult, settle: int = 20) -> dict:
     margins = [c.truth.constraint_margins for c in running if c.truth is not None and c.truth.constraint_margins]
     if margins:
         # Material violations only: beyond 1 % of the bound (noise keeps an active constraint at +-0).
-        tol = {c.name: VIOLATION_TOLERANCE * min(abs(b) for b in (c.lower, c.upper)
-                                                 if b is not None and math.isfinite(b))
-               for c in result.constraints}
+        tol = {
+            c.name: VIOLATION_TOLERANCE * min(abs(b) for b in (c.lower, c.upper) if b is not None and math.isfinite(b))
+            for c in result.constraints
+        }
         m["constraint_violation_cycles"] = sum(any(v < -tol.get(k, 0.0) for k, v in mg.items()) for mg in margins)
         m["worst_constraint_violation"] = max(0.0, max(-min(mg.values()) for mg in margins))
     m.update(information_metrics(result))
@@ -247,6 +255,7 @@ def run_metrics(result: RunResult, settle: int = 20) -> dict:
     seconds = [c.seconds for c in cycles if c.seconds is not None]
     m["seconds_per_cycle"] = float(np.mean(seconds)) if seconds else math.nan
     return m
+
 
 def followup_metrics(result: RunResult) -> dict:
     """Censoring times and the plant-judged shutdown (definitions issue 12 may refine).
@@ -277,7 +286,6 @@ def followup_metrics(result: RunResult) -> dict:
     return m
 
 
-
 def with_common_window(rows: list[dict]) -> list[dict]:
     """The rows with ``common_window_economic_gap`` and ``common_window_cycles`` added: the mean
     economic gap over the cycles where every run of the same seed (every compared algorithm and
@@ -291,8 +299,11 @@ def with_common_window(rows: list[dict]) -> list[dict]:
         window = set.intersection(*(_operating_cycles(r["trajectory"]) for r in by_seed[row["seed"]]))
         traj = row["trajectory"]
         gaps = [g for k, g in zip(traj["cycle"], traj["economic_gap"], strict=True) if k in window and g is not None]
-        metrics = {**row["metrics"], "common_window_cycles": len(window),
-                   "common_window_economic_gap": float(np.mean(gaps)) if gaps else math.nan}
+        metrics = {
+            **row["metrics"],
+            "common_window_cycles": len(window),
+            "common_window_economic_gap": float(np.mean(gaps)) if gaps else math.nan,
+        }
         out.append({**row, "metrics": metrics})
     return out
 

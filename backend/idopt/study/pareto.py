@@ -54,8 +54,11 @@ def by_group(rows: list[dict]) -> dict[str, list[dict]]:
 
 def fixed_alpha(rows: list[dict]) -> float | None:
     v = rows[0].get("sweep_value")
-    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) and "jsdr.alpha" in rows[0]["group"] \
+    return (
+        float(v)
+        if isinstance(v, int | float) and not isinstance(v, bool) and "jsdr.alpha" in rows[0]["group"]
         else None
+    )
 
 
 def median_not_reached(values: Sequence[float | None]) -> float:
@@ -87,9 +90,17 @@ def paired(rows_a: list[dict], rows_b: list[dict], metric: str) -> dict:
     vb = {r["seed"]: r["metrics"].get(metric) for r in rows_b}
     d = np.array([vb[s] - va[s] for s in va if s in vb and _finite(va[s]) and _finite(vb[s])], dtype=float)
     mean, half = mean_t(d)
-    return {"metric": metric, "n": len(d), "of": len(set(va) & set(vb)), "mean_diff": mean,
-            "low": mean - half, "high": mean + half, "higher": int(np.sum(d > 0)), "lower": int(np.sum(d < 0)),
-            "ties": int(np.sum(d == 0))}
+    return {
+        "metric": metric,
+        "n": len(d),
+        "of": len(set(va) & set(vb)),
+        "mean_diff": mean,
+        "low": mean - half,
+        "high": mean + half,
+        "higher": int(np.sum(d > 0)),
+        "lower": int(np.sum(d < 0)),
+        "ties": int(np.sum(d == 0)),
+    }
 
 
 def time_metrics(rows: list[dict]) -> list[str]:
@@ -97,15 +108,15 @@ def time_metrics(rows: list[dict]) -> list[str]:
     return sorted({k for r in rows for k in r["metrics"] if k.startswith("time_to_identify_")})
 
 
-def paired_against_reference(rows: list[dict], metrics: list[str] | None = None,
-                             reference: str = REFERENCE) -> list[dict]:
+def paired_against_reference(
+    rows: list[dict], metrics: list[str] | None = None, reference: str = REFERENCE
+) -> list[dict]:
     """Each group minus ECM (the reference), per seed, on the trade-off's metrics."""
     groups = by_group(rows)
     ref = groups.get(reference)
     if ref is None:
         return []
-    metrics = metrics or [ECONOMICS, IDENTIFICATION[0], *time_metrics(rows), "premature_shutdown",
-                          "exploration_cycles"]
+    metrics = metrics or [ECONOMICS, IDENTIFICATION[0], *time_metrics(rows), "premature_shutdown", "exploration_cycles"]
     out = []
     for name, grows in groups.items():
         if name == reference:
@@ -119,12 +130,16 @@ def paired_against_reference(rows: list[dict], metrics: list[str] | None = None,
 def paired_markdown(entries: list[dict]) -> str:
     if not entries:
         return ""
-    lines = ["| group | metric | mean (group - ECM) | 95 % interval | seeds higher / lower / equal |",
-             "|---|---|---|---|---|"]
+    lines = [
+        "| group | metric | mean (group - ECM) | 95 % interval | seeds higher / lower / equal |",
+        "|---|---|---|---|---|",
+    ]
     for e in entries:
         interval = "-" if not _finite(e["low"]) else f"[{e['low']:.3g}, {e['high']:.3g}]"
-        lines.append(f"| {e['label']} | {e['metric']} | {e['mean_diff']:.3g} | {interval} | "
-                     f"{e['higher']} / {e['lower']} / {e['ties']} (n={e['n']}) |")
+        lines.append(
+            f"| {e['label']} | {e['metric']} | {e['mean_diff']:.3g} | {interval} | "
+            f"{e['higher']} / {e['lower']} / {e['ties']} (n={e['n']}) |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -134,9 +149,14 @@ def pareto_points(rows: list[dict]) -> list[dict]:
     out = []
     for name, grows in by_group(rows).items():
         loss = np.array([r["metrics"].get(ECONOMICS, math.nan) for r in grows], dtype=float)
-        point = {"group": name, "label": group_label(grows[0]), "alpha": fixed_alpha(grows),
-                 "algorithm": grows[0]["algorithm"], ECONOMICS: mean_t(loss),
-                 "seeds": [r["seed"] for r in grows]}
+        point = {
+            "group": name,
+            "label": group_label(grows[0]),
+            "alpha": fixed_alpha(grows),
+            "algorithm": grows[0]["algorithm"],
+            ECONOMICS: mean_t(loss),
+            "seeds": [r["seed"] for r in grows],
+        }
         frac = np.array([r["metrics"].get(IDENTIFICATION[0], math.nan) for r in grows], dtype=float)
         point[IDENTIFICATION[0]] = mean_t(frac)
         for t in time_metrics(rows):
@@ -153,8 +173,14 @@ def front(points: list[tuple[float, float]], larger_better: bool) -> list[int]:
         if not (math.isfinite(x) and math.isfinite(y)):
             continue
         dominated = any(
-            math.isfinite(x2) and math.isfinite(y2) and x2 <= x and (y2 >= y if larger_better else y2 <= y)
-            and (x2 < x or y2 != y) for j, (x2, y2) in enumerate(points) if j != i)
+            math.isfinite(x2)
+            and math.isfinite(y2)
+            and x2 <= x
+            and (y2 >= y if larger_better else y2 <= y)
+            and (x2 < x or y2 != y)
+            for j, (x2, y2) in enumerate(points)
+            if j != i
+        )
         if not dominated:
             keep.append(i)
     return keep
@@ -174,39 +200,85 @@ def pareto_figure(rows: list[dict]) -> go.Figure:
         ys = [p[metric][0] for p in points]
         xs = [p[ECONOMICS][0] for p in points]
         if alpha_pts:
-            fig.add_trace(go.Scatter(x=[p[ECONOMICS][0] for p in alpha_pts], y=[p[metric][0] for p in alpha_pts],
-                                     mode="lines+markers+text", text=[f"{p['alpha']:g}" for p in alpha_pts],
-                                     textposition="top center", line={"color": "#999999"},
-                                     marker={"size": 6, "color": "#999999"}, name="fixed alpha",
-                                     legendgroup="alpha", showlegend=col == 1), row=1, col=col)
+            fig.add_trace(
+                go.Scatter(
+                    x=[p[ECONOMICS][0] for p in alpha_pts],
+                    y=[p[metric][0] for p in alpha_pts],
+                    mode="lines+markers+text",
+                    text=[f"{p['alpha']:g}" for p in alpha_pts],
+                    textposition="top center",
+                    line={"color": "#999999"},
+                    marker={"size": 6, "color": "#999999"},
+                    name="fixed alpha",
+                    legendgroup="alpha",
+                    showlegend=col == 1,
+                ),
+                row=1,
+                col=col,
+            )
         for i, p in enumerate(points):
             if p["alpha"] is not None:
                 continue
             color = COLORS[i % len(COLORS)]
             grows = groups[p["group"]]
-            fig.add_trace(go.Scatter(
-                x=[r["metrics"].get(ECONOMICS) for r in grows], y=[r["metrics"].get(metric) for r in grows],
-                mode="markers", marker={"size": 5, "color": color, "opacity": 0.25}, hoverinfo="skip",
-                legendgroup=p["label"], showlegend=False), row=1, col=col)
+            fig.add_trace(
+                go.Scatter(
+                    x=[r["metrics"].get(ECONOMICS) for r in grows],
+                    y=[r["metrics"].get(metric) for r in grows],
+                    mode="markers",
+                    marker={"size": 5, "color": color, "opacity": 0.25},
+                    hoverinfo="skip",
+                    legendgroup=p["label"],
+                    showlegend=False,
+                ),
+                row=1,
+                col=col,
+            )
             err_x = p[ECONOMICS][1]
             err = p[metric][1] if larger else None
-            fig.add_trace(go.Scatter(
-                x=[xs[i]], y=[ys[i]], mode="markers", name=p["label"], legendgroup=p["label"], showlegend=col == 1,
-                marker={"size": 12, "color": color, "symbol": MARKERS.get(p["label"], "circle")},
-                error_x={"type": "data", "array": [err_x]} if _finite(err_x) else None,
-                error_y={"type": "data", "array": [err]} if larger and _finite(err) else None),
-                row=1, col=col)
+            fig.add_trace(
+                go.Scatter(
+                    x=[xs[i]],
+                    y=[ys[i]],
+                    mode="markers",
+                    name=p["label"],
+                    legendgroup=p["label"],
+                    showlegend=col == 1,
+                    marker={"size": 12, "color": color, "symbol": MARKERS.get(p["label"], "circle")},
+                    error_x={"type": "data", "array": [err_x]} if _finite(err_x) else None,
+                    error_y={"type": "data", "array": [err]} if larger and _finite(err) else None,
+                ),
+                row=1,
+                col=col,
+            )
         best = front(list(zip(xs, ys, strict=True)), larger)
-        fig.add_trace(go.Scatter(x=[xs[i] for i in best], y=[ys[i] for i in best], mode="markers",
-                                 marker={"size": 18, "color": "rgba(0,0,0,0)", "line": {"width": 1.5,
-                                                                                       "color": "black"}},
-                                 name="non-dominated", legendgroup="front", showlegend=col == 1, hoverinfo="skip"),
-                      row=1, col=col)
+        fig.add_trace(
+            go.Scatter(
+                x=[xs[i] for i in best],
+                y=[ys[i] for i in best],
+                mode="markers",
+                marker={"size": 18, "color": "rgba(0,0,0,0)", "line": {"width": 1.5, "color": "black"}},
+                name="non-dominated",
+                legendgroup="front",
+                showlegend=col == 1,
+                hoverinfo="skip",
+            ),
+            row=1,
+            col=col,
+        )
         fig.update_xaxes(title_text="mean economic gap per cycle (phi - phi*)", row=1, col=col)
-        fig.update_yaxes(title_text=("fraction of cycles correct (mean ± 95 %)" if larger
-                                     else "cycles, median (never held: not reached)"), row=1, col=col)
-    fig.update_layout(title="Identification against economic loss (same seeds for every group)",
-                      height=480, width=max(700, 430 * len(panels)))
+        fig.update_yaxes(
+            title_text=(
+                "fraction of cycles correct (mean ± 95 %)" if larger else "cycles, median (never held: not reached)"
+            ),
+            row=1,
+            col=col,
+        )
+    fig.update_layout(
+        title="Identification against economic loss (same seeds for every group)",
+        height=480,
+        width=max(700, 430 * len(panels)),
+    )
     return fig
 
 
@@ -229,30 +301,64 @@ def paired_pareto_figure(rows: list[dict], reference: str = REFERENCE) -> go.Fig
         pts.append((fixed_alpha(grows), group_label(grows[0]), dx, dy, COLORS[i % len(COLORS)]))
     alpha_pts = sorted([p for p in pts if p[0] is not None], key=lambda p: float(p[0] or 0.0))
     if alpha_pts:
-        fig.add_trace(go.Scatter(x=[p[2]["mean_diff"] for p in alpha_pts], y=[p[3]["mean_diff"] for p in alpha_pts],
-                                 mode="lines+markers+text", text=[f"{p[0]:g}" for p in alpha_pts],
-                                 textposition="top center", line={"color": "#999999"}, name="fixed alpha",
-                                 error_x={"type": "data", "symmetric": False,
-                                          "array": [p[2]["high"] - p[2]["mean_diff"] for p in alpha_pts],
-                                          "arrayminus": [p[2]["mean_diff"] - p[2]["low"] for p in alpha_pts],
-                                          "thickness": 0.8, "color": "#bbbbbb"},
-                                 error_y={"type": "data", "symmetric": False,
-                                          "array": [p[3]["high"] - p[3]["mean_diff"] for p in alpha_pts],
-                                          "arrayminus": [p[3]["mean_diff"] - p[3]["low"] for p in alpha_pts],
-                                          "thickness": 0.8, "color": "#bbbbbb"}))
+        fig.add_trace(
+            go.Scatter(
+                x=[p[2]["mean_diff"] for p in alpha_pts],
+                y=[p[3]["mean_diff"] for p in alpha_pts],
+                mode="lines+markers+text",
+                text=[f"{p[0]:g}" for p in alpha_pts],
+                textposition="top center",
+                line={"color": "#999999"},
+                name="fixed alpha",
+                error_x={
+                    "type": "data",
+                    "symmetric": False,
+                    "array": [p[2]["high"] - p[2]["mean_diff"] for p in alpha_pts],
+                    "arrayminus": [p[2]["mean_diff"] - p[2]["low"] for p in alpha_pts],
+                    "thickness": 0.8,
+                    "color": "#bbbbbb",
+                },
+                error_y={
+                    "type": "data",
+                    "symmetric": False,
+                    "array": [p[3]["high"] - p[3]["mean_diff"] for p in alpha_pts],
+                    "arrayminus": [p[3]["mean_diff"] - p[3]["low"] for p in alpha_pts],
+                    "thickness": 0.8,
+                    "color": "#bbbbbb",
+                },
+            )
+        )
     for alpha, label, dx, dy, color in pts:
         if alpha is not None:
             continue
-        fig.add_trace(go.Scatter(
-            x=[dx["mean_diff"]], y=[dy["mean_diff"]], mode="markers", name=label,
-            marker={"size": 12, "color": color, "symbol": MARKERS.get(label, "circle")},
-            error_x={"type": "data", "symmetric": False, "array": [dx["high"] - dx["mean_diff"]],
-                     "arrayminus": [dx["mean_diff"] - dx["low"]]},
-            error_y={"type": "data", "symmetric": False, "array": [dy["high"] - dy["mean_diff"]],
-                     "arrayminus": [dy["mean_diff"] - dy["low"]]}))
-    fig.update_layout(title=f"Paired with ECM over {len(ref)} seeds: mean and 95 % interval of (group - ECM)",
-                      xaxis_title="economic gap - ECM's (phi units per cycle; < 0: cheaper)",
-                      yaxis_title="fraction correct - ECM's (> 0: identifies more)", height=520, width=900)
+        fig.add_trace(
+            go.Scatter(
+                x=[dx["mean_diff"]],
+                y=[dy["mean_diff"]],
+                mode="markers",
+                name=label,
+                marker={"size": 12, "color": color, "symbol": MARKERS.get(label, "circle")},
+                error_x={
+                    "type": "data",
+                    "symmetric": False,
+                    "array": [dx["high"] - dx["mean_diff"]],
+                    "arrayminus": [dx["mean_diff"] - dx["low"]],
+                },
+                error_y={
+                    "type": "data",
+                    "symmetric": False,
+                    "array": [dy["high"] - dy["mean_diff"]],
+                    "arrayminus": [dy["mean_diff"] - dy["low"]],
+                },
+            )
+        )
+    fig.update_layout(
+        title=f"Paired with ECM over {len(ref)} seeds: mean and 95 % interval of (group - ECM)",
+        xaxis_title="economic gap - ECM's (phi units per cycle; < 0: cheaper)",
+        yaxis_title="fraction correct - ECM's (> 0: identifies more)",
+        height=520,
+        width=900,
+    )
     return fig
 
 
@@ -272,9 +378,16 @@ def saturation_figure(rows: list[dict]) -> go.Figure | None:
     if not any(r["trajectory"].get("saturation") for r in rows):
         return None
     groups = by_group(rows)
-    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08,
-                        subplot_titles=["JS / H(rho) at the applied input (1: saturated)",
-                                        "KL(dominant model || nearest rival) at the applied input, nats"])
+    fig = make_subplots(
+        rows=2,
+        cols=1,
+        shared_xaxes=True,
+        vertical_spacing=0.08,
+        subplot_titles=[
+            "JS / H(rho) at the applied input (1: saturated)",
+            "KL(dominant model || nearest rival) at the applied input, nats",
+        ],
+    )
     for i, name in enumerate(saturation_groups(rows)):
         grows = groups[name]
         color = COLORS[i % len(COLORS)]
@@ -286,14 +399,25 @@ def saturation_figure(rows: list[dict]) -> go.Figure | None:
                 series[k, : len(vals)] = vals
             with np.errstate(all="ignore"):
                 med = [float(np.nanmedian(col)) if np.any(np.isfinite(col)) else None for col in series.T]
-            fig.add_trace(go.Scatter(x=list(range(1, n + 1)), y=med, name=group_label(grows[0]),
-                                     line={"color": color}, legendgroup=name, showlegend=row == 1), row=row, col=1)
+            fig.add_trace(
+                go.Scatter(
+                    x=list(range(1, n + 1)),
+                    y=med,
+                    name=group_label(grows[0]),
+                    line={"color": color},
+                    legendgroup=name,
+                    showlegend=row == 1,
+                ),
+                row=row,
+                col=1,
+            )
     fig.update_yaxes(range=[0, 1.05], row=1, col=1)
     fig.update_yaxes(type="log", row=2, col=1)
     fig.add_hline(y=1.0, line_dash="dot", row=2, col=1)
     fig.update_xaxes(title_text="SS cycle", row=2, col=1)
-    fig.update_layout(title="Is there anything to explore for? Saturation of the divergence per cycle "
-                            "(median over seeds)", height=640)
+    fig.update_layout(
+        title="Is there anything to explore for? Saturation of the divergence per cycle (median over seeds)", height=640
+    )
     return fig
 
 

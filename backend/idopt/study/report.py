@@ -30,16 +30,16 @@ DESCRIPTIONS = {
     "shutdown_after_crossing": "cycles from the shutdown model becoming dominant to the shutdown (negative: before)",
     "shutdown_cycle": "cycle of the N-th consecutive shutdown-state identification",
     "mean_economic_gap": "mean phi_true - phi* over the run's own operating cycles (runs that shut down "
-                         "at different cycles are averaged over different windows: compare the next two)",
+    "at different cycles are averaged over different windows: compare the next two)",
     "common_window_economic_gap": "mean phi_true - phi* over the cycles where every compared run of the seed "
-                                  "operated (the common window)",
+    "operated (the common window)",
     "common_window_cycles": "cycles in the common window of the seed",
     "horizon_mean_economic_gap": "mean phi_true - phi* over the whole horizon, a shut-down cycle counting "
-                                 "0 - phi* (its whole optimum value lost)",
+    "0 - phi* (its whole optimum value lost)",
     "total_production": "total production over the horizon (true, per SS period; 0 while shut down)",
     "lost_production": "production the plant optimum would have made in the shut-down cycles",
     "exploration_cycles": "JSDR cycles whose next input differs from ECM's at the same state by more than 1 % of "
-                          "an input's range",
+    "an input's range",
     "information_after_exploring": "entropy drop of the belief (nats) at the measurement after an exploring move",
     "information_gain": "mean entropy drop of the belief per measurement (nats, realised)",
     "expected_information": "mean JS of the predictions at the applied input (nats, expected)",
@@ -62,8 +62,10 @@ HIDDEN = ("last_operating_cycle", "followup_")
 
 def describe(metric: str) -> str:
     if metric.startswith("time_to_identify_"):
-        return (f"cycles from {metric[17:]} becoming the plant's dominant model to holding it "
-                f"({HOLD_CYCLES} identifications in a row)")
+        return (
+            f"cycles from {metric[17:]} becoming the plant's dominant model to holding it "
+            f"({HOLD_CYCLES} identifications in a row)"
+        )
     if metric.startswith("label_delay_"):
         return f"labels: cycles from the onset of the labelled change to {metric[12:]} to its first identification"
     return DESCRIPTIONS.get(metric, metric)
@@ -118,8 +120,9 @@ def per_seed_table(rows: list[dict], metrics: list[str] | None = None) -> str:
         return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.4g}"
 
     lines = ["| group | seed | " + " | ".join(metrics) + " |", "|---" * (len(metrics) + 2) + "|"]
-    lines += [f"| {r['group']} | {r['seed']} | " + " | ".join(cell(r["metrics"].get(m)) for m in metrics) + " |"
-              for r in rows]
+    lines += [
+        f"| {r['group']} | {r['seed']} | " + " | ".join(cell(r["metrics"].get(m)) for m in metrics) + " |" for r in rows
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -127,17 +130,37 @@ def _num(v, digits: int = 4) -> str:
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}g}"
 
 
-PAIRED_HEADER = ("metric", "a", "b", "pairs", "mean a", "mean b", "mean b − a", "95 % CI (t)",
-                 "95 % CI (BCa bootstrap)", "b<a / = / b>a", "Wilcoxon p")
+PAIRED_HEADER = (
+    "metric",
+    "a",
+    "b",
+    "pairs",
+    "mean a",
+    "mean b",
+    "mean b − a",
+    "95 % CI (t)",
+    "95 % CI (BCa bootstrap)",
+    "b<a / = / b>a",
+    "Wilcoxon p",
+)
 
 
 def paired_cells(e: dict) -> list[str]:
     """One paired comparison as table cells (see PAIRED_HEADER)."""
     censored = censoring_metric(e["metric"]) is not None
-    return [e["metric"], e["a"], e["b"], f"{e['n']}/{e['of']}" if e["n"] != e["of"] else str(e["n"]),
-            _num(e["mean_a"]), _num(e["mean_b"]), _num(e["mean_diff"]) + (" (both observed)" if censored else ""),
-            fmt_interval(e["t_low"], e["t_high"]), fmt_interval(e["boot_low"], e["boot_high"]),
-            f"{e['b_lower']} / {e['ties']} / {e['b_higher']}", fmt_p(e["p_wilcoxon"])]
+    return [
+        e["metric"],
+        e["a"],
+        e["b"],
+        f"{e['n']}/{e['of']}" if e["n"] != e["of"] else str(e["n"]),
+        _num(e["mean_a"]),
+        _num(e["mean_b"]),
+        _num(e["mean_diff"]) + (" (both observed)" if censored else ""),
+        fmt_interval(e["t_low"], e["t_high"]),
+        fmt_interval(e["boot_low"], e["boot_high"]),
+        f"{e['b_lower']} / {e['ties']} / {e['b_higher']}",
+        fmt_p(e["p_wilcoxon"]),
+    ]
 
 
 def paired_markdown(entries: list[dict]) -> str:
@@ -155,8 +178,17 @@ def survival_markdown(rows: list[dict]) -> str:
         cells = []
         for ev in events:
             km = survival_of(sub, ev)
-            cells.append(fmt_km({"km_median": km.median, "km_low": km.median_low, "km_high": km.median_high,
-                                 "events": km.events, "at_risk": km.n}))
+            cells.append(
+                fmt_km(
+                    {
+                        "km_median": km.median,
+                        "km_low": km.median_low,
+                        "km_high": km.median_high,
+                        "events": km.events,
+                        "at_risk": km.n,
+                    }
+                )
+            )
         lines.append(f"| {g} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -198,8 +230,12 @@ def survival_figure(rows: list[dict]) -> go.Figure | None:
     if not events:
         return None
     groups = list(dict.fromkeys(r["group"] for r in rows))
-    fig = make_subplots(rows=len(events), cols=1, subplot_titles=[describe(e) for e in events],
-                        vertical_spacing=0.12 if len(events) < 4 else 0.06)
+    fig = make_subplots(
+        rows=len(events),
+        cols=1,
+        subplot_titles=[describe(e) for e in events],
+        vertical_spacing=0.12 if len(events) < 4 else 0.06,
+    )
     for ei, ev in enumerate(events, start=1):
         for gi, g in enumerate(groups):
             km = survival_of([r for r in rows if r["group"] == g], ev)
@@ -209,16 +245,40 @@ def survival_figure(rows: list[dict]) -> go.Figure | None:
             t = [0.0, *km.times]
             xh, yh = _steps(t, [1.0, *km.high])
             xl, yl = _steps(t, [1.0, *km.low])
-            fig.add_trace(go.Scatter(x=xh + xl[::-1], y=yh + yl[::-1], fill="toself", fillcolor=color,
-                                     opacity=0.15, line={"width": 0}, hoverinfo="skip", showlegend=False,
-                                     legendgroup=g), row=ei, col=1)
-            fig.add_trace(go.Scatter(x=t, y=[1.0, *km.survival], mode="lines", line={"shape": "hv", "color": color},
-                                     name=f"{g} ({km.events}/{km.n})", legendgroup=g, showlegend=True),
-                          row=ei, col=1)
+            fig.add_trace(
+                go.Scatter(
+                    x=xh + xl[::-1],
+                    y=yh + yl[::-1],
+                    fill="toself",
+                    fillcolor=color,
+                    opacity=0.15,
+                    line={"width": 0},
+                    hoverinfo="skip",
+                    showlegend=False,
+                    legendgroup=g,
+                ),
+                row=ei,
+                col=1,
+            )
+            fig.add_trace(
+                go.Scatter(
+                    x=t,
+                    y=[1.0, *km.survival],
+                    mode="lines",
+                    line={"shape": "hv", "color": color},
+                    name=f"{g} ({km.events}/{km.n})",
+                    legendgroup=g,
+                    showlegend=True,
+                ),
+                row=ei,
+                col=1,
+            )
         fig.update_yaxes(title_text="not yet [-]", range=[0, 1.02], row=ei, col=1)
         fig.update_xaxes(title_text="cycles" if not ev.endswith("cycle") else "SS cycle", row=ei, col=1)
-    fig.update_layout(title="Time to an event: Kaplan-Meier survival (censored at the end of operation), "
-                            "95 % log-log band", height=320 * len(events) + 120)
+    fig.update_layout(
+        title="Time to an event: Kaplan-Meier survival (censored at the end of operation), 95 % log-log band",
+        height=320 * len(events) + 120,
+    )
     return fig
 
 
@@ -237,8 +297,15 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         w = csv.writer(fh)
         w.writerow(["group", "algorithm", "seed", "sweep_value", *metrics])
         for r in rows:
-            w.writerow([r["group"], r["algorithm"], r["seed"], json.dumps(r["sweep_value"]),
-                        *[csv_cell(r["metrics"], m) for m in metrics]])
+            w.writerow(
+                [
+                    r["group"],
+                    r["algorithm"],
+                    r["seed"],
+                    json.dumps(r["sweep_value"]),
+                    *[csv_cell(r["metrics"], m) for m in metrics],
+                ]
+            )
 
 
 def _belief_figure(rows: list[dict]) -> go.Figure:
@@ -246,8 +313,13 @@ def _belief_figure(rows: list[dict]) -> go.Figure:
     # a policy that does not identify by its belief (the baseline) says so on its panel
     monitor = {r["group"] for r in rows if r["trajectory"].get("belief_monitor_only")}
     titles = [f"{g} (belief monitored only; not its identification)" if g in monitor else g for g in groups]
-    fig = make_subplots(rows=len(groups), cols=1, shared_xaxes=True, subplot_titles=titles,
-                        vertical_spacing=0.08 if len(groups) < 6 else 0.03)
+    fig = make_subplots(
+        rows=len(groups),
+        cols=1,
+        shared_xaxes=True,
+        subplot_titles=titles,
+        vertical_spacing=0.08 if len(groups) < 6 else 0.03,
+    )
     models = rows[0]["models"]
     for gi, group in enumerate(groups, start=1):
         runs = [r for r in rows if r["group"] == group]
@@ -264,11 +336,26 @@ def _belief_figure(rows: list[dict]) -> go.Figure:
                 warnings.simplefilter("ignore", RuntimeWarning)
                 lo, med, hi = (np.nanpercentile(series, q, axis=0) for q in (10, 50, 90))
             color = COLORS[mi % len(COLORS)]
-            fig.add_trace(go.Scatter(x=cycles + cycles[::-1], y=list(hi) + list(lo[::-1]), fill="toself",
-                                     fillcolor=color, opacity=0.2, line={"width": 0}, hoverinfo="skip",
-                                     showlegend=False, legendgroup=model), row=gi, col=1)
-            fig.add_trace(go.Scatter(x=cycles, y=med, name=model, line={"color": color}, legendgroup=model,
-                                     showlegend=gi == 1), row=gi, col=1)
+            fig.add_trace(
+                go.Scatter(
+                    x=cycles + cycles[::-1],
+                    y=list(hi) + list(lo[::-1]),
+                    fill="toself",
+                    fillcolor=color,
+                    opacity=0.2,
+                    line={"width": 0},
+                    hoverinfo="skip",
+                    showlegend=False,
+                    legendgroup=model,
+                ),
+                row=gi,
+                col=1,
+            )
+            fig.add_trace(
+                go.Scatter(x=cycles, y=med, name=model, line={"color": color}, legendgroup=model, showlegend=gi == 1),
+                row=gi,
+                col=1,
+            )
         fig.update_yaxes(title_text="belief [-]", range=[0, 1], row=gi, col=1)
     fig.update_xaxes(title_text="SS cycle", row=len(groups), col=1)
     fig.update_layout(title="Belief across seeds: median and 10-90 % band", height=260 * len(groups) + 120)
@@ -296,8 +383,6 @@ def _html_table(header: list[str] | tuple[str, ...], body: list[list[str]]) -> s
     return f"<table><tr>{head}</tr>{rows}</table>"
 
 
-
-
 def _interval(e: dict) -> str:
     return "-" if math.isnan(e["low"]) else f"[{e['low']:.3g}, {e['high']:.3g}]"
 
@@ -308,13 +393,17 @@ def _paired_html(paired: list[dict]) -> str:
     body = "".join(
         f"<tr><td>{html.escape(e['label'])}</td><td>{html.escape(e['metric'])}</td><td>{e['mean_diff']:.3g}</td>"
         f"<td>{_interval(e)}</td><td>{e['higher']} / {e['lower']} / {e['ties']} (n={e['n']})</td></tr>"
-        for e in paired)
-    return ("<h2>Each group minus ECM, per seed (same noise)</h2><table><tr><th>group</th><th>metric</th>"
-            "<th>mean</th><th>95 % interval</th><th>seeds higher / lower / equal</th></tr>" + body + "</table>")
+        for e in paired
+    )
+    return (
+        "<h2>Each group minus ECM, per seed (same noise)</h2><table><tr><th>group</th><th>metric</th>"
+        "<th>mean</th><th>95 % interval</th><th>seeds higher / lower / equal</th></tr>" + body + "</table>"
+    )
 
 
-def write_report(path: Path, title: str, command: str, rows: list[dict], summary: dict,
-                 paired: list[dict] | None = None) -> None:
+def write_report(
+    path: Path, title: str, command: str, rows: list[dict], summary: dict, paired: list[dict] | None = None
+) -> None:
     metrics = metric_names(summary)
     delays = [m for m in metrics if m.startswith("time_to_identify_")]
     figs = [_belief_figure(rows)]
@@ -323,8 +412,9 @@ def write_report(path: Path, title: str, command: str, rows: list[dict], summary
         figs.append(km)
     if delays:
         figs.append(_box_figure(rows, delays, "Time to identification per seed", "cycles"))
-    gaps: list[str] = [m for m in ("mean_economic_gap", "common_window_economic_gap", "horizon_mean_economic_gap")
-                       if m in metrics]
+    gaps: list[str] = [
+        m for m in ("mean_economic_gap", "common_window_economic_gap", "horizon_mean_economic_gap") if m in metrics
+    ]
     figs.append(_box_figure(rows, gaps, "Economic gap to the plant optimum per seed", "phi_true - phi* per cycle"))
     if any("total_production" in r["metrics"] for r in rows):
         figs.append(_box_figure(rows, ["total_production"], "Total production per seed", "production"))
@@ -334,14 +424,17 @@ def write_report(path: Path, title: str, command: str, rows: list[dict], summary
     body = "".join(
         f"<tr><td title='{html.escape(describe(m))}'>{html.escape(m)}</td>"
         + "".join(f"<td>{html.escape(fmt(summary[g][m]) if m in summary[g] else '-')}</td>" for g in summary)
-        + "</tr>" for m in metrics)
+        + "</tr>"
+        for m in metrics
+    )
     parts = [pio.to_html(f, include_plotlyjs=(i == 0), full_html=False) for i, f in enumerate(figs)]
     paired_html = ""
     if paired:
-        paired_html = ("<h2>Paired comparisons (b − a per seed, same noise)</h2><p>95 % intervals of the mean "
-                       "difference (Student t and BCa bootstrap) and the Wilcoxon signed-rank p-value; censored "
-                       "times rank after every observed one.</p>"
-                       + _html_table(PAIRED_HEADER, [paired_cells(e) for e in paired]))
+        paired_html = (
+            "<h2>Paired comparisons (b − a per seed, same noise)</h2><p>95 % intervals of the mean "
+            "difference (Student t and BCa bootstrap) and the Wilcoxon signed-rank p-value; censored "
+            "times rank after every observed one.</p>" + _html_table(PAIRED_HEADER, [paired_cells(e) for e in paired])
+        )
     legend = "".join(f"<li><b>{html.escape(m)}</b>: {html.escape(describe(m))}</li>" for m in metrics)
     path.write_text(f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
 <title>{html.escape(title)}</title><style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}

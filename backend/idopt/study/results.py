@@ -45,6 +45,7 @@ EXPLORING_SECTION = "exploring/section.md"
 
 # -- reading stored outputs -------------------------------------------------------------------
 
+
 def _value(text: str):
     if text in ("None", "nan"):
         return math.nan
@@ -62,8 +63,15 @@ def read_metrics_csv(path: Path) -> list[dict]:
         rows = []
         for rec in reader:
             metrics = {k: _value(v) for k, v in rec.items() if k not in fixed and v != ""}
-            rows.append({"group": rec["group"], "algorithm": rec["algorithm"], "seed": int(rec["seed"]),
-                         "sweep_value": json.loads(rec["sweep_value"]), "metrics": metrics})
+            rows.append(
+                {
+                    "group": rec["group"],
+                    "algorithm": rec["algorithm"],
+                    "seed": int(rec["seed"]),
+                    "sweep_value": json.loads(rec["sweep_value"]),
+                    "metrics": metrics,
+                }
+            )
     return rows
 
 
@@ -73,9 +81,15 @@ def read_ablation_csv(path: Path) -> list[dict]:
         rows = []
         for rec in csv.DictReader(fh):
             metrics = {k: _value(v) for k, v in rec.items() if k not in fixed and v != ""}
-            rows.append({"group": rec["group"], "algorithm": rec["algorithm"], "seed": int(rec["seed"]),
-                         "sweep_value": {"key": rec["step"], "setting": rec["setting"], "stream": rec["stream"]},
-                         "metrics": metrics})
+            rows.append(
+                {
+                    "group": rec["group"],
+                    "algorithm": rec["algorithm"],
+                    "seed": int(rec["seed"]),
+                    "sweep_value": {"key": rec["step"], "setting": rec["setting"], "stream": rec["stream"]},
+                    "metrics": metrics,
+                }
+            )
     return rows
 
 
@@ -92,14 +106,20 @@ def load_job(evidence: Path, name: str) -> Job | None:
     folder = evidence / name
     timing = json.loads((folder / "timing.json").read_text()) if (folder / "timing.json").is_file() else {}
     if (folder / "ablation.csv").is_file():
-        return Job(name, folder, read_ablation_csv(folder / "ablation.csv"), timing,
-                   json.loads((folder / "walk.json").read_text()))
+        return Job(
+            name,
+            folder,
+            read_ablation_csv(folder / "ablation.csv"),
+            timing,
+            json.loads((folder / "walk.json").read_text()),
+        )
     if (folder / "metrics.csv").is_file():
         return Job(name, folder, read_metrics_csv(folder / "metrics.csv"), timing)
     return None
 
 
 # -- figures ----------------------------------------------------------------------------------
+
 
 class Figures:
     """Writes each figure as ``<name>.html`` (interactive) and ``<name>.png`` (static, kaleido + Chromium)."""
@@ -126,8 +146,11 @@ def ablation_figure(job: Job, metric: str, title: str, unit: str) -> go.Figure:
     algs = list(dict.fromkeys(r["algorithm"] for r in job.rows))
     fig = make_subplots(rows=len(algs), cols=1, subplot_titles=algs, vertical_spacing=0.12)
     for ai, alg in enumerate(algs, start=1):
-        keys = [s["key"] for s in walk["steps"]
-                if any(r["group"] in (f"{alg} | {s['key']}", f"{alg} | {s['key']} | recorded") for r in job.rows)]
+        keys = [
+            s["key"]
+            for s in walk["steps"]
+            if any(r["group"] in (f"{alg} | {s['key']}", f"{alg} | {s['key']} | recorded") for r in job.rows)
+        ]
         for stream, symbol, color in (("seeds", "circle", COLORS[0]), ("recorded", "x", COLORS[5])):
             xs, ys = [], []
             for k in keys:
@@ -138,12 +161,24 @@ def ablation_figure(job: Job, metric: str, title: str, unit: str) -> go.Figure:
                         xs.append(k)
                         ys.append(v)
             if xs:
-                fig.add_trace(go.Scatter(x=xs, y=ys, mode="markers", marker={"symbol": symbol, "color": color,
-                                                                            "size": 7 if stream == "seeds" else 11,
-                                                                            "opacity": 0.6 if stream == "seeds"
-                                                                            else 1},
-                                         name="seeds" if stream == "seeds" else "recorded stream",
-                                         legendgroup=stream, showlegend=ai == 1), row=ai, col=1)
+                fig.add_trace(
+                    go.Scatter(
+                        x=xs,
+                        y=ys,
+                        mode="markers",
+                        marker={
+                            "symbol": symbol,
+                            "color": color,
+                            "size": 7 if stream == "seeds" else 11,
+                            "opacity": 0.6 if stream == "seeds" else 1,
+                        },
+                        name="seeds" if stream == "seeds" else "recorded stream",
+                        legendgroup=stream,
+                        showlegend=ai == 1,
+                    ),
+                    row=ai,
+                    col=1,
+                )
         fig.update_xaxes(categoryorder="array", categoryarray=keys, row=ai, col=1)
         fig.update_yaxes(title_text=unit, row=ai, col=1)
     fig.update_layout(title=title, height=300 * len(algs) + 120)
@@ -154,12 +189,22 @@ def forest_figure(entries: list[tuple[str, PairedComparison]], title: str, unit:
     """Paired mean differences with their bootstrap intervals, one line per comparison."""
     labels = [e[0] for e in entries]
     c = [e[1] for e in entries]
-    fig = go.Figure(go.Scatter(
-        x=[x.mean_diff for x in c], y=labels, mode="markers", marker={"size": 9, "color": COLORS[0]},
-        error_x={"type": "data", "symmetric": False,
-                 "array": [(x.boot_high - x.mean_diff) if _ok(x.boot_high) else 0 for x in c],
-                 "arrayminus": [(x.mean_diff - x.boot_low) if _ok(x.boot_low) else 0 for x in c]},
-        text=[f"p = {fmt_p(x.p_wilcoxon)}" for x in c], hovertemplate="%{y}: %{x:.3g} (%{text})<extra></extra>"))
+    fig = go.Figure(
+        go.Scatter(
+            x=[x.mean_diff for x in c],
+            y=labels,
+            mode="markers",
+            marker={"size": 9, "color": COLORS[0]},
+            error_x={
+                "type": "data",
+                "symmetric": False,
+                "array": [(x.boot_high - x.mean_diff) if _ok(x.boot_high) else 0 for x in c],
+                "arrayminus": [(x.mean_diff - x.boot_low) if _ok(x.boot_low) else 0 for x in c],
+            },
+            text=[f"p = {fmt_p(x.p_wilcoxon)}" for x in c],
+            hovertemplate="%{y}: %{x:.3g} (%{text})<extra></extra>",
+        )
+    )
     fig.add_vline(x=0, line_dash="dot")
     fig.update_layout(title=title, xaxis_title=unit, height=140 + 40 * len(entries), margin={"l": 320})
     return fig
@@ -170,6 +215,7 @@ def _ok(v) -> bool:
 
 
 # -- claims -----------------------------------------------------------------------------------
+
 
 @dataclass
 class Claim:
@@ -188,10 +234,15 @@ def _paired_text(c: PairedComparison, digits: int = 3, relative: bool = False) -
     """``relative``: also the mean difference as a percentage of a's mean (for economic claims)."""
     if c.n == 0:
         return "no pairs"
-    share = (f" ({100 * c.mean_diff / abs(c.mean_a):+.2g} % of a's mean)"
-             if relative and _ok(c.mean_a) and c.mean_a != 0 else "")
-    return (f"b − a = {c.mean_diff:.{digits}g}{share} {fmt_interval(c.boot_low, c.boot_high, digits)}, "
-            f"Wilcoxon p {fmt_p(c.p_wilcoxon)}, {c.n} seeds")
+    share = (
+        f" ({100 * c.mean_diff / abs(c.mean_a):+.2g} % of a's mean)"
+        if relative and _ok(c.mean_a) and c.mean_a != 0
+        else ""
+    )
+    return (
+        f"b − a = {c.mean_diff:.{digits}g}{share} {fmt_interval(c.boot_low, c.boot_high, digits)}, "
+        f"Wilcoxon p {fmt_p(c.p_wilcoxon)}, {c.n} seeds"
+    )
 
 
 #: the fewest non-zero paired differences whose exact two-sided Wilcoxon p can fall below 0.05 (n = 6: 2/64)
@@ -234,102 +285,207 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
         base, ecm, jsdr = _rows(job, "baseline"), _rows(job, "ecm"), _rows(job, "jsdr")
         c = compare(base, ecm, "fraction_correct_after_settle")
         km_b, km_e = survival_of(base, "held_from_cycle"), survival_of(ecm, "held_from_cycle")
-        out.append(Claim("6.1.3", f"ECM and JSDR significantly improve model selection over the baseline ({label})",
-                         better(c, lower_is_better=False),
-                         f"fraction correct after cycle 20, ECM − baseline: {_paired_text(c)}; M13 held by "
-                         f"{km_e.events}/{km_e.n} ECM runs vs {km_b.events}/{km_b.n} baseline runs",
-                         fig.get(f"km_{table}", "")))
+        out.append(
+            Claim(
+                "6.1.3",
+                f"ECM and JSDR significantly improve model selection over the baseline ({label})",
+                better(c, lower_is_better=False),
+                f"fraction correct after cycle 20, ECM − baseline: {_paired_text(c)}; M13 held by "
+                f"{km_e.events}/{km_e.n} ECM runs vs {km_b.events}/{km_b.n} baseline runs",
+                fig.get(f"km_{table}", ""),
+            )
+        )
         g = compare(base, ecm, "mean_economic_gap")
-        out.append(Claim("6.1.2", f"ECM's F1 does not deviate significantly from the baseline's ({label})",
-                         same(g, statistics_mean(base, "mean_economic_gap")),
-                         f"mean economic gap, ECM − baseline: {_paired_text(g, relative=True)}",
-                         fig.get(f"km_{table}", "")))
+        out.append(
+            Claim(
+                "6.1.2",
+                f"ECM's F1 does not deviate significantly from the baseline's ({label})",
+                same(g, statistics_mean(base, "mean_economic_gap")),
+                f"mean economic gap, ECM − baseline: {_paired_text(g, relative=True)}",
+                fig.get(f"km_{table}", ""),
+            )
+        )
         j = compare(ecm, jsdr, "fraction_correct_after_settle")
-        out.append(Claim("6.1.2", f"JSDR's exploration improves identification beyond ECM ({label})",
-                         better(j, lower_is_better=False), f"fraction correct after 20, JSDR − ECM: {_paired_text(j)}",
-                         fig.get(f"km_{table}", "")))
-        out.append(Claim("6.1.2", f"ECM identifies the best model (M13) after a number of iterations ({label})",
-                         "holds" if km_e.events * 2 > km_e.n else "does not hold (most runs never hold M13)",
-                         f"KM median cycle from which M13 is held: {_km(km_e)}", fig.get(f"km_{table}", "")))
+        out.append(
+            Claim(
+                "6.1.2",
+                f"JSDR's exploration improves identification beyond ECM ({label})",
+                better(j, lower_is_better=False),
+                f"fraction correct after 20, JSDR − ECM: {_paired_text(j)}",
+                fig.get(f"km_{table}", ""),
+            )
+        )
+        out.append(
+            Claim(
+                "6.1.2",
+                f"ECM identifies the best model (M13) after a number of iterations ({label})",
+                "holds" if km_e.events * 2 > km_e.n else "does not hold (most runs never hold M13)",
+                f"KM median cycle from which M13 is held: {_km(km_e)}",
+                fig.get(f"km_{table}", ""),
+            )
+        )
     code, t1 = jobs.get("cstr_code"), jobs.get("cstr_table1")
     if code is not None and t1 is not None:
         c = compare(_rows(code, "ecm"), _rows(t1, "ecm"), "fraction_correct_after_settle")
         verdict = same(c, statistics_mean(_rows(code, "ecm"), "fraction_correct_after_settle"))
         if verdict.startswith("does not hold"):
             verdict = "does not hold: it depends on the model table"
-        km_c, km_t = survival_of(_rows(code, "ecm"), "held_from_cycle"), survival_of(_rows(t1, "ecm"),
-                                                                                      "held_from_cycle")
-        out.append(Claim("6.1, Table 1", "the CSTR result does not depend on which model table is used "
-                         "(the paper's Table 1 or the code's)", verdict,
-                         f"ECM fraction correct after 20, Table 1 − code: {_paired_text(c)}; ECM holds M13 from "
-                         f"(KM median) {_km(km_t)} with Table 1, {_km(km_c)} with the code's table",
-                         fig.get("km_cstr_table1", "")))
+        km_c, km_t = (
+            survival_of(_rows(code, "ecm"), "held_from_cycle"),
+            survival_of(_rows(t1, "ecm"), "held_from_cycle"),
+        )
+        out.append(
+            Claim(
+                "6.1, Table 1",
+                "the CSTR result does not depend on which model table is used (the paper's Table 1 or the code's)",
+                verdict,
+                f"ECM fraction correct after 20, Table 1 − code: {_paired_text(c)}; ECM holds M13 from "
+                f"(KM median) {_km(km_t)} with Table 1, {_km(km_c)} with the code's table",
+                fig.get("km_cstr_table1", ""),
+            )
+        )
     head = jobs.get("subsea_headline")
     if head is not None:
         base, ecm, jsdr = _rows(head, "baseline"), _rows(head, "ecm"), _rows(head, "jsdr")
         c = compare(base, ecm, "label_false_identifications")
-        out.append(Claim("6.2.2", "ECM is superior to the baseline on D1: no chattering between H and D1",
-                         better(c, lower_is_better=True), f"false identifications, ECM − baseline: {_paired_text(c)}",
-                         fig.get("km_subsea_headline", "")))
+        out.append(
+            Claim(
+                "6.2.2",
+                "ECM is superior to the baseline on D1: no chattering between H and D1",
+                better(c, lower_is_better=True),
+                f"false identifications, ECM − baseline: {_paired_text(c)}",
+                fig.get("km_subsea_headline", ""),
+            )
+        )
         d1 = compare(base, ecm, "label_delay_D1")
-        out.append(Claim("6.2.2", "ECM identifies D1 sooner than the baseline", better(d1, lower_is_better=True),
-                         f"delay to D1, ECM − baseline: {_paired_text(d1)}", fig.get("km_subsea_headline", "")))
-        prem = {a: [r["metrics"].get("premature_shutdown_plant") for r in _rows(head, a)] for a in
-                ("baseline", "ecm", "jsdr")}
+        out.append(
+            Claim(
+                "6.2.2",
+                "ECM identifies D1 sooner than the baseline",
+                better(d1, lower_is_better=True),
+                f"delay to D1, ECM − baseline: {_paired_text(d1)}",
+                fig.get("km_subsea_headline", ""),
+            )
+        )
+        prem = {
+            a: [r["metrics"].get("premature_shutdown_plant") for r in _rows(head, a)]
+            for a in ("baseline", "ecm", "jsdr")
+        }
         counts = {a: (int(sum(v for v in vs if _ok(v))), sum(1 for v in vs if _ok(v))) for a, vs in prem.items()}
         jsdr_only = counts["jsdr"][0] == 0 and counts["baseline"][0] > 0 and counts["ecm"][0] > 0
         weights = {a: statistics_mean(_rows(head, a), "shutdown_plant_weight") for a in prem}
         shut = {a: survival_of(_rows(head, a), "shutdown_cycle") for a in prem}
-        out.append(Claim("6.2.2", "the baseline and ECM shut down prematurely, JSDR does not (paper method)",
-                         "holds" if jsdr_only else "does not hold",
-                         "premature shutdowns (plant D2 weight < 0.5): " + ", ".join(
-                             f"{a} {k}/{n}" for a, (k, n) in counts.items()) + "; KM median shutdown cycle and "
-                         "mean plant D2 weight then: " + ", ".join(
-                             f"{a} {_num(shut[a].median)} at {weights[a]:.2f}" for a in prem),
-                         fig.get("km_subsea_headline", "")))
+        out.append(
+            Claim(
+                "6.2.2",
+                "the baseline and ECM shut down prematurely, JSDR does not (paper method)",
+                "holds" if jsdr_only else "does not hold",
+                "premature shutdowns (plant D2 weight < 0.5): "
+                + ", ".join(f"{a} {k}/{n}" for a, (k, n) in counts.items())
+                + "; KM median shutdown cycle and "
+                "mean plant D2 weight then: "
+                + ", ".join(f"{a} {_num(shut[a].median)} at {weights[a]:.2f}" for a in prem),
+                fig.get("km_subsea_headline", ""),
+            )
+        )
         d2 = compare(ecm, jsdr, "label_delay_D2")
-        out.append(Claim("6.2.2", "JSDR identifies D2 less conservatively than ECM", better(d2, lower_is_better=True),
-                         f"delay to D2, JSDR − ECM: {_paired_text(d2)}", fig.get("km_subsea_headline", "")))
+        out.append(
+            Claim(
+                "6.2.2",
+                "JSDR identifies D2 less conservatively than ECM",
+                better(d2, lower_is_better=True),
+                f"delay to D2, JSDR − ECM: {_paired_text(d2)}",
+                fig.get("km_subsea_headline", ""),
+            )
+        )
         g = compare(base, ecm, "mean_economic_gap")
-        out.append(Claim("6.2.2", "the economic performance of ECM is nearly identical to the baseline's",
-                         same(g, statistics_mean(base, "mean_economic_gap")),
-                         f"mean economic gap, ECM − baseline: {_paired_text(g, relative=True)}",
-                         fig.get("km_subsea_headline", "")))
+        out.append(
+            Claim(
+                "6.2.2",
+                "the economic performance of ECM is nearly identical to the baseline's",
+                same(g, statistics_mean(base, "mean_economic_gap")),
+                f"mean economic gap, ECM − baseline: {_paired_text(g, relative=True)}",
+                fig.get("km_subsea_headline", ""),
+            )
+        )
         gj = compare(ecm, jsdr, "mean_economic_gap")
-        out.append(Claim("6.2.2", "JSDR's identification comes with a penalty to the economic performance",
-                         better(gj, lower_is_better=False),
-                         f"mean economic gap, JSDR − ECM: {_paired_text(gj, relative=True)}",
-                         fig.get("km_subsea_headline", "")))
+        out.append(
+            Claim(
+                "6.2.2",
+                "JSDR's identification comes with a penalty to the economic performance",
+                better(gj, lower_is_better=False),
+                f"mean economic gap, JSDR − ECM: {_paired_text(gj, relative=True)}",
+                fig.get("km_subsea_headline", ""),
+            )
+        )
     abl = jobs.get("ablation_subsea")
     if abl is not None:
-        jsdr_stream = {"baseline": "jsdr_run_settings | recorded subsea_jsdr_recorded",
-                       "ecm": "jsdr_run_settings | recorded subsea_jsdr_recorded", "jsdr": "as_coded | recorded"}
-        rec = {a: next((r["metrics"].get("shutdown_cycle") for r in abl.rows
-                        if r["group"] == f"{a} | {g}"), math.nan) for a, g in jsdr_stream.items()}
-        ecm_own = next((r["metrics"].get("shutdown_cycle") for r in abl.rows
-                        if r["group"] == "ecm | ecm_run_settings | recorded subsea_recorded"), math.nan)
-        ecm_weight = next((r["metrics"].get("shutdown_plant_weight") for r in abl.rows
-                           if r["group"] == "ecm | ecm_run_settings | recorded subsea_recorded"), math.nan)
-        jsdr_own = next((r["metrics"].get("shutdown_cycle") for r in abl.rows
-                         if r["group"] == "jsdr | ecm_run_settings | recorded subsea_recorded"), math.nan)
-        verdict = ("does not hold: it is the settings" if _ok(rec["ecm"]) and _ok(rec["jsdr"])
-                   and rec["ecm"] == rec["jsdr"] else "see the table")
-        out.append(Claim("6.2.2, Fig. 9", "JSDR avoids the premature shutdown that ECM makes (as the paper ran them)",
-                         verdict, f"as_coded, the JSDR runs' settings and stream: ECM shuts down at "
-                         f"{_num(rec['ecm'])}, JSDR α = 0.95 at {_num(rec['jsdr'])}, baseline at "
-                         f"{_num(rec['baseline'])}; with the ECM run's settings and stream: ECM {_num(ecm_own)}, "
-                         f"JSDR {_num(jsdr_own)}; the plant's D2 weight at ECM's shutdown there: "
-                         f"{_num(ecm_weight)} (premature only if < 0.5)",
-                         fig.get("ablation_subsea", "")))
+        jsdr_stream = {
+            "baseline": "jsdr_run_settings | recorded subsea_jsdr_recorded",
+            "ecm": "jsdr_run_settings | recorded subsea_jsdr_recorded",
+            "jsdr": "as_coded | recorded",
+        }
+        rec = {
+            a: next((r["metrics"].get("shutdown_cycle") for r in abl.rows if r["group"] == f"{a} | {g}"), math.nan)
+            for a, g in jsdr_stream.items()
+        }
+        ecm_own = next(
+            (
+                r["metrics"].get("shutdown_cycle")
+                for r in abl.rows
+                if r["group"] == "ecm | ecm_run_settings | recorded subsea_recorded"
+            ),
+            math.nan,
+        )
+        ecm_weight = next(
+            (
+                r["metrics"].get("shutdown_plant_weight")
+                for r in abl.rows
+                if r["group"] == "ecm | ecm_run_settings | recorded subsea_recorded"
+            ),
+            math.nan,
+        )
+        jsdr_own = next(
+            (
+                r["metrics"].get("shutdown_cycle")
+                for r in abl.rows
+                if r["group"] == "jsdr | ecm_run_settings | recorded subsea_recorded"
+            ),
+            math.nan,
+        )
+        verdict = (
+            "does not hold: it is the settings"
+            if _ok(rec["ecm"]) and _ok(rec["jsdr"]) and rec["ecm"] == rec["jsdr"]
+            else "see the table"
+        )
+        out.append(
+            Claim(
+                "6.2.2, Fig. 9",
+                "JSDR avoids the premature shutdown that ECM makes (as the paper ran them)",
+                verdict,
+                f"as_coded, the JSDR runs' settings and stream: ECM shuts down at "
+                f"{_num(rec['ecm'])}, JSDR α = 0.95 at {_num(rec['jsdr'])}, baseline at "
+                f"{_num(rec['baseline'])}; with the ECM run's settings and stream: ECM {_num(ecm_own)}, "
+                f"JSDR {_num(jsdr_own)}; the plant's D2 weight at ECM's shutdown there: "
+                f"{_num(ecm_weight)} (premature only if < 0.5)",
+                fig.get("ablation_subsea", ""),
+            )
+        )
     mp = jobs.get("sensitivity_markov_p")
     if mp is not None:
         values = []
         for g in dict.fromkeys(r["group"] for r in mp.rows):
             km = survival_of(_rows(mp, g), "label_delay_D2")
             values.append(f"{g.split('=')[-1]}: D2 in {km.events}/{km.n}")
-        out.append(Claim("5, Eq. 10", "the belief update of Eq. 10 identifies the degraded states",
-                         "depends on the transition probability p", "; ".join(values),
-                         fig.get("sensitivity_markov_p", "")))
+        out.append(
+            Claim(
+                "5, Eq. 10",
+                "the belief update of Eq. 10 identifies the degraded states",
+                "depends on the transition probability p",
+                "; ".join(values),
+                fig.get("sensitivity_markov_p", ""),
+            )
+        )
     return out
 
 
@@ -353,11 +509,19 @@ def _km(km) -> str:
 # -- sensitivity tables -----------------------------------------------------------------------
 
 SENSITIVITY_METRICS = {
-    "subsea": (("label_delay_D1", "D1 delay"), ("label_delay_D2", "D2 delay"), ("shutdown_cycle", "shutdown"),
-               ("premature_shutdown_plant", "premature"), ("label_false_identifications", "false ids"),
-               ("mean_economic_gap", "gap")),
-    "cstr": (("held_from_cycle", "M13 held from"), ("fraction_correct_after_settle", "correct after 20"),
-             ("mean_economic_gap", "gap")),
+    "subsea": (
+        ("label_delay_D1", "D1 delay"),
+        ("label_delay_D2", "D2 delay"),
+        ("shutdown_cycle", "shutdown"),
+        ("premature_shutdown_plant", "premature"),
+        ("label_false_identifications", "false ids"),
+        ("mean_economic_gap", "gap"),
+    ),
+    "cstr": (
+        ("held_from_cycle", "M13 held from"),
+        ("fraction_correct_after_settle", "correct after 20"),
+        ("mean_economic_gap", "gap"),
+    ),
 }
 
 
@@ -367,8 +531,7 @@ def sensitivity_markdown(job: Job) -> str:
     groups = list(dict.fromkeys(r["group"] for r in job.rows))
     summary = aggregate(job.rows)
     effect = metrics[0][0] if case == "cstr" else "label_delay_D2"
-    header = ["value", *[h for _, h in metrics], f"Δ {effect} vs {groups[0].split(' ', 1)[-1]}",
-              "Δ gap vs the same"]
+    header = ["value", *[h for _, h in metrics], f"Δ {effect} vs {groups[0].split(' ', 1)[-1]}", "Δ gap vs the same"]
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
     for g in groups:
         cells = [g.split(" ", 1)[-1]]
@@ -390,13 +553,15 @@ def sensitivity_markdown(job: Job) -> str:
                 elif not _ok(c.mean_diff):  # censored on one side: only the rank test is defined
                     cells.append(f"censored runs ranked last, p {fmt_p(c.p_wilcoxon)}")
                 else:
-                    cells.append(f"{_num(c.mean_diff)} {fmt_interval(c.boot_low, c.boot_high)}, "
-                                 f"p {fmt_p(c.p_wilcoxon)}")
+                    cells.append(
+                        f"{_num(c.mean_diff)} {fmt_interval(c.boot_low, c.boot_high)}, p {fmt_p(c.p_wilcoxon)}"
+                    )
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
 # -- the document -----------------------------------------------------------------------------
+
 
 def _timing_table(jobs: dict[str, Job | None]) -> str:
     lines = ["| job | command | runs | wall-clock | processes |", "|---|---|---|---|---|"]
@@ -404,8 +569,9 @@ def _timing_table(jobs: dict[str, Job | None]) -> str:
         if job is None or not job.timing:
             continue
         t = job.timing
-        lines.append(f"| {name} | `{t.get('command', '')}` | {t.get('runs')} | {t.get('seconds')} s | "
-                     f"{t.get('workers')} |")
+        lines.append(
+            f"| {name} | `{t.get('command', '')}` | {t.get('runs')} | {t.get('seconds')} s | {t.get('workers')} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -413,9 +579,10 @@ def _run_section(jobs: dict[str, Job | None]) -> str:
     """The seeds each job ran, the command of the full run and its time extrapolated from this run's."""
     from idopt.study.evidence import FULL_COMMAND, FULL_SEEDS, JOBS, job_tasks
 
-    lines = ["| job | seeds | runs | full run: seeds | full run: runs | measured s per run "
-             "| full run: s (extrapolated) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| job | seeds | runs | full run: seeds | full run: runs | measured s per run | full run: s (extrapolated) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     total = 0.0
     missing = []
     for spec in JOBS:
@@ -429,22 +596,33 @@ def _run_section(jobs: dict[str, Job | None]) -> str:
             continue
         per_run = t["seconds"] / t["run_now"]
         total += per_run * full_runs
-        lines.append(f"| {spec.name} | {t.get('seeds')} | {t.get('runs')} | {full_n} | {full_runs} | {per_run:.1f} | "
-                     f"{per_run * full_runs:.0f} |")
-    note = (f"Jobs not in this run (no time to extrapolate from): {', '.join(missing)}. " if missing else "")
-    return ("The full run issue 13 asks for (ablations and CSTR studies on 20 seeds, the subsea headline on 50, "
-            "each sensitivity sweep on 10) is one command:\n\n"
-            f"```bash\n{FULL_COMMAND}\n```\n\n"
-            f"Extrapolated from this run's measured seconds per run (one process, `nice -n 10`, on a 2-core machine "
-            f"shared with other work): about **{total / 3600:.1f} h** for the jobs measured. {note}"
-            "The numbers below come from the seed counts in the *seeds* column, not the full run's; where "
-            "few seeds cannot reach p < 0.05 a verdict says so.\n\n" + "\n".join(lines) + "\n")
+        lines.append(
+            f"| {spec.name} | {t.get('seeds')} | {t.get('runs')} | {full_n} | {full_runs} | {per_run:.1f} | "
+            f"{per_run * full_runs:.0f} |"
+        )
+    note = f"Jobs not in this run (no time to extrapolate from): {', '.join(missing)}. " if missing else ""
+    return (
+        "The full run issue 13 asks for (ablations and CSTR studies on 20 seeds, the subsea headline on 50, "
+        "each sensitivity sweep on 10) is one command:\n\n"
+        f"```bash\n{FULL_COMMAND}\n```\n\n"
+        f"Extrapolated from this run's measured seconds per run (one process, `nice -n 10`, on a 2-core machine "
+        f"shared with other work): about **{total / 3600:.1f} h** for the jobs measured. {note}"
+        "The numbers below come from the seed counts in the *seeds* column, not the full run's; where "
+        "few seeds cannot reach p < 0.05 a verdict says so.\n\n" + "\n".join(lines) + "\n"
+    )
 
 
 def _copy_outputs(job: Job, dest: Path) -> None:
     dest.mkdir(parents=True, exist_ok=True)
-    for name in ("metrics.csv", "summary.md", "summary.json", "ablation.csv", "ablation.md", "walk.json",
-                 "timing.json"):
+    for name in (
+        "metrics.csv",
+        "summary.md",
+        "summary.json",
+        "ablation.csv",
+        "ablation.md",
+        "walk.json",
+        "timing.json",
+    ):
         src = job.folder / name
         if src.is_file() and src.resolve() != (dest / name).resolve():
             shutil.copyfile(src, dest / name)
@@ -462,8 +640,11 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
     for name in ("ablation_subsea", "ablation_cstr"):
         job = jobs.get(name)
         if job is not None:
-            metric, unit = (("shutdown_cycle", "shutdown cycle") if name.endswith("subsea")
-                            else ("fraction_correct_after_settle", "fraction correct after cycle 20"))
+            metric, unit = (
+                ("shutdown_cycle", "shutdown cycle")
+                if name.endswith("subsea")
+                else ("fraction_correct_after_settle", "fraction correct after cycle 20")
+            )
             fig[name] = figures.save(ablation_figure(job, metric, titles[name], unit), name)
     for name in ("cstr_code", "cstr_table1", "subsea_headline"):
         job = jobs.get(name)
@@ -477,9 +658,12 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
         entries = []
         for a, b in (("baseline", "ecm"), ("baseline", "jsdr"), ("ecm", "jsdr")):
             entries.append((f"{b} − {a}", compare(_rows(head, a), _rows(head, b), "mean_economic_gap")))
-        fig["paired_subsea_gap"] = figures.save(forest_figure(
-            entries, "Subsea, paper method: paired difference of the mean economic gap", "gap difference"),
-            "paired_subsea_gap")
+        fig["paired_subsea_gap"] = figures.save(
+            forest_figure(
+                entries, "Subsea, paper method: paired difference of the mean economic gap", "gap difference"
+            ),
+            "paired_subsea_gap",
+        )
     mp = jobs.get("sensitivity_markov_p")
     if mp is not None:
         km = survival_figure(mp.rows)
@@ -497,42 +681,68 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
         "Unpaired means ± 95 % t half-widths are descriptive only. Times to an event are Kaplan-Meier "
         "medians [95 % interval] with the runs that never reach the event censored at the end of their "
         "operation. A premature shutdown is one while the plant's true D2 weight (`truth.health`) is below 0.5.\n\n",
-        "## How these numbers were made\n\n", _run_section(jobs), "\n", _timing_table(jobs), "\n",
+        "## How these numbers were made\n\n",
+        _run_section(jobs),
+        "\n",
+        _timing_table(jobs),
+        "\n",
         "## The paper's claims\n\n",
         "| section | claim | verdict | number | figure |\n|---|---|---|---|---|\n",
     ]
     for c in claims(jobs, fig):
         out.append(f"| {c.section} | {c.text} | **{c.verdict}** | {c.number} | {c.figure} |\n")
-    out.append("\nVerdict rules: an improvement claim *holds* when the paired Wilcoxon p < 0.05 in the claimed "
-               "direction; a 'no difference' claim holds when the paired 95 % interval lies within ±10 % of the "
-               "baseline's mean.\n\n")
+    out.append(
+        "\nVerdict rules: an improvement claim *holds* when the paired Wilcoxon p < 0.05 in the claimed "
+        "direction; a 'no difference' claim holds when the paired 95 % interval lies within ±10 % of the "
+        "baseline's mean.\n\n"
+    )
     abl = jobs.get("ablation_subsea")
     if abl is not None:
-        out += ["## The subsea settings confound\n\n", confound_markdown(abl.rows, abl.walk or {}), "\n",
-                fig.get("ablation_subsea", ""), "\n\n"]
+        out += [
+            "## The subsea settings confound\n\n",
+            confound_markdown(abl.rows, abl.walk or {}),
+            "\n",
+            fig.get("ablation_subsea", ""),
+            "\n\n",
+        ]
     for name in ("ablation_subsea", "ablation_cstr"):
         job = jobs.get(name)
         if job is not None:
             out += [f"## Ablation: {titles[name]}\n\n", f"`{job.timing.get('command', '')}`\n\n"]
             if not (job.walk or {}).get("seeds"):
-                out.append("_This run has the recorded streams only (no seeded runs): each cell is one run on "
-                           "the original noise, so a step's effect is one difference, not a paired statistic over "
-                           "seeds. The full run adds the seeded columns._\n\n")
+                out.append(
+                    "_This run has the recorded streams only (no seeded runs): each cell is one run on "
+                    "the original noise, so a step's effect is one difference, not a paired statistic over "
+                    "seeds. The full run adds the seeded columns._\n\n"
+                )
             out += [ablation_markdown(job.rows, job.walk or {}), "\n", fig.get(name, ""), "\n\n"]
     for name in ("cstr_code", "cstr_table1", "subsea_headline"):
         job = jobs.get(name)
         if job is None:
             continue
         summary = aggregate(job.rows)
-        out += [f"## {titles[name]}\n\n", f"`{job.timing.get('command', '')}`\n\n", "Descriptive:\n\n",
-                markdown_table(summary), "\nKaplan-Meier:\n\n", survival_markdown(job.rows),
-                "\nPaired:\n\n", paired_markdown(_key_pairs(job.rows)), "\n", fig.get(f"km_{name}", ""), "\n\n"]
+        out += [
+            f"## {titles[name]}\n\n",
+            f"`{job.timing.get('command', '')}`\n\n",
+            "Descriptive:\n\n",
+            markdown_table(summary),
+            "\nKaplan-Meier:\n\n",
+            survival_markdown(job.rows),
+            "\nPaired:\n\n",
+            paired_markdown(_key_pairs(job.rows)),
+            "\n",
+            fig.get(f"km_{name}", ""),
+            "\n\n",
+        ]
         if name == "subsea_headline":
             out += [fig.get("paired_subsea_gap", ""), "\n\n"]
     code, table1 = jobs.get("cstr_code"), jobs.get("cstr_table1")
     if code is not None and table1 is not None:
-        out += ["## CSTR: the paper's Table 1 against the code's table (same seeds)\n\n",
-                _table_pairs(code, table1), "\n"]
+        out += [
+            "## CSTR: the paper's Table 1 against the code's table (same seeds)\n\n",
+            _table_pairs(code, table1),
+            "\n",
+        ]
     sens = [(j, job) for j in JOBS if j.name.startswith("sensitivity_") and (job := jobs.get(j.name)) is not None]
     if sens:
         out.append("## Sensitivity (ECM, paper method)\n\n")
@@ -545,9 +755,12 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
     if section.is_file() and section.resolve() != (docs / "results" / EXPLORING_SECTION).resolve():
         (docs / "results" / EXPLORING_SECTION).parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(section, docs / "results" / EXPLORING_SECTION)
-    out.append(section.read_text() if section.is_file() else
-               "_Issue 12's findings (exploration rule, realised information gain, trade-off sweeps over a fixed α "
-               f"and the Pareto chart) go here: its pipeline writes `{EXPLORING_SECTION}` in the evidence folder._\n")
+    out.append(
+        section.read_text()
+        if section.is_file()
+        else "_Issue 12's findings (exploration rule, realised information gain, trade-off sweeps over a fixed α "
+        f"and the Pareto chart) go here: its pipeline writes `{EXPLORING_SECTION}` in the evidence folder._\n"
+    )
     for name, job in jobs.items():
         if job is not None:
             _copy_outputs(job, docs / "results" / name)
@@ -557,8 +770,17 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
 
 
 #: the metrics the document's paired tables show
-KEY_METRICS = ("fraction_correct_after_settle", "held_from_cycle", "label_false_identifications", "label_delay_D1",
-               "label_delay_D2", "shutdown_cycle", "premature_shutdown_plant", "mean_economic_gap", "total_production")
+KEY_METRICS = (
+    "fraction_correct_after_settle",
+    "held_from_cycle",
+    "label_false_identifications",
+    "label_delay_D1",
+    "label_delay_D2",
+    "shutdown_cycle",
+    "premature_shutdown_plant",
+    "mean_economic_gap",
+    "total_production",
+)
 
 
 def _key_pairs(rows: list[dict]) -> list[dict]:
@@ -576,4 +798,3 @@ def _table_pairs(code: Job, table1: Job) -> str:
 
 
 __all__ = ["Figures", "paired_cells", "read_ablation_csv", "read_metrics_csv", "write_results"]
-

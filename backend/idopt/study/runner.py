@@ -128,10 +128,11 @@ def compact_trajectory(result: RunResult) -> dict:
         "u_band_lower": band("lower"),
         "u_band_upper": band("upper"),
         "true_phi": [c.truth.phi if c.truth is not None else None for c in cycles],
-        "health": {m: [c.truth.health.get(m) if c.truth is not None else None for c in cycles]
-                   for m in result.models},
-        "true_margins": {k.name: [c.truth.constraint_margins.get(k.name) if c.truth is not None else None
-                                  for c in cycles] for k in result.constraints},
+        "health": {m: [c.truth.health.get(m) if c.truth is not None else None for c in cycles] for m in result.models},
+        "true_margins": {
+            k.name: [c.truth.constraint_margins.get(k.name) if c.truth is not None else None for c in cycles]
+            for k in result.constraints
+        },
         "optimum_u": {i: [c.optimum.u[i] if c.optimum is not None else None for c in cycles] for i in result.inputs},
         "economic_gap": [c.economic_gap for c in cycles],
         "production": [c.truth.production if c.truth is not None else c.production for c in cycles],
@@ -157,12 +158,21 @@ def execute(task: Task) -> dict:
         result = run.run()
     except SolverFailure as exc:  # on_solver_failure: stop (as coded) ends this run, not the study
         result, stopped = run.result(), str(exc)
-    return sanitize({
-        "key": task.key, "fingerprint": task.fingerprint, "group": task.group, "algorithm": task.algorithm,
-        "seed": task.seed, "sweep_value": task.sweep_value, "scenario": scenario.name, "stopped": stopped,
-        "metrics": run_metrics(result, task.settle), "trajectory": compact_trajectory(result),
-        "models": result.models,
-    })
+    return sanitize(
+        {
+            "key": task.key,
+            "fingerprint": task.fingerprint,
+            "group": task.group,
+            "algorithm": task.algorithm,
+            "seed": task.seed,
+            "sweep_value": task.sweep_value,
+            "scenario": scenario.name,
+            "stopped": stopped,
+            "metrics": run_metrics(result, task.settle),
+            "trajectory": compact_trajectory(result),
+            "models": result.models,
+        }
+    )
 
 
 class Study:
@@ -178,9 +188,16 @@ class Study:
         overrides: (dotted field, value) set on the scenario first (``--set``).
     """
 
-    def __init__(self, scenario: str | Path, algorithms: Iterable[str], seeds: Iterable[int],
-                 out_dir: str | Path, sweep: Sweep | None = None, settle: int = 20,
-                 overrides: Sequence[tuple[str, object]] = ()):
+    def __init__(
+        self,
+        scenario: str | Path,
+        algorithms: Iterable[str],
+        seeds: Iterable[int],
+        out_dir: str | Path,
+        sweep: Sweep | None = None,
+        settle: int = 20,
+        overrides: Sequence[tuple[str, object]] = (),
+    ):
         path = resolve_scenario_path(scenario)
         self.base_dir = str(path.parent.resolve())
         source = override_source(str(path), overrides)
@@ -236,8 +253,9 @@ class Study:
         tmp.write_text(json.dumps(row))
         os.replace(tmp, path)  # atomic: a run is either fully stored or absent
 
-    def run(self, workers: int = 1, scheduler: str | None = None,
-            progress: Callable[[dict, bool], None] | None = None) -> list[dict]:
+    def run(
+        self, workers: int = 1, scheduler: str | None = None, progress: Callable[[dict, bool], None] | None = None
+    ) -> list[dict]:
         """Execute the missing tasks; return every row sorted by (group, seed), with the
         common-window metrics of the study's runs (:func:`~idopt.study.metrics.with_common_window`).
 

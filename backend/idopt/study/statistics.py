@@ -86,25 +86,46 @@ def paired_difference(a: Sequence[float | None], b: Sequence[float | None]) -> P
         if sd == 0.0:
             boot_low = boot_high = mean  # every difference equal: a degenerate, exact interval
         else:
-            res = stats.bootstrap((d,), np.mean, confidence_level=CONFIDENCE, n_resamples=BOOTSTRAP_RESAMPLES,
-                                  method="BCa", random_state=np.random.default_rng(BOOTSTRAP_SEED))
+            res = stats.bootstrap(
+                (d,),
+                np.mean,
+                confidence_level=CONFIDENCE,
+                n_resamples=BOOTSTRAP_RESAMPLES,
+                method="BCa",
+                random_state=np.random.default_rng(BOOTSTRAP_SEED),
+            )
             boot_low, boot_high = float(res.confidence_interval.low), float(res.confidence_interval.high)
             if not (math.isfinite(boot_low) and math.isfinite(boot_high)):  # BCa degenerate (few values)
-                boot_low, boot_high = (float(q) for q in np.percentile(
-                    res.bootstrap_distribution, [50 * (1 - CONFIDENCE), 50 * (1 + CONFIDENCE)]))
+                boot_low, boot_high = (
+                    float(q)
+                    for q in np.percentile(res.bootstrap_distribution, [50 * (1 - CONFIDENCE), 50 * (1 + CONFIDENCE)])
+                )
     nonzero = d[d != 0]
     if nonzero.size == 0:
         p = 1.0
     else:
         p = float(stats.wilcoxon(nonzero, zero_method="wilcox", alternative="two-sided").pvalue)
     return PairedComparison(
-        n=n, of=len(a), mean_a=float(xa.mean()), mean_b=float(xb.mean()), mean_diff=mean,
-        median_diff=float(np.median(d)), t_low=t_low, t_high=t_high, boot_low=boot_low, boot_high=boot_high,
-        p_wilcoxon=p, b_lower=int((d < 0).sum()), b_higher=int((d > 0).sum()), ties=int((d == 0).sum()))
+        n=n,
+        of=len(a),
+        mean_a=float(xa.mean()),
+        mean_b=float(xb.mean()),
+        mean_diff=mean,
+        median_diff=float(np.median(d)),
+        t_low=t_low,
+        t_high=t_high,
+        boot_low=boot_low,
+        boot_high=boot_high,
+        p_wilcoxon=p,
+        b_lower=int((d < 0).sum()),
+        b_higher=int((d > 0).sum()),
+        ties=int((d == 0).sum()),
+    )
 
 
-def paired_ranks(a: Sequence[float | None], b: Sequence[float | None],
-                 censored_a: Sequence[bool], censored_b: Sequence[bool]) -> PairedComparison:
+def paired_ranks(
+    a: Sequence[float | None], b: Sequence[float | None], censored_a: Sequence[bool], censored_b: Sequence[bool]
+) -> PairedComparison:
     """A paired comparison of censored times with a common censoring time (the same horizon).
 
     A censored time is only known to exceed every observed one, so it is ranked above them (set to
@@ -121,10 +142,27 @@ def paired_ranks(a: Sequence[float | None], b: Sequence[float | None],
     observed = paired_difference([x for x, _ in both], [y for _, y in both]) if both else None
     if observed is None or observed.n == 0:
         nan = math.nan
-        return PairedComparison(**{**ranked.as_dict(), "mean_a": nan, "mean_b": nan, "mean_diff": nan,
-                                   "t_low": nan, "t_high": nan, "boot_low": nan, "boot_high": nan})
-    return PairedComparison(**{**ranked.as_dict(), **{k: getattr(observed, k) for k in (
-        "mean_a", "mean_b", "mean_diff", "t_low", "t_high", "boot_low", "boot_high")}})
+        return PairedComparison(
+            **{
+                **ranked.as_dict(),
+                "mean_a": nan,
+                "mean_b": nan,
+                "mean_diff": nan,
+                "t_low": nan,
+                "t_high": nan,
+                "boot_low": nan,
+                "boot_high": nan,
+            }
+        )
+    return PairedComparison(
+        **{
+            **ranked.as_dict(),
+            **{
+                k: getattr(observed, k)
+                for k in ("mean_a", "mean_b", "mean_diff", "t_low", "t_high", "boot_low", "boot_high")
+            },
+        }
+    )
 
 
 @dataclass(frozen=True)
@@ -177,8 +215,17 @@ def kaplan_meier(times: Sequence[float], observed: Sequence[bool]) -> Survival:
     low = np.where(np.isnan(ci.low.evaluate(q)), np.where(p <= 0, 0.0, p), ci.low.evaluate(q))
     high = np.where(np.isnan(ci.high.evaluate(q)), np.where(p <= 0, 0.0, 1.0), ci.high.evaluate(q))
     # The median's interval: where the band's edges cross 0.5 (upper edge later, lower edge sooner).
-    return Survival(events, n, q.tolist(), p.tolist(), low.tolist(), high.tolist(),
-                    _first_at_or_below(q, p, 0.5), _first_at_or_below(q, low, 0.5), _first_at_or_below(q, high, 0.5))
+    return Survival(
+        events,
+        n,
+        q.tolist(),
+        p.tolist(),
+        low.tolist(),
+        high.tolist(),
+        _first_at_or_below(q, p, 0.5),
+        _first_at_or_below(q, low, 0.5),
+        _first_at_or_below(q, high, 0.5),
+    )
 
 
 def fmt_p(p: float) -> str:
@@ -207,11 +254,12 @@ def fmt_median(s: Survival) -> str:
 # -- study rows ------------------------------------------------------------------------------
 # A row is a study's stored run: {"group", "algorithm", "seed", "sweep_value", "metrics", ...}.
 
+
 #: metrics that are times to an event, and the metric holding each one's censoring time
 def censoring_metric(metric: str) -> str | None:
     """The follow-up metric of a time-to-event metric (None: not a time to an event)."""
     if metric.startswith("label_delay_"):
-        return "followup_" + metric[len("label_delay_"):]
+        return "followup_" + metric[len("label_delay_") :]
     if metric in ("held_from_cycle", "shutdown_cycle"):
         return "last_operating_cycle"
     return None
@@ -257,13 +305,19 @@ def compare(rows_a: list[dict], rows_b: list[dict], metric: str) -> PairedCompar
     if censoring_metric(metric) is not None:
         ta, oa, sa = event_times(rows_a, metric)
         tb, ob, sb = event_times(rows_b, metric)
-        ia, ib = dict(zip(sa, zip(ta, oa, strict=True), strict=True)), dict(zip(sb, zip(tb, ob, strict=True),
-                                                                                strict=True))
+        ia, ib = (
+            dict(zip(sa, zip(ta, oa, strict=True), strict=True)),
+            dict(zip(sb, zip(tb, ob, strict=True), strict=True)),
+        )
         common = [s for s in ia if s in ib]
         if not common:
             return paired_difference([], [])
-        return paired_ranks([ia[s][0] for s in common], [ib[s][0] for s in common],
-                            [not ia[s][1] for s in common], [not ib[s][1] for s in common])
+        return paired_ranks(
+            [ia[s][0] for s in common],
+            [ib[s][0] for s in common],
+            [not ia[s][1] for s in common],
+            [not ib[s][1] for s in common],
+        )
     va = {r["seed"]: r["metrics"].get(metric) for r in rows_a}
     vb = {r["seed"]: r["metrics"].get(metric) for r in rows_b}
     common = [s for s in va if s in vb]
@@ -276,7 +330,7 @@ def comparison_pairs(rows: list[dict]) -> list[tuple[str, str]]:
     groups = list(dict.fromkeys(r["group"] for r in rows))
     swept = any(r.get("sweep_value") is not None for r in rows)
     if not swept:
-        return [(a, b) for i, a in enumerate(groups) for b in groups[i + 1:]]
+        return [(a, b) for i, a in enumerate(groups) for b in groups[i + 1 :]]
     by_alg: dict[str, list[str]] = {}
     for r in rows:
         if r["group"] not in by_alg.setdefault(r["algorithm"], []):

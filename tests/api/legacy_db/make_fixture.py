@@ -63,17 +63,20 @@ def main(out: Path) -> None:
         r = client.post("/api/scenarios", content=CSTR, headers={"content-type": "application/yaml"})
         assert r.status_code == 201, r.text
         # 1: finished, with alarms, one acknowledged
-        done = client.post("/api/runs", json={"scenario": "cstr_fixture", "algorithm": "ecm", "seed": 3,
-                                              "start": True}).json()["id"]
+        done = client.post(
+            "/api/runs", json={"scenario": "cstr_fixture", "algorithm": "ecm", "seed": 3, "start": True}
+        ).json()["id"]
         wait_for(lambda: status(client, done)["status"] == "finished")
         alarms = client.get("/api/alarms", params={"run_id": done}).json()
         assert alarms, "the CSTR run raised no alarm"
-        r = client.post(f"/api/alarms/{alarms[0]['id']}/acknowledge", json={"operator": "A. Operator",
-                                                                            "comment": "fixture"})
+        r = client.post(
+            f"/api/alarms/{alarms[0]['id']}/acknowledge", json={"operator": "A. Operator", "comment": "fixture"}
+        )
         assert r.status_code == 200, r.text
         # 2: paused after three single steps (resumable)
-        paused = client.post("/api/runs", json={"scenario": "cstr_fixture", "algorithm": "baseline",
-                                                "seed": 5}).json()["id"]
+        paused = client.post("/api/runs", json={"scenario": "cstr_fixture", "algorithm": "baseline", "seed": 5}).json()[
+            "id"
+        ]
         for k in (1, 2, 3):
             assert client.post(f"/api/runs/{paused}/step").status_code == 200
             wait_for(lambda k=k: status(client, paused)["cycles"] == k)

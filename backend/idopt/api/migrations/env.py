@@ -26,15 +26,23 @@ def render_item(kind: str, obj: Any, autogen: AutogenContext) -> str | Literal[F
 
 def run(connection: Connection) -> None:
     # SQLite cannot alter most of a table in place: later migrations rebuild it ("batch" mode).
-    context.configure(connection=connection, target_metadata=Base.metadata, render_item=render_item,
-                      render_as_batch=connection.dialect.name == "sqlite")
+    context.configure(
+        connection=connection,
+        target_metadata=Base.metadata,
+        render_item=render_item,
+        render_as_batch=connection.dialect.name == "sqlite",
+    )
     with context.begin_transaction():
         context.run_migrations()
 
 
 def run_offline() -> None:
-    context.configure(url=get_settings(ServiceSettings).url, target_metadata=Base.metadata, literal_binds=True,
-                      render_item=render_item)
+    context.configure(
+        url=get_settings(ServiceSettings).url,
+        target_metadata=Base.metadata,
+        literal_binds=True,
+        render_item=render_item,
+    )
     with context.begin_transaction():
         context.run_migrations()
 

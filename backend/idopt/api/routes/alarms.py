@@ -25,24 +25,40 @@ def _act(alarms: AlarmService, alarm_id: int, action: rules.Action, *args: Any) 
     return AlarmOut.model_validate(alarm).model_dump()
 
 
-@router.get("", response_model=list[AlarmOut],
-            summary="Alarms by priority, unacknowledged first within one (filter by run, state, priority)")
-def list_alarms(alarms: Alarms, _: Viewer, run_id: Annotated[int | None, Query(ge=1, le=2**62)] = None,
-                state: AlarmState | None = None, priority: Priority | None = None,
-                active: bool = False) -> list[AlarmRow]:
+@router.get(
+    "",
+    response_model=list[AlarmOut],
+    summary="Alarms by priority, unacknowledged first within one (filter by run, state, priority)",
+)
+def list_alarms(
+    alarms: Alarms,
+    _: Viewer,
+    run_id: Annotated[int | None, Query(ge=1, le=2**62)] = None,
+    state: AlarmState | None = None,
+    priority: Priority | None = None,
+    active: bool = False,
+) -> list[AlarmRow]:
     return alarms.find(run_id, state, priority, active_only=active)
 
 
 @router.get("/audit", response_model=list[AuditOut], summary="The append-only audit trail")
-def audit(alarms: Alarms, _: Viewer, alarm_id: Annotated[int | None, Query(ge=1, le=2**62)] = None,
-          run_id: Annotated[int | None, Query(ge=1, le=2**62)] = None,
-          after: Annotated[int, Query(ge=0, le=2**62)] = 0,
-          limit: Annotated[int, Query(ge=1, le=10000)] = 1000) -> list[AuditRow]:
+def audit(
+    alarms: Alarms,
+    _: Viewer,
+    alarm_id: Annotated[int | None, Query(ge=1, le=2**62)] = None,
+    run_id: Annotated[int | None, Query(ge=1, le=2**62)] = None,
+    after: Annotated[int, Query(ge=0, le=2**62)] = 0,
+    limit: Annotated[int, Query(ge=1, le=10000)] = 1000,
+) -> list[AuditRow]:
     return alarms.audit(alarm_id, run_id, after, limit)
 
 
-@router.post("/acknowledge", response_model=list[AlarmOut], responses=RESPONSES,
-             summary="Acknowledge the listed alarms (those the operator sees); returns the ones that changed")
+@router.post(
+    "/acknowledge",
+    response_model=list[AlarmOut],
+    responses=RESPONSES,
+    summary="Acknowledge the listed alarms (those the operator sees); returns the ones that changed",
+)
 def acknowledge_many(body: AcknowledgeMany, alarms: Alarms, who: Operator) -> list[dict[str, Any]]:
     changed = alarms.act_many(body.ids, rules.acknowledge, actor(who, body.operator), who.role.name, body.comment)
     return [AlarmOut.model_validate(a).model_dump() for a in changed]
@@ -56,14 +72,22 @@ def get_alarm(alarm_id: AlarmId, alarms: Alarms, _: Viewer) -> AlarmRow:
     return alarm
 
 
-@router.post("/{alarm_id}/acknowledge", response_model=AlarmOut, responses=RESPONSES,
-             summary="Acknowledge (comment optional; acknowledging twice changes nothing)")
+@router.post(
+    "/{alarm_id}/acknowledge",
+    response_model=AlarmOut,
+    responses=RESPONSES,
+    summary="Acknowledge (comment optional; acknowledging twice changes nothing)",
+)
 def acknowledge(alarm_id: AlarmId, body: Acknowledge, alarms: Alarms, who: Operator) -> dict[str, Any]:
     return _act(alarms, alarm_id, rules.acknowledge, actor(who, body.operator), who.role.name, body.comment)
 
 
-@router.post("/{alarm_id}/shelve", response_model=AlarmOut, responses=RESPONSES,
-             summary="Shelve until an expiry; it annunciates again after it")
+@router.post(
+    "/{alarm_id}/shelve",
+    response_model=AlarmOut,
+    responses=RESPONSES,
+    summary="Shelve until an expiry; it annunciates again after it",
+)
 def shelve(alarm_id: AlarmId, body: Shelve, alarms: Alarms, who: Operator) -> dict[str, Any]:
     until = datetime.now(UTC) + timedelta(minutes=body.minutes)
     return _act(alarms, alarm_id, rules.shelve, actor(who, body.operator), who.role.name, body.comment, until)

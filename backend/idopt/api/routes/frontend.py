@@ -16,8 +16,12 @@ router = APIRouter(include_in_schema=False)
 PLOTLY_JS = Path(str(files("plotly") / "package_data" / "plotly.min.js"))
 DOCS_STATIC = Path(str(files("fastapi_offline") / "static"))
 #: the files under /vendor/: a third party's, versioned by the installed package
-VENDOR = {"plotly.min.js": PLOTLY_JS, "swagger-ui-bundle.js": DOCS_STATIC / "swagger-ui-bundle.js",
-          "swagger-ui.css": DOCS_STATIC / "swagger-ui.css", "redoc.standalone.js": DOCS_STATIC / "redoc.standalone.js"}
+VENDOR = {
+    "plotly.min.js": PLOTLY_JS,
+    "swagger-ui-bundle.js": DOCS_STATIC / "swagger-ui-bundle.js",
+    "swagger-ui.css": DOCS_STATIC / "swagger-ui.css",
+    "redoc.standalone.js": DOCS_STATIC / "redoc.standalone.js",
+}
 #: ReDoc's one request to a CDN (its logo in the sidebar) goes to our own icon instead
 REWRITE = {"redoc.standalone.js": ((b"https://cdn.redoc.ly/redoc/logo-mini.svg", b"/static/favicon.svg"),)}
 #: our own files are revalidated at every load (a 304 costs a round trip, no body)
@@ -54,10 +58,14 @@ def vendor(name: str, request: Request) -> Response:
 @router.get("/docs")
 def swagger_ui(request: Request) -> HTMLResponse:
     return get_swagger_ui_html(
-        openapi_url=request.app.openapi_url, title=f"{request.app.title} · API",
-        swagger_js_url="/vendor/swagger-ui-bundle.js", swagger_css_url="/vendor/swagger-ui.css",
+        openapi_url=request.app.openapi_url,
+        title=f"{request.app.title} · API",
+        swagger_js_url="/vendor/swagger-ui-bundle.js",
+        swagger_css_url="/vendor/swagger-ui.css",
         swagger_favicon_url="/static/favicon.svg",
-        oauth2_redirect_url="/docs/oauth2-redirect", swagger_ui_parameters={"validatorUrl": None})
+        oauth2_redirect_url="/docs/oauth2-redirect",
+        swagger_ui_parameters={"validatorUrl": None},
+    )
 
 
 @router.get("/docs/oauth2-redirect")
@@ -67,6 +75,10 @@ def swagger_ui_redirect() -> HTMLResponse:
 
 @router.get("/redoc")
 def redoc(request: Request) -> HTMLResponse:
-    return get_redoc_html(openapi_url=request.app.openapi_url, title=f"{request.app.title} · API reference",
-                          redoc_js_url="/vendor/redoc.standalone.js", redoc_favicon_url="/static/favicon.svg",
-                          with_google_fonts=False)
+    return get_redoc_html(
+        openapi_url=request.app.openapi_url,
+        title=f"{request.app.title} · API reference",
+        redoc_js_url="/vendor/redoc.standalone.js",
+        redoc_favicon_url="/static/favicon.svg",
+        with_google_fonts=False,
+    )

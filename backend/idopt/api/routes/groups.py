@@ -19,12 +19,21 @@ GroupId = Annotated[int, Path(ge=1, le=2**62)]
 
 
 def group_out(runs: RunService, group: GroupRow, rows: list[RunRow]) -> dict[str, Any]:
-    return {"id": group.id, "scenario": group.scenario, "seed": group.seed,
-            "runs": [out(runs, r, with_info=True) for r in rows]}
+    return {
+        "id": group.id,
+        "scenario": group.scenario,
+        "seed": group.seed,
+        "runs": [out(runs, r, with_info=True) for r in rows],
+    }
 
 
-@router.post("", status_code=201, response_model=GroupOut, responses=RESPONSES,
-             summary="Start baseline, ECM and JSDR side by side on one scenario and seed")
+@router.post(
+    "",
+    status_code=201,
+    response_model=GroupOut,
+    responses=RESPONSES,
+    summary="Start baseline, ECM and JSDR side by side on one scenario and seed",
+)
 async def create_group(spec: GroupCreate, runs: Runs, who: Operator) -> dict[str, Any]:
     group, rows = await run_in_threadpool(runs.create_group, spec, who)
     return await run_in_threadpool(group_out, runs, group, rows)
@@ -40,8 +49,12 @@ def get_group(group_id: GroupId, runs: Runs, _: Viewer) -> Response:
     return json_response(group_out(runs, *runs.group(group_id)))
 
 
-@router.post("/{group_id}/{action}", response_model=GroupOut, responses=RESPONSES,
-             summary="Control every run of a group (runs for which the action does not apply are left)")
+@router.post(
+    "/{group_id}/{action}",
+    response_model=GroupOut,
+    responses=RESPONSES,
+    summary="Control every run of a group (runs for which the action does not apply are left)",
+)
 def control_group(group_id: GroupId, action: RunAction, runs: Runs, who: Operator) -> Response:
     rows = runs.group(group_id)[1]
     applied = 0

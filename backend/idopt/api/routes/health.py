@@ -27,9 +27,12 @@ def _write_probe(db: Database) -> None:
             probe.at = datetime.now(UTC)
 
 
-@router.get("/readyz", summary="Readiness: the database answers, takes writes and is intact; the scenarios "
-                               "are readable; no run waits for storage",
-            responses={503: {"description": "not ready"}})
+@router.get(
+    "/readyz",
+    summary="Readiness: the database answers, takes writes and is intact; the scenarios "
+    "are readable; no run waits for storage",
+    responses={503: {"description": "not ready"}},
+)
 def readyz(request: Request) -> JSONResponse:
     state = request.app.state
     db: Database = state.db

@@ -12,8 +12,11 @@ from idopt.errors import NotFound
 router = APIRouter(prefix="/api/plant-server", tags=["plant server"])
 
 
-@router.get("", responses=RESPONSES, summary="The simulated plant server beside this service, and the 'plant' "
-                                             "field of a run against it")
+@router.get(
+    "",
+    responses=RESPONSES,
+    summary="The simulated plant server beside this service, and the 'plant' field of a run against it",
+)
 def plant_server(request: Request, _: Viewer) -> dict[str, Any]:
     thread = request.app.state.plant_server
     if thread is None:

@@ -19,10 +19,14 @@ SCENARIO_BODY: dict[str, Any] = {
         "required": True,
         "description": "a scenario as YAML (or JSON) text",
         "content": {
-            "application/yaml": {"schema": {"type": "string"},
-                                 "example": "name: my_cstr\ncase: cstr\nmethod: paper\nalgorithm: ecm\nseed: 4\n"},
-            "application/json": {"schema": {"type": "object"},
-                                 "example": {"name": "my_cstr", "case": "cstr", "method": "paper"}},
+            "application/yaml": {
+                "schema": {"type": "string"},
+                "example": "name: my_cstr\ncase: cstr\nmethod: paper\nalgorithm: ecm\nseed: 4\n",
+            },
+            "application/json": {
+                "schema": {"type": "object"},
+                "example": {"name": "my_cstr", "case": "cstr", "method": "paper"},
+            },
         },
     }
 }
@@ -59,8 +63,13 @@ def get_scenario(name: str, scenarios: Scenarios, _: Viewer) -> dict[str, Any]:
     return {"text": src.text, "resolved": None, **scenarios.describe(src)}
 
 
-@router.post("/validate", response_model=ValidationOut, responses=ERRORS, openapi_extra=SCENARIO_BODY,
-             summary="Validate a scenario without storing it; 422 names every bad field")
+@router.post(
+    "/validate",
+    response_model=ValidationOut,
+    responses=ERRORS,
+    openapi_extra=SCENARIO_BODY,
+    summary="Validate a scenario without storing it; 422 names every bad field",
+)
 async def validate(request: Request, scenarios: Scenarios, _: Viewer) -> dict[str, Any]:
     text = await _text(request)
     try:  # parsing and validating is CPU work: off the event loop
@@ -70,11 +79,20 @@ async def validate(request: Request, scenarios: Scenarios, _: Viewer) -> dict[st
     return {"valid": True, "name": sc.name, "resolved": resolved_dict(sc)}
 
 
-@router.post("", status_code=201, response_model=ScenarioOut, responses=ERRORS, openapi_extra=SCENARIO_BODY,
-             summary="Upload a scenario (engineer); nothing is stored from a rejected upload")
-async def upload(request: Request, scenarios: Scenarios, _: Engineer,
-                 replace: bool = Query(default=False, description="overwrite an uploaded scenario of that name")
-                 ) -> dict[str, Any]:
+@router.post(
+    "",
+    status_code=201,
+    response_model=ScenarioOut,
+    responses=ERRORS,
+    openapi_extra=SCENARIO_BODY,
+    summary="Upload a scenario (engineer); nothing is stored from a rejected upload",
+)
+async def upload(
+    request: Request,
+    scenarios: Scenarios,
+    _: Engineer,
+    replace: bool = Query(default=False, description="overwrite an uploaded scenario of that name"),
+) -> dict[str, Any]:
     text = await _text(request)
     try:
         src = await run_in_threadpool(scenarios.upload, text, replace)  # a name taken is a Conflict: 409

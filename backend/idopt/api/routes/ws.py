@@ -39,9 +39,16 @@ def _run_snapshot(runs: RunService, run_id: int) -> tuple[int, str]:
     """Run, its cycles and its alarms, read in one transaction (consistent with its seq), and
     encoded here, in a worker thread (a long run's snapshot is megabytes of JSON)."""
     seq, records, alarms = runs.snapshot(run_id)
-    return seq, json.dumps({"type": "snapshot", "seq": seq, "run_id": run_id,
-                            "run": out(runs, runs.get(run_id), with_info=True),
-                            "cycles": [streamed(r) for r in records], "alarms": [alarm_out(a) for a in alarms]})
+    return seq, json.dumps(
+        {
+            "type": "snapshot",
+            "seq": seq,
+            "run_id": run_id,
+            "run": out(runs, runs.get(run_id), with_info=True),
+            "cycles": [streamed(r) for r in records],
+            "alarms": [alarm_out(a) for a in alarms],
+        }
+    )
 
 
 def _alarm_snapshot(alarms: AlarmService) -> tuple[int, str]:
@@ -119,8 +126,15 @@ async def run_stream(ws: WebSocket, run_id: int, resume_from: Seq = None) -> Non
     sub = broadcaster.subscribe(f"run:{run_id}")  # before reading: nothing falls between
     try:
         row = await run_in_threadpool(runs.get, run_id)
-        await ws.send_json({"type": "hello", "run_id": run_id, "seq": row.last_seq, "status": row.status.value,
-                            "server_time": time.time()})
+        await ws.send_json(
+            {
+                "type": "hello",
+                "run_id": run_id,
+                "seq": row.last_seq,
+                "status": row.status.value,
+                "server_time": time.time(),
+            }
+        )
         if resume_from is not None:
             last = resume_from
             for seq, text in await run_in_threadpool(lambda: _encoded(runs.messages_after(run_id, resume_from))):

@@ -27,17 +27,23 @@ from idopt.errors import Conflict, InvalidInput
 #: most messages a reconnecting client of the alarm stream is sent at once
 BACKLOG = 100_000
 #: where an alarm goes when its condition clears
-RETURN_TO_NORMAL = {AlarmState.unacknowledged: AlarmState.rtn_unacknowledged,
-                    AlarmState.acknowledged: AlarmState.normal, AlarmState.suppressed: AlarmState.normal}
+RETURN_TO_NORMAL = {
+    AlarmState.unacknowledged: AlarmState.rtn_unacknowledged,
+    AlarmState.acknowledged: AlarmState.normal,
+    AlarmState.suppressed: AlarmState.normal,
+}
 #: what an operator reads for each state (the page takes these from /api/console)
-STATE_TEXT = {AlarmState.unacknowledged: "Active, not acknowledged",
-              AlarmState.acknowledged: "Active, acknowledged",
-              AlarmState.rtn_unacknowledged: "Cleared, not acknowledged",
-              AlarmState.shelved: "Shelved",
-              AlarmState.suppressed: "Suppressed (plant shut down)",
-              AlarmState.normal: "Normal"}
-SHELVABLE = frozenset({AlarmState.unacknowledged, AlarmState.acknowledged, AlarmState.rtn_unacknowledged,
-                       AlarmState.shelved})
+STATE_TEXT = {
+    AlarmState.unacknowledged: "Active, not acknowledged",
+    AlarmState.acknowledged: "Active, acknowledged",
+    AlarmState.rtn_unacknowledged: "Cleared, not acknowledged",
+    AlarmState.shelved: "Shelved",
+    AlarmState.suppressed: "Suppressed (plant shut down)",
+    AlarmState.normal: "Normal",
+}
+SHELVABLE = frozenset(
+    {AlarmState.unacknowledged, AlarmState.acknowledged, AlarmState.rtn_unacknowledged, AlarmState.shelved}
+)
 #: an alarm and the audit entry of its transition
 Change = tuple[AlarmRow, AuditRow]
 
@@ -73,10 +79,26 @@ def alarm_message(alarm: AlarmRow, entry: AuditRow) -> dict[str, Any]:
     return {"seq": entry.id, **alarm_change(alarm, entry)}
 
 
-def _audit(s: Session, alarm: AlarmRow, actor: str, role: str, action: str, before: AlarmState | None,
-           comment: str | None = None) -> AuditRow:
-    row = AuditRow(actor=actor, role=role, action=action, alarm_id=alarm.id, run_id=alarm.run_id,
-                   from_state=before, to_state=alarm.state, comment=comment, at=_now())
+def _audit(
+    s: Session,
+    alarm: AlarmRow,
+    actor: str,
+    role: str,
+    action: str,
+    before: AlarmState | None,
+    comment: str | None = None,
+) -> AuditRow:
+    row = AuditRow(
+        actor=actor,
+        role=role,
+        action=action,
+        alarm_id=alarm.id,
+        run_id=alarm.run_id,
+        from_state=before,
+        to_state=alarm.state,
+        comment=comment,
+        at=_now(),
+    )
     s.add(row)
     s.flush()
     return row
@@ -85,15 +107,17 @@ def _audit(s: Session, alarm: AlarmRow, actor: str, role: str, action: str, befo
 def _activate(alarm: AlarmRow, ev: dict[str, Any], suppressed: bool) -> None:
     alarm.kind, alarm.source, alarm.priority = ev["kind"], ev.get("source", ""), Priority(ev["priority"])
     alarm.message, alarm.active, alarm.raised_cycle, alarm.cleared_cycle = ev["message"], True, ev["cycle"], None
-    alarm.values = {**ev.get("values", {}), "activations": int((alarm.values or {}).get("activations", 0)) + 1,
-                    "first_cycle": (alarm.values or {}).get("first_cycle", ev["cycle"])}
+    alarm.values = {
+        **ev.get("values", {}),
+        "activations": int((alarm.values or {}).get("activations", 0)) + 1,
+        "first_cycle": (alarm.values or {}).get("first_cycle", ev["cycle"]),
+    }
     if alarm.state is not AlarmState.shelved:  # a shelved alarm stays hidden until its shelving ends
         alarm.state = AlarmState.suppressed if suppressed else AlarmState.unacknowledged
         alarm.acked_by = alarm.ack_comment = alarm.acked_at = None
 
 
-def apply_engine_events(s: Session, run_id: int, events: list[dict[str, Any]],
-                        plant_running: bool) -> list[Change]:
+def apply_engine_events(s: Session, run_id: int, events: list[dict[str, Any]], plant_running: bool) -> list[Change]:
     """Activation, update and return to normal from a cycle's engine records; returns (alarm,
     audit) pairs. One alarm per condition and run: a condition that comes back re-activates its
     alarm (found by its engine id) instead of raising a new one."""
@@ -122,8 +146,12 @@ def apply_engine_events(s: Session, run_id: int, events: list[dict[str, Any]],
             if escalated and before is AlarmState.acknowledged:
                 raised.state = AlarmState.unacknowledged  # a higher priority annunciates again
                 raised.acked_by = raised.ack_comment = raised.acked_at = None
-            changes.append((raised, _audit(s, raised, "engine", "system", "escalate" if escalated else "update",
-                                           before, ev["message"])))
+            changes.append(
+                (
+                    raised,
+                    _audit(s, raised, "engine", "system", "escalate" if escalated else "update", before, ev["message"]),
+                )
+            )
             continue
         changes.append(_return_to_normal(s, raised, ev["cycle"], "engine", None))
     return changes
@@ -179,8 +207,11 @@ def unshelve(s: Session, alarm: AlarmRow, actor: str, role: str, comment: str | 
 
 def expire_shelves(s: Session) -> list[Change]:
     now = _now()
-    due = [a for a in s.scalars(select(AlarmRow).where(AlarmRow.state == AlarmState.shelved))
-           if a.shelved_until is not None and _aware(a.shelved_until) <= now]
+    due = [
+        a
+        for a in s.scalars(select(AlarmRow).where(AlarmRow.state == AlarmState.shelved))
+        if a.shelved_until is not None and _aware(a.shelved_until) <= now
+    ]
     return [(a, unshelve(s, a, "system", "system", "shelve expired")) for a in due]
 
 
@@ -190,8 +221,9 @@ Action = Callable[..., AuditRow | None]
 ENDED = (RunStatus.finished, RunStatus.stopped, RunStatus.failed)
 
 
-def _publish(broadcaster: Broadcaster, run_msgs: list[tuple[int, dict[str, Any]]],
-             stream_msgs: list[dict[str, Any]]) -> None:
+def _publish(
+    broadcaster: Broadcaster, run_msgs: list[tuple[int, dict[str, Any]]], stream_msgs: list[dict[str, Any]]
+) -> None:
     for run_id, msg in run_msgs:
         broadcaster.publish(f"run:{run_id}", msg)
     for msg in stream_msgs:
@@ -206,16 +238,22 @@ def close_ended_runs(db: Database, broadcaster: Broadcaster, run_id: int | None 
     runs ended with before this rule existed) only on the alarm stream, so the ended runs' streams
     and their ``last_seq`` are left as they were."""
     with db.write_lock, db.sessions.begin() as s:
-        q = select(AlarmRow).join(RunRow, RunRow.id == AlarmRow.run_id).where(
-            AlarmRow.active.is_(True), RunRow.status.in_([st.value for st in ENDED]))
+        q = (
+            select(AlarmRow)
+            .join(RunRow, RunRow.id == AlarmRow.run_id)
+            .where(AlarmRow.active.is_(True), RunRow.status.in_([st.value for st in ENDED]))
+        )
         if run_id is not None:
             q = q.where(AlarmRow.run_id == run_id)
         changes = []
         for alarm in s.scalars(q):
             run = s.get_one(RunRow, alarm.run_id)
             changes.append(_return_to_normal(s, alarm, run.cycles or None, "engine", f"run {run.status}"))
-        run_msgs = [] if run_id is None else [
-            (a.run_id, append_message(s, locked_run(s, a.run_id), alarm_change(a, e))) for a, e in changes]
+        run_msgs = (
+            []
+            if run_id is None
+            else [(a.run_id, append_message(s, locked_run(s, a.run_id), alarm_change(a, e))) for a, e in changes]
+        )
         stream_msgs = [alarm_message(a, e) for a, e in changes]
     _publish(broadcaster, run_msgs, stream_msgs)
     return len(changes)
@@ -228,8 +266,13 @@ class AlarmService:
     def __init__(self, db: Database, broadcaster: Broadcaster) -> None:
         self.db, self.broadcaster = db, broadcaster
 
-    def find(self, run_id: int | None = None, state: AlarmState | None = None, priority: Priority | None = None,
-             active_only: bool = False) -> list[AlarmRow]:
+    def find(
+        self,
+        run_id: int | None = None,
+        state: AlarmState | None = None,
+        priority: Priority | None = None,
+        active_only: bool = False,
+    ) -> list[AlarmRow]:
         """By priority, unacknowledged first within a priority, then newest first (ISA-101's alarm
         summary: an acknowledged critical alarm stays above an unacknowledged medium one)."""
         self.expire()
@@ -250,8 +293,9 @@ class AlarmService:
         with self.db.sessions() as s:
             return s.get(AlarmRow, alarm_id)
 
-    def audit(self, alarm_id: int | None = None, run_id: int | None = None, after: int = 0,
-              limit: int = 1000) -> list[AuditRow]:
+    def audit(
+        self, alarm_id: int | None = None, run_id: int | None = None, after: int = 0, limit: int = 1000
+    ) -> list[AuditRow]:
         with self.db.sessions() as s:
             q = select(AuditRow).where(AuditRow.id > after)
             if alarm_id is not None:
@@ -305,8 +349,9 @@ class AlarmService:
                 if entry is None:
                     continue
                 changed.append(alarm)
-                run_msgs.append((alarm.run_id, append_message(s, locked_run(s, alarm.run_id),
-                                                              alarm_change(alarm, entry))))
+                run_msgs.append(
+                    (alarm.run_id, append_message(s, locked_run(s, alarm.run_id), alarm_change(alarm, entry)))
+                )
                 stream_msgs.append(alarm_message(alarm, entry))
         _publish(self.broadcaster, run_msgs, stream_msgs)
         return changed
@@ -317,8 +362,9 @@ class AlarmService:
     def expire(self) -> None:
         """Unshelve the alarms whose shelving expired (called on reads and by a periodic task)."""
         with self.db.sessions() as s:  # a cheap read first: most calls have nothing to do
-            due = s.scalar(select(AlarmRow.id).where(AlarmRow.state == AlarmState.shelved,
-                                                     AlarmRow.shelved_until <= _now()))
+            due = s.scalar(
+                select(AlarmRow.id).where(AlarmRow.state == AlarmState.shelved, AlarmRow.shelved_until <= _now())
+            )
         if due is None:
             return
         with self.db.write_lock, self.db.sessions.begin() as s:

@@ -59,8 +59,7 @@ class ApprovalService:
     """Approvals in the database; ``on_decided(run_id)`` is called after an operator's decision
     (the run's worker waits for it)."""
 
-    def __init__(self, db: Database, broadcaster: Broadcaster,
-                 on_decided: Callable[[int], None] | None = None) -> None:
+    def __init__(self, db: Database, broadcaster: Broadcaster, on_decided: Callable[[int], None] | None = None) -> None:
         self.db, self.broadcaster, self.on_decided = db, broadcaster, on_decided
         self._lock = threading.Lock()
 
@@ -83,11 +82,16 @@ class ApprovalService:
     def latest(self, run_id: int, cycle: int) -> ApprovalRow | None:
         """The newest approval of the recommendation of ``cycle``."""
         with self.db.sessions() as s:
-            return s.scalar(select(ApprovalRow).where(ApprovalRow.run_id == run_id, ApprovalRow.cycle == cycle)
-                            .order_by(ApprovalRow.id.desc()).limit(1))
+            return s.scalar(
+                select(ApprovalRow)
+                .where(ApprovalRow.run_id == run_id, ApprovalRow.cycle == cycle)
+                .order_by(ApprovalRow.id.desc())
+                .limit(1)
+            )
 
-    def audit(self, run_id: int | None = None, approval_id: int | None = None, after: int = 0,
-              limit: int = 1000) -> list[SetpointAuditRow]:
+    def audit(
+        self, run_id: int | None = None, approval_id: int | None = None, after: int = 0, limit: int = 1000
+    ) -> list[SetpointAuditRow]:
         with self.db.sessions() as s:
             q = select(SetpointAuditRow).where(SetpointAuditRow.id > after)
             if run_id is not None:
@@ -97,21 +101,65 @@ class ApprovalService:
             return list(s.scalars(q.order_by(SetpointAuditRow.id).limit(limit)))
 
     # --- the run's worker ----------------------------------------------------------------------------
-    def propose(self, run_id: int, cycle: int, recommended: dict[str, float], current: dict[str, float],
-                proposed: dict[str, float], limited_by: dict[str, str]) -> ApprovalRow:
+    def propose(
+        self,
+        run_id: int,
+        cycle: int,
+        recommended: dict[str, float],
+        current: dict[str, float],
+        proposed: dict[str, float],
+        limited_by: dict[str, str],
+    ) -> ApprovalRow:
         """A new pending approval (an open one of the run expires: only the newest counts)."""
+
         def add(s: Session) -> tuple[ApprovalRow, list[Change]]:
-            changes = [(old, self._transition(s, old, ApprovalStatus.expired, "engine", "system", {},
-                                              "superseded by the recommendation of a later cycle"))
-                       for old in s.scalars(select(ApprovalRow).where(ApprovalRow.run_id == run_id,
-                                                                      ApprovalRow.status.in_(OPEN)))]
-            row = ApprovalRow(run_id=run_id, cycle=cycle, status=ApprovalStatus.pending, recommended=recommended,
-                              current=current, proposed=proposed, limited_by=limited_by)
+            changes = [
+                (
+                    old,
+                    self._transition(
+                        s,
+                        old,
+                        ApprovalStatus.expired,
+                        "engine",
+                        "system",
+                        {},
+                        "superseded by the recommendation of a later cycle",
+                    ),
+                )
+                for old in s.scalars(
+                    select(ApprovalRow).where(ApprovalRow.run_id == run_id, ApprovalRow.status.in_(OPEN))
+                )
+            ]
+            row = ApprovalRow(
+                run_id=run_id,
+                cycle=cycle,
+                status=ApprovalStatus.pending,
+                recommended=recommended,
+                current=current,
+                proposed=proposed,
+                limited_by=limited_by,
+            )
             s.add(row)
             s.flush()
-            changes.append((row, self._entry(s, row, "proposed", "engine", "system", {
-                "recommended": recommended, "current": current, "proposed": proposed, "limited_by": limited_by},
-                None)))
+            changes.append(
+                (
+                    row,
+                    self._entry(
+                        s,
+                        row,
+                        "proposed",
+                        "engine",
+                        "system",
+                        {
+                            "recommended": recommended,
+                            "current": current,
+                            "proposed": proposed,
+                            "limited_by": limited_by,
+                        },
+                        None,
+                    ),
+                )
+            )
             return row, changes
 
         return self._change(run_id, add)
@@ -119,17 +167,26 @@ class ApprovalService:
     def written(self, approval_id: int, written: dict[str, float], before: dict[str, float]) -> ApprovalRow:
         def change(s: Session, row: ApprovalRow) -> list[SetpointAuditRow]:
             row.written, row.written_at = written, datetime.now(UTC)
-            return [self._transition(s, row, ApprovalStatus.written, "engine", "system",
-                                     {"written": written, "before": before},
-                                     f"approved by {row.decided_by} ({row.decided_role})")]
+            return [
+                self._transition(
+                    s,
+                    row,
+                    ApprovalStatus.written,
+                    "engine",
+                    "system",
+                    {"written": written, "before": before},
+                    f"approved by {row.decided_by} ({row.decided_role})",
+                )
+            ]
 
         return self._on(approval_id, change)
 
     def failed(self, approval_id: int, message: str) -> ApprovalRow:
         def change(s: Session, row: ApprovalRow) -> list[SetpointAuditRow]:
             row.message = message
-            return [self._transition(s, row, ApprovalStatus.failed, "engine", "system", {"proposed": row.proposed},
-                                     message)]
+            return [
+                self._transition(s, row, ApprovalStatus.failed, "engine", "system", {"proposed": row.proposed}, message)
+            ]
 
         return self._on(approval_id, change)
 
@@ -154,8 +211,11 @@ class ApprovalService:
 
         def change(s: Session, row: ApprovalRow) -> list[SetpointAuditRow]:
             row.decided_by, row.decided_role, row.decided_at, row.comment = operator, role, datetime.now(UTC), comment
-            return [self._transition(s, row, status, operator, role,
-                                     {"proposed": row.proposed, "current": row.current}, comment)]
+            return [
+                self._transition(
+                    s, row, status, operator, role, {"proposed": row.proposed, "current": row.current}, comment
+                )
+            ]
 
         row = self._on(approval_id, change)
         if self.on_decided is not None:
@@ -163,8 +223,16 @@ class ApprovalService:
         return row
 
     # --- transitions -------------------------------------------------------------------------------------
-    def _transition(self, s: Session, row: ApprovalRow, to: ApprovalStatus, actor: str, role: str,
-                    values: dict[str, Any], comment: str | None) -> SetpointAuditRow:
+    def _transition(
+        self,
+        s: Session,
+        row: ApprovalRow,
+        to: ApprovalStatus,
+        actor: str,
+        role: str,
+        values: dict[str, Any],
+        comment: str | None,
+    ) -> SetpointAuditRow:
         allowed, action = TRANSITIONS[to]
         if row.status not in allowed:
             verb = {"approved": "approve", "rejected": "reject"}.get(to.value, f"mark {to.value}")
@@ -173,10 +241,20 @@ class ApprovalService:
         return self._entry(s, row, action, actor, role, values, comment)
 
     @staticmethod
-    def _entry(s: Session, row: ApprovalRow, action: str, actor: str, role: str, values: dict[str, Any],
-               comment: str | None) -> SetpointAuditRow:
-        entry = SetpointAuditRow(run_id=row.run_id, approval_id=row.id, cycle=row.cycle, action=action, actor=actor,
-                                 role=role, values=values, comment=comment, at=datetime.now(UTC))
+    def _entry(
+        s: Session, row: ApprovalRow, action: str, actor: str, role: str, values: dict[str, Any], comment: str | None
+    ) -> SetpointAuditRow:
+        entry = SetpointAuditRow(
+            run_id=row.run_id,
+            approval_id=row.id,
+            cycle=row.cycle,
+            action=action,
+            actor=actor,
+            role=role,
+            values=values,
+            comment=comment,
+            at=datetime.now(UTC),
+        )
         s.add(entry)
         s.flush()
         return entry
@@ -196,8 +274,10 @@ class ApprovalService:
         with self._lock, self.db.write_lock, self.db.sessions.begin() as s:
             run = locked_run(s, run_id)
             row, changes = apply(s)
-            messages = [append_message(s, run, {"type": "approval", "approval": approval_out(a),
-                                                "audit": audit_out(e)}) for a, e in changes]
+            messages = [
+                append_message(s, run, {"type": "approval", "approval": approval_out(a), "audit": audit_out(e)})
+                for a, e in changes
+            ]
         for m in messages:
             self.broadcaster.publish(f"run:{run_id}", m)
         return row

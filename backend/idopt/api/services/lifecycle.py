@@ -34,8 +34,10 @@ TRANSITIONS: dict[RunAction, tuple[frozenset[RunStatus], RunStatus]] = {
     RunAction.resume: (frozenset({RunStatus.paused}), RunStatus.running),
     RunAction.pause: (frozenset({RunStatus.running}), RunStatus.paused),
     RunAction.step: (frozenset({RunStatus.created, RunStatus.paused}), RunStatus.paused),
-    RunAction.stop: (frozenset({RunStatus.created, RunStatus.running, RunStatus.paused, RunStatus.advisory}),
-                     RunStatus.stopped),
+    RunAction.stop: (
+        frozenset({RunStatus.created, RunStatus.running, RunStatus.paused, RunStatus.advisory}),
+        RunStatus.stopped,
+    ),
 }
 
 

@@ -42,8 +42,11 @@ log = logging.getLogger(__name__)
 FAULT_ALARMS: dict[str, tuple[str, Priority, str]] = {
     "connection": ("plant_connection", Priority.medium, "inputs held; reconnecting with back-off"),
     "timeout": ("plant_connection", Priority.medium, "inputs held; still waiting for the plant"),
-    "security": ("plant_connection", Priority.high, "inputs held; retrying with back-off (check the "
-                                                    "certificates and the user)"),
+    "security": (
+        "plant_connection",
+        Priority.high,
+        "inputs held; retrying with back-off (check the certificates and the user)",
+    ),
     "node_map": ("plant_configuration", Priority.high, "inputs held; retrying with back-off (check the node map)"),
     "data": ("plant_data", Priority.medium, "that cycle's data are not used; inputs held"),
     "write": ("plant_write", Priority.high, "nothing was written; setpoints held"),
@@ -104,18 +107,32 @@ class PlantLinks:
         """Raise the fault's alarm (once while it stays active)."""
         kind, priority, action = FAULT_ALARMS.get(exc.kind, FAULT_ALARMS["connection"])
         source = exc.source or exc.kind
-        event = {"event": "raised", "cycle": cycle, "kind": kind, "source": source, "priority": priority.value,
-                 "message": f"{exc}; {action}", "values": {"fault": exc.kind}}
+        event = {
+            "event": "raised",
+            "cycle": cycle,
+            "kind": kind,
+            "source": source,
+            "priority": priority.value,
+            "message": f"{exc}; {action}",
+            "values": {"fault": exc.kind},
+        }
         with self.repo.transaction() as s:
             row = locked_run(s, run_id)
-            active = s.scalar(select(AlarmRow.id).where(AlarmRow.run_id == run_id, AlarmRow.kind == kind,
-                                                        AlarmRow.source == source, AlarmRow.active.is_(True)))
+            active = s.scalar(
+                select(AlarmRow.id).where(
+                    AlarmRow.run_id == run_id,
+                    AlarmRow.kind == kind,
+                    AlarmRow.source == source,
+                    AlarmRow.active.is_(True),
+                )
+            )
             if active is not None:
                 return
             # the service's alarms of a run are numbered -1, -2, ...: never an engine id (1, 2, ...)
             lowest = s.scalar(select(func.min(AlarmRow.engine_id)).where(AlarmRow.run_id == run_id)) or 0
-            changes = alarm_rules.apply_engine_events(s, run_id, [{**event, "id": min(lowest, 0) - 1}],
-                                                      plant_running=True)
+            changes = alarm_rules.apply_engine_events(
+                s, run_id, [{**event, "id": min(lowest, 0) - 1}], plant_running=True
+            )
             messages = self._messages(s, row, changes)
         self._publish(run_id, messages)
 
@@ -123,20 +140,30 @@ class PlantLinks:
         """The active link alarms of these kinds return to normal."""
         with self.repo.transaction() as s:
             row = locked_run(s, run_id)
-            active = list(s.scalars(select(AlarmRow).where(AlarmRow.run_id == run_id, AlarmRow.kind.in_(kinds),
-                                                           AlarmRow.active.is_(True), AlarmRow.engine_id < 0)))
+            active = list(
+                s.scalars(
+                    select(AlarmRow).where(
+                        AlarmRow.run_id == run_id,
+                        AlarmRow.kind.in_(kinds),
+                        AlarmRow.active.is_(True),
+                        AlarmRow.engine_id < 0,
+                    )
+                )
+            )
             if not active:
                 return
             changes = alarm_rules.apply_engine_events(
-                s, run_id, [{"event": "cleared", "id": a.engine_id, "cycle": cycle} for a in active],
-                plant_running=True)
+                s, run_id, [{"event": "cleared", "id": a.engine_id, "cycle": cycle} for a in active], plant_running=True
+            )
             messages = self._messages(s, row, changes)
         self._publish(run_id, messages)
 
     @staticmethod
     def _messages(s: Any, row: Any, changes: list[alarm_rules.Change]) -> list[tuple[dict, dict]]:
-        return [(append_message(s, row, alarm_rules.alarm_change(a, e)), alarm_rules.alarm_message(a, e))
-                for a, e in changes]
+        return [
+            (append_message(s, row, alarm_rules.alarm_change(a, e)), alarm_rules.alarm_message(a, e))
+            for a, e in changes
+        ]
 
     def _publish(self, run_id: int, messages: list[tuple[dict, dict]]) -> None:
         for run_msg, alarm_msg in messages:
@@ -246,8 +273,7 @@ class PlantLinkWorker:
                     self.links.cleared(run_id, engine.cycle + 1, LINK_KINDS)
                     if unpublished is not None and self._publish(engine, plant, unpublished):
                         unpublished = None
-                    if plant.connection.mode is Mode.supervised and engine.records and not self._settle(engine,
-                                                                                                         plant):
+                    if plant.connection.mode is Mode.supervised and engine.records and not self._settle(engine, plant):
                         continue
                     record = engine.step()
                 except PlantUnavailable as exc:
@@ -281,8 +307,9 @@ class PlantLinkWorker:
             plant.close()
 
     def _end(self, status: RunStatus | None, error: str | None = None) -> None:
-        self.links.approvals.expire_open(self.run_id, "the run ended" if status else "the run was stopped (or the "
-                                         "service shut down)")
+        self.links.approvals.expire_open(
+            self.run_id, "the run ended" if status else "the run was stopped (or the service shut down)"
+        )
         self.links.ended(self.run_id, self)
         self.host.worker_ended(self.run_id, status, error)
 
@@ -293,9 +320,15 @@ class PlantLinkWorker:
             plant.publish_recommendation(record.cycle, self._u(engine, record.u_next), record.identified)
         except PlantUnavailable as exc:
             if not exc.interrupted:
-                self.links.fault(self.run_id, record.cycle, PlantUnavailable(
-                    f"the recommendation of cycle {record.cycle} was not published: {exc}", "write",
-                    "recommendation"))
+                self.links.fault(
+                    self.run_id,
+                    record.cycle,
+                    PlantUnavailable(
+                        f"the recommendation of cycle {record.cycle} was not published: {exc}",
+                        "write",
+                        "recommendation",
+                    ),
+                )
             return False
         return True
 
@@ -334,8 +367,14 @@ class PlantLinkWorker:
         if np.all(np.abs(limited.values - current) <= NO_CHANGE):
             return None
         ins = engine.inputs
-        return self.links.approvals.propose(self.run_id, record.cycle, named(ins, target), named(ins, current),
-                                            named(ins, limited.values), limited.limited)
+        return self.links.approvals.propose(
+            self.run_id,
+            record.cycle,
+            named(ins, target),
+            named(ins, current),
+            named(ins, limited.values),
+            limited.limited,
+        )
 
     def _write(self, engine: Run, plant: OpcUaPlant, row: ApprovalRow) -> None:
         values = self._u(engine, row.proposed)
@@ -346,8 +385,13 @@ class PlantLinkWorker:
                 self.links.approvals.failed(row.id, str(exc))
             raise
         self.links.approvals.written(row.id, named(engine.inputs, values), named(engine.inputs, before))
-        log.info("run %d: setpoints %s written (approved by %s)", self.run_id, row.proposed, row.decided_by,
-                 extra={"cycle": row.cycle})
+        log.info(
+            "run %d: setpoints %s written (approved by %s)",
+            self.run_id,
+            row.proposed,
+            row.decided_by,
+            extra={"cycle": row.cycle},
+        )
 
 
 __all__ = ["FAULT_ALARMS", "Backoff", "PlantLinkWorker", "PlantLinks"]

@@ -146,8 +146,9 @@ class _Slot:
     def __init__(self, pool: ProcessPool, index: int) -> None:
         self.pool, self.index = pool, index
         self.conn, child = _CONTEXT.Pipe(duplex=True)
-        self.process = _CONTEXT.Process(target=worker_main, args=(child, pool.log_json), daemon=True,
-                                        name=f"idopt-worker-{index}")
+        self.process = _CONTEXT.Process(
+            target=worker_main, args=(child, pool.log_json), daemon=True, name=f"idopt-worker-{index}"
+        )
         self.process.start()
         child.close()
         self.send_lock = threading.Lock()

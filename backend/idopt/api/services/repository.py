@@ -72,8 +72,9 @@ class RunRepository:
             locked_run(s, run_id).pace = pace
         return self.get(run_id)
 
-    def set_status(self, run_id: int, status: RunStatus, error: str | None = None,
-                   clear_error: bool = False) -> dict[str, Any]:
+    def set_status(
+        self, run_id: int, status: RunStatus, error: str | None = None, clear_error: bool = False
+    ) -> dict[str, Any]:
         """Store the status (and the error, or clear the last one) with its stream message;
         returns the message."""
         with self.transaction() as s:
@@ -81,12 +82,14 @@ class RunRepository:
             row.status = status
             if error is not None or clear_error:
                 row.error = error
-            return append_message(s, row, {"type": "status", "status": status.value, "cycles": row.cycles,
-                                           "error": error})
+            return append_message(
+                s, row, {"type": "status", "status": status.value, "cycles": row.cycles, "error": error}
+            )
 
     # --- cycles and messages -------------------------------------------------------------------
-    def records(self, run_id: int, first: int = 1, last: int | None = None,
-                limit: int | None = None) -> list[dict[str, Any]]:
+    def records(
+        self, run_id: int, first: int = 1, last: int | None = None, limit: int | None = None
+    ) -> list[dict[str, Any]]:
         """The run's committed cycle records, ``first`` to ``last`` (at most ``limit`` of them)."""
         self.get(run_id)
         with self.db.sessions() as s:
@@ -129,34 +132,47 @@ class RunRepository:
             row = s.get(RunRow, run_id)
             if row is None:
                 raise NotFound(f"run {run_id} not found")
-            records = list(s.scalars(select(CycleRow.record).where(CycleRow.run_id == run_id)
-                                     .order_by(CycleRow.cycle)))
+            records = list(s.scalars(select(CycleRow.record).where(CycleRow.run_id == run_id).order_by(CycleRow.cycle)))
             alarms = list(s.scalars(select(AlarmRow).where(AlarmRow.run_id == run_id)))
             return row.last_seq, records, alarms
 
     # --- audit, observations, alarms -----------------------------------------------------------
-    def add_run_audit(self, run_id: int, actor: str, role: str, action: str, cycle: int | None,
-                      comment: str | None) -> None:
+    def add_run_audit(
+        self, run_id: int, actor: str, role: str, action: str, cycle: int | None, comment: str | None
+    ) -> None:
         with self.transaction() as s:
             s.add(RunAuditRow(run_id=run_id, actor=actor, role=role, action=action, cycle=cycle, comment=comment))
 
     def run_audit(self, run_id: int, after: int = 0, limit: int = 1000) -> list[RunAuditRow]:
         with self.db.sessions() as s:
-            return list(s.scalars(select(RunAuditRow).where(RunAuditRow.run_id == run_id, RunAuditRow.id > after)
-                                  .order_by(RunAuditRow.id).limit(limit)))
+            return list(
+                s.scalars(
+                    select(RunAuditRow)
+                    .where(RunAuditRow.run_id == run_id, RunAuditRow.id > after)
+                    .order_by(RunAuditRow.id)
+                    .limit(limit)
+                )
+            )
 
     def observations(self, run_id: int, first: int = 1) -> list[ObservationRow]:
         """An advisory run's observations as received, from cycle ``first`` on."""
         with self.db.sessions() as s:
-            return list(s.scalars(select(ObservationRow).where(ObservationRow.run_id == run_id,
-                                                               ObservationRow.cycle >= first)
-                                  .order_by(ObservationRow.cycle)))
+            return list(
+                s.scalars(
+                    select(ObservationRow)
+                    .where(ObservationRow.run_id == run_id, ObservationRow.cycle >= first)
+                    .order_by(ObservationRow.cycle)
+                )
+            )
 
     def alarm_ids(self, run_id: int) -> dict[int, bool]:
         """The engine's alarms of a run (by engine id) and whether each is active."""
         with self.db.sessions() as s:
-            return dict(s.execute(select(AlarmRow.engine_id, AlarmRow.active)
-                                  .where(AlarmRow.run_id == run_id, AlarmRow.engine_id > 0)).all())
+            return dict(
+                s.execute(
+                    select(AlarmRow.engine_id, AlarmRow.active).where(AlarmRow.run_id == run_id, AlarmRow.engine_id > 0)
+                ).all()
+            )
 
     # --- groups --------------------------------------------------------------------------------
     def add_group(self, scenario: str, seed: int) -> GroupRow:

@@ -87,9 +87,16 @@ def _now() -> str:
 
 
 class RunService:
-    def __init__(self, repo: RunRepository, broadcaster: Broadcaster, scenarios: ScenarioService,
-                 settings: ServiceSettings, worker_factory: WorkerFactory = ThreadWorker,
-                 run_locks: RunLocks | None = None, health: StorageHealth | None = None) -> None:
+    def __init__(
+        self,
+        repo: RunRepository,
+        broadcaster: Broadcaster,
+        scenarios: ScenarioService,
+        settings: ServiceSettings,
+        worker_factory: WorkerFactory = ThreadWorker,
+        run_locks: RunLocks | None = None,
+        health: StorageHealth | None = None,
+    ) -> None:
         self.repo, self.broadcaster, self.scenarios, self.settings = repo, broadcaster, scenarios, settings
         self.worker_factory = worker_factory
         self.locks = run_locks or RunLocks(None)
@@ -119,8 +126,9 @@ class RunService:
             data["status"], data["error"] = RunStatus.paused.value, held
         return data
 
-    def records(self, run_id: int, first: int = 1, last: int | None = None,
-                limit: int | None = None) -> list[dict[str, Any]]:
+    def records(
+        self, run_id: int, first: int = 1, last: int | None = None, limit: int | None = None
+    ) -> list[dict[str, Any]]:
         return self.repo.records(run_id, first, last, limit)
 
     def messages_after(self, run_id: int, seq: int) -> list[dict[str, Any]]:
@@ -168,8 +176,15 @@ class RunService:
         except ScenarioError as exc:
             raise scenario_problems(exc, where) from None
         if spec.advisory and spec.plant is not None:
-            raise InvalidInput(problems=[(("body", "advisory"), "'advisory' is for observations POSTed per cycle; "
-                                                                "a plant over OPC UA has its own plant.opcua.mode")])
+            raise InvalidInput(
+                problems=[
+                    (
+                        ("body", "advisory"),
+                        "'advisory' is for observations POSTed per cycle; "
+                        "a plant over OPC UA has its own plant.opcua.mode",
+                    )
+                ]
+            )
         real_plant = spec.advisory or (spec.plant is not None and not self._plant_is_simulated(spec.plant, sc))
         if real_plant:
             problems: list[tuple[Loc, str]] = []
@@ -178,18 +193,39 @@ class RunService:
             if getattr(sc.plant, "impurity", None) == "true_plant":
                 problems.append(((*where, "plant", "impurity"), "'true_plant' needs a simulated plant"))
             if sc.nlp_start == "plant_state":
-                problems.append(((*where, "nlp_start"), "'plant_state' needs a simulated plant (the noise-free "
-                                                        "plant state); use model_states"))
+                problems.append(
+                    (
+                        (*where, "nlp_start"),
+                        "'plant_state' needs a simulated plant (the noise-free plant state); use model_states",
+                    )
+                )
             if problems:
                 raise InvalidInput(problems=problems)
         pace = spec.requested_pace(self.settings.default_pace)
-        row = self.repo.add(RunRow(
-            scenario=sc.name, scenario_data=data, base_dir=base_dir, algorithm=spec.algorithm or sc.algorithm.value,
-            seed=sc.seed if spec.seed is None else spec.seed, advisory=spec.advisory,
-            status=RunStatus.advisory if spec.advisory else RunStatus.created, pace=pace, group_id=group_id,
-            horizon=sc.cycles, plant=None if spec.plant is None else spec.plant.model_dump(mode="json")))
-        log.info("run %d created by %s: %s %s seed %d", row.id, who.name, row.scenario, row.algorithm, row.seed,
-                 extra={"run_id": row.id})
+        row = self.repo.add(
+            RunRow(
+                scenario=sc.name,
+                scenario_data=data,
+                base_dir=base_dir,
+                algorithm=spec.algorithm or sc.algorithm.value,
+                seed=sc.seed if spec.seed is None else spec.seed,
+                advisory=spec.advisory,
+                status=RunStatus.advisory if spec.advisory else RunStatus.created,
+                pace=pace,
+                group_id=group_id,
+                horizon=sc.cycles,
+                plant=None if spec.plant is None else spec.plant.model_dump(mode="json"),
+            )
+        )
+        log.info(
+            "run %d created by %s: %s %s seed %d",
+            row.id,
+            who.name,
+            row.scenario,
+            row.algorithm,
+            row.seed,
+            extra={"run_id": row.id},
+        )
         self.repo.add_run_audit(row.id, who.name, who.role.name, "create", None, None)
         if spec.start and not spec.advisory:
             return self.control(row.id, RunAction.start, who)
@@ -205,11 +241,17 @@ class RunService:
         for name, probe in (conn.node_map(case).probes or {}).items():
             v = inputs.get(name)
             if v is not None and math.isfinite(v.upper - v.lower) and probe.step > (v.upper - v.lower) / 2:
-                problems.append((("body", "plant", "opcua", "nodes", "probes", name, "step"),
-                                 f"at most half the input's range [{v.lower}, {v.upper}] {v.unit}"))
+                problems.append(
+                    (
+                        ("body", "plant", "opcua", "nodes", "probes", name, "step"),
+                        f"at most half the input's range [{v.lower}, {v.upper}] {v.unit}",
+                    )
+                )
         if conn.security is not None:
-            problems += [(("body", "plant", "opcua", *loc), msg)
-                         for loc, msg in conn.security.file_problems(self.settings.pki_dir)]
+            problems += [
+                (("body", "plant", "opcua", *loc), msg)
+                for loc, msg in conn.security.file_problems(self.settings.pki_dir)
+            ]
             try:
                 conn.security.password()
             except InvalidInput as exc:
@@ -234,9 +276,14 @@ class RunService:
         seed = sc.seed if spec.seed is None else spec.seed
         group = self.repo.add_group(sc.name, seed)
         pace = schemas.requested_pace(spec, self.settings.default_pace)
-        runs = [self.create(schemas.RunCreate(scenario=spec.scenario, algorithm=alg, seed=seed, pace=pace),
-                            group_id=group.id, who=who)
-                for alg in ALGORITHMS]
+        runs = [
+            self.create(
+                schemas.RunCreate(scenario=spec.scenario, algorithm=alg, seed=seed, pace=pace),
+                group_id=group.id,
+                who=who,
+            )
+            for alg in ALGORITHMS
+        ]
         if spec.start:
             runs = [self.control(r.id, RunAction.start, who) for r in runs]
         return group, runs
@@ -246,8 +293,7 @@ class RunService:
         """Apply a control action; :class:`Conflict` when the run's status does not allow it."""
         with self._lock:
             row = self.get(run_id)
-            status = next_status(run_id, RunStatus.paused if run_id in self.held else row.status, action,
-                                 row.advisory)
+            status = next_status(run_id, RunStatus.paused if run_id in self.held else row.status, action, row.advisory)
             if action in (RunAction.start, RunAction.resume, RunAction.step) and run_id not in self.workers:
                 self.locks.acquire(run_id)  # another server stepping it: RunBusy (409), nothing changed
             try:
@@ -287,8 +333,9 @@ class RunService:
             worker.set_pace(pace)
         return row
 
-    def _set_status(self, run_id: int, status: RunStatus, error: str | None = None,
-                    clear_error: bool = False) -> RunRow:
+    def _set_status(
+        self, run_id: int, status: RunStatus, error: str | None = None, clear_error: bool = False
+    ) -> RunRow:
         self.broadcaster.publish(f"run:{run_id}", self.repo.set_status(run_id, status, error, clear_error))
         if status in TERMINAL:  # an ended run's alarms return to normal
             alarm_rules.close_ended_runs(self.repo.db, self.broadcaster, run_id)
@@ -302,10 +349,18 @@ class RunService:
         # A run of a plant over OPC UA steps in this process (its session lives here) and needs its
         # last record (a supervised run settles that record's recommendation before the next cycle).
         last = row.cycles if after is None else after
-        return EngineSpec(run_id=run_id, scenario=row.scenario_data, base_dir=row.base_dir, settings=self.settings,
-                          algorithm=row.algorithm, seed=row.seed, advisory=row.advisory,
-                          state=self.repo.last_state(run_id, after), plant=row.plant,
-                          records=self.records(run_id, last, last) if row.plant is not None and last else [])
+        return EngineSpec(
+            run_id=run_id,
+            scenario=row.scenario_data,
+            base_dir=row.base_dir,
+            settings=self.settings,
+            algorithm=row.algorithm,
+            seed=row.seed,
+            advisory=row.advisory,
+            state=self.repo.last_state(run_id, after),
+            plant=row.plant,
+            records=self.records(run_id, last, last) if row.plant is not None and last else [],
+        )
 
     def build_engine(self, run_id: int) -> Run:
         return build_engine(self.engine_spec(run_id))
@@ -349,15 +404,24 @@ class RunService:
             if row.group_id is not None:  # the service's annotation; the engine record is left as it is
                 record["phi_vs_baseline"] = self._phi_vs_baseline(s, row, record)
             self.repo.add_cycle(s, run_id, record, cycle.state)
-            changes = alarm_rules.apply_engine_events(s, run_id, record.get("alarms", []),
-                                                      plant_running=record.get("plant_state") == "running")
+            changes = alarm_rules.apply_engine_events(
+                s, run_id, record.get("alarms", []), plant_running=record.get("plant_state") == "running"
+            )
             if extra is not None:
                 changes += extra(s, row)
             row.cycles = record["cycle"]
             if cycle.shutdown_cycle is not None and row.shutdown_cycle is None:
                 row.shutdown_cycle = cycle.shutdown_cycle
-            msg = append_message(s, row, {"type": "cycle", "cycle": record["cycle"], "data": streamed(record),
-                                          "alarms": [alarm_rules.alarm_out(a) for a, _ in changes]})
+            msg = append_message(
+                s,
+                row,
+                {
+                    "type": "cycle",
+                    "cycle": record["cycle"],
+                    "data": streamed(record),
+                    "alarms": [alarm_rules.alarm_out(a) for a, _ in changes],
+                },
+            )
             alarm_msgs = [alarm_rules.alarm_message(a, audit) for a, audit in changes]
         committed_at = time.time()
         self.broadcaster.publish(f"run:{run_id}", {**msg, "committed_at": committed_at})
@@ -372,39 +436,87 @@ class RunService:
         def extra(s: Session, row: RunRow) -> list[Change]:
             held = time.time() - since
             return service_alarms.closed_alarm(
-                s, row.id, ServiceAlarm.storage_fault,
+                s,
+                row.id,
+                ServiceAlarm.storage_fault,
                 f"storage failed to take cycle {k} ({reason}); the run was held {held:.0f} s and went on when "
-                f"storage returned, nothing lost", k, {"seconds": round(held, 1), "error": reason})
+                f"storage returned, nothing lost",
+                k,
+                {"seconds": round(held, 1), "error": reason},
+            )
 
         return extra
 
     def _hold(self, run_id: int, cycle: int, reason: str) -> None:
-        message = (f"storage: cycle {cycle} could not be stored ({reason}); the run is held and goes on by "
-                   f"itself when storage takes writes again")
+        message = (
+            f"storage: cycle {cycle} could not be stored ({reason}); the run is held and goes on by "
+            f"itself when storage takes writes again"
+        )
         self.held[run_id] = message
         log.error("run %d: %s", run_id, message, extra={"run_id": run_id, "cycle": cycle})
-        self.broadcaster.publish(f"run:{run_id}", {"type": "status", "run_id": run_id, "status": "paused",
-                                                   "cycles": cycle - 1, "error": message, "storage_fault": True})
+        self.broadcaster.publish(
+            f"run:{run_id}",
+            {
+                "type": "status",
+                "run_id": run_id,
+                "status": "paused",
+                "cycles": cycle - 1,
+                "error": message,
+                "storage_fault": True,
+            },
+        )
         # Not stored yet (storage is what failed): shown on the alarm stream now, stored on return.
-        alarm = {"id": -run_id, "run_id": run_id, "kind": ServiceAlarm.storage_fault.value, "source": "storage",
-                 "priority": "high", "state": "unacknowledged", "active": True, "message": message, "values": {},
-                 "raised_cycle": cycle, "cleared_cycle": None, "acked_by": None, "ack_comment": None,
-                 "acked_at": None, "shelved_until": None, "created_at": _now(), "updated_at": _now()}
-        self.broadcaster.publish("alarms", {"type": "alarm", "action": "activate", "alarm": alarm,
-                                            "stored": False})
+        alarm = {
+            "id": -run_id,
+            "run_id": run_id,
+            "kind": ServiceAlarm.storage_fault.value,
+            "source": "storage",
+            "priority": "high",
+            "state": "unacknowledged",
+            "active": True,
+            "message": message,
+            "values": {},
+            "raised_cycle": cycle,
+            "cleared_cycle": None,
+            "acked_by": None,
+            "ack_comment": None,
+            "acked_at": None,
+            "shelved_until": None,
+            "created_at": _now(),
+            "updated_at": _now(),
+        }
+        self.broadcaster.publish("alarms", {"type": "alarm", "action": "activate", "alarm": alarm, "stored": False})
 
     def _release(self, run_id: int, cycle: int) -> None:
         self.held.pop(run_id, None)
         log.warning("run %d: storage took cycle %d; the run goes on", run_id, cycle, extra={"run_id": run_id})
         row = self.get(run_id)
-        self.broadcaster.publish(f"run:{run_id}", {"type": "status", "run_id": run_id, "status": row.status.value,
-                                                   "cycles": row.cycles, "error": None})
-        gone = {"id": -run_id, "run_id": run_id, "kind": ServiceAlarm.storage_fault.value, "source": "storage",
-                "priority": "high", "state": "normal", "active": False, "message": "storage returned",
-                "values": {}, "raised_cycle": cycle, "cleared_cycle": cycle, "acked_by": None, "ack_comment": None,
-                "acked_at": None, "shelved_until": None, "created_at": _now(), "updated_at": _now()}
-        self.broadcaster.publish("alarms", {"type": "alarm", "action": "return_to_normal", "alarm": gone,
-                                            "stored": False})
+        self.broadcaster.publish(
+            f"run:{run_id}",
+            {"type": "status", "run_id": run_id, "status": row.status.value, "cycles": row.cycles, "error": None},
+        )
+        gone = {
+            "id": -run_id,
+            "run_id": run_id,
+            "kind": ServiceAlarm.storage_fault.value,
+            "source": "storage",
+            "priority": "high",
+            "state": "normal",
+            "active": False,
+            "message": "storage returned",
+            "values": {},
+            "raised_cycle": cycle,
+            "cleared_cycle": cycle,
+            "acked_by": None,
+            "ack_comment": None,
+            "acked_at": None,
+            "shelved_until": None,
+            "created_at": _now(),
+            "updated_at": _now(),
+        }
+        self.broadcaster.publish(
+            "alarms", {"type": "alarm", "action": "return_to_normal", "alarm": gone, "stored": False}
+        )
 
     def _phi_vs_baseline(self, s: Session, row: RunRow, record: dict[str, Any]) -> float | None:
         """phi minus the phi of the group's baseline run at the same cycle (when it has got there);
@@ -435,11 +547,17 @@ class RunService:
                 error = f"{why} while stepping cycle {row.cycles + 1}"
                 if row.status not in TERMINAL:
                     with self.repo.transaction() as s:
-                        changes = service_alarms.raise_alarm(s, run_id, ServiceAlarm.worker_failed,
-                                                             f"run {run_id} failed: {error}", row.cycles,
-                                                             {"error": why})
-                        msgs = [append_message(s, locked_run(s, run_id), alarm_rules.alarm_change(a, e))
-                                for a, e in changes]
+                        changes = service_alarms.raise_alarm(
+                            s,
+                            run_id,
+                            ServiceAlarm.worker_failed,
+                            f"run {run_id} failed: {error}",
+                            row.cycles,
+                            {"error": why},
+                        )
+                        msgs = [
+                            append_message(s, locked_run(s, run_id), alarm_rules.alarm_change(a, e)) for a, e in changes
+                        ]
                         stream = [alarm_rules.alarm_message(a, e) for a, e in changes]
                     for m in msgs:
                         self.broadcaster.publish(f"run:{run_id}", m)
@@ -481,8 +599,9 @@ class RunService:
 
         def extra(s: Session, run: RunRow) -> list[Change]:
             s.add(ObservationRow(run_id=run.id, cycle=obs.cycle, body=body))
-            return service_alarms.clear_alarm(s, run.id, ServiceAlarm.implausible_measurement, obs.cycle,
-                                              "a plausible observation arrived")
+            return service_alarms.clear_alarm(
+                s, run.id, ServiceAlarm.implausible_measurement, obs.cycle, "a plausible observation arrived"
+            )
 
         try:
             stored = self._commit(run_id, CycleOutcome.of(engine, engine.step(observation, obs.label)), extra)
@@ -504,9 +623,13 @@ class RunService:
         first = bad.problems[0][1] if bad.problems else str(bad)
         with self.repo.transaction() as s:
             changes = service_alarms.raise_alarm(
-                s, run_id, ServiceAlarm.implausible_measurement,
-                f"observation of cycle {cycle} refused: {fields} ({first})", cycle,
-                {"fields": [".".join(map(str, loc[1:])) for loc, _ in bad.problems]})
+                s,
+                run_id,
+                ServiceAlarm.implausible_measurement,
+                f"observation of cycle {cycle} refused: {fields} ({first})",
+                cycle,
+                {"fields": [".".join(map(str, loc[1:])) for loc, _ in bad.problems]},
+            )
             msgs = [append_message(s, locked_run(s, run_id), alarm_rules.alarm_change(a, e)) for a, e in changes]
             stream = [alarm_rules.alarm_message(a, e) for a, e in changes]
         for m in msgs:
@@ -536,8 +659,10 @@ class RunService:
     def _retract(self, run_id: int, row: RunRow, cycle: int, who: Principal, comment: str) -> dict[str, Any]:
         kept = self.repo.observations(run_id, cycle)
         if [o.cycle for o in kept] != list(range(cycle, row.cycles + 1)):
-            raise Conflict(f"run {run_id}: the observations from cycle {cycle} on were not all kept (they are "
-                           f"from before this version); they cannot be re-run")
+            raise Conflict(
+                f"run {run_id}: the observations from cycle {cycle} on were not all kept (they are "
+                f"from before this version); they cannot be re-run"
+            )
         if kept[0].retracted_at is not None:
             raise Conflict(f"the observation of cycle {cycle} was retracted already (by {kept[0].retracted_by})")
         spec = self.engine_spec(run_id, after=cycle - 1)
@@ -548,8 +673,10 @@ class RunService:
         for o in kept:
             body = schemas.Observation.model_validate(o.body)
             if o.cycle == cycle or o.retracted_at is not None:
-                record = engine.withhold(engine_observation(engine.case, body).u, reason if o.cycle == cycle else
-                                         f"retracted by {o.retracted_by}: {o.retraction_comment}")
+                record = engine.withhold(
+                    engine_observation(engine.case, body).u,
+                    reason if o.cycle == cycle else f"retracted by {o.retracted_by}: {o.retraction_comment}",
+                )
             else:
                 record = engine.step(engine_observation(engine.case, body), body.label)
             outcomes.append(CycleOutcome.of(engine, record))
@@ -558,27 +685,61 @@ class RunService:
             run = locked_run(s, run_id)
             s.execute(delete(CycleRow).where(CycleRow.run_id == run_id, CycleRow.cycle >= cycle))
             changes: list[Change] = []
-            for alarm in s.scalars(select(AlarmRow).where(AlarmRow.run_id == run_id, AlarmRow.engine_id > 0,
-                                                          AlarmRow.raised_cycle >= cycle, AlarmRow.active.is_(True))):
+            for alarm in s.scalars(
+                select(AlarmRow).where(
+                    AlarmRow.run_id == run_id,
+                    AlarmRow.engine_id > 0,
+                    AlarmRow.raised_cycle >= cycle,
+                    AlarmRow.active.is_(True),
+                )
+            ):
                 before = alarm.state
                 alarm.active, alarm.cleared_cycle = False, cycle
                 alarm.state = alarm_rules.RETURN_TO_NORMAL.get(before, before)
-                changes.append((alarm, service_alarms._entry(
-                    s, alarm, "return_to_normal", before, f"the observation of cycle {cycle} was retracted")))
+                changes.append(
+                    (
+                        alarm,
+                        service_alarms._entry(
+                            s, alarm, "return_to_normal", before, f"the observation of cycle {cycle} was retracted"
+                        ),
+                    )
+                )
             obs_row = s.get_one(ObservationRow, (run_id, cycle))
             obs_row.retracted_at, obs_row.retracted_by, obs_row.retraction_comment = (
-                datetime.now(UTC), who.name, comment)
-            s.add(RunAuditRow(run_id=run_id, actor=who.name, role=who.role.name, action="retract", cycle=cycle,
-                              comment=comment, at=datetime.now(UTC)))
+                datetime.now(UTC),
+                who.name,
+                comment,
+            )
+            s.add(
+                RunAuditRow(
+                    run_id=run_id,
+                    actor=who.name,
+                    role=who.role.name,
+                    action="retract",
+                    cycle=cycle,
+                    comment=comment,
+                    at=datetime.now(UTC),
+                )
+            )
             msgs = [append_message(s, run, alarm_rules.alarm_change(a, e)) for a, e in changes]
             stream = [alarm_rules.alarm_message(a, e) for a, e in changes]
             for outcome in outcomes:
                 rerun = outcome.record
                 self.repo.add_cycle(s, run_id, rerun, outcome.state)
                 events = alarm_rules.apply_engine_events(s, run_id, rerun.get("alarms", []), plant_running=True)
-                msgs.append(append_message(s, run, {"type": "cycle", "cycle": rerun["cycle"],
-                                                    "data": streamed(rerun), "rerun": True,
-                                                    "alarms": [alarm_rules.alarm_out(a) for a, _ in events]}))
+                msgs.append(
+                    append_message(
+                        s,
+                        run,
+                        {
+                            "type": "cycle",
+                            "cycle": rerun["cycle"],
+                            "data": streamed(rerun),
+                            "rerun": True,
+                            "alarms": [alarm_rules.alarm_out(a) for a, _ in events],
+                        },
+                    )
+                )
                 stream += [alarm_rules.alarm_message(a, e) for a, e in events]
             run.shutdown_cycle = outcomes[-1].shutdown_cycle
         self.advisory[run_id] = engine
@@ -586,11 +747,24 @@ class RunService:
             self.broadcaster.publish(f"run:{run_id}", m)
         for m in stream:
             self.broadcaster.publish("alarms", m)
-        log.info("run %d: observation of cycle %d retracted by %s; cycles %d-%d re-run", run_id, cycle, who.name,
-                 cycle, row.cycles, extra={"run_id": run_id})
+        log.info(
+            "run %d: observation of cycle %d retracted by %s; cycles %d-%d re-run",
+            run_id,
+            cycle,
+            who.name,
+            cycle,
+            row.cycles,
+            extra={"run_id": run_id},
+        )
         last = outcomes[-1].record
-        return {"run_id": run_id, "retracted_cycle": cycle, "rerun_cycles": [cycle, row.cycles],
-                "belief": last.get("belief"), "identified": last.get("identified"), "u_next": last.get("u_next")}
+        return {
+            "run_id": run_id,
+            "retracted_cycle": cycle,
+            "rerun_cycles": [cycle, row.cycles],
+            "belief": last.get("belief"),
+            "identified": last.get("identified"),
+            "u_next": last.get("u_next"),
+        }
 
     @staticmethod
     def _with_alarms(spec: EngineSpec, alarms: dict[int, bool]) -> EngineSpec:
@@ -609,8 +783,11 @@ class RunService:
         saying why (a crash of the last server, if its lock file says it did not shut down) and
         with an alarm. On a shared PostgreSQL database, runs another live server steps are left."""
         alarm_rules.close_ended_runs(self.repo.db, self.broadcaster)  # runs that ended before alarms closed
-        why = previous.why_interrupted() if previous is not None and not previous.clean else \
-            "the service stopped while it was running"
+        why = (
+            previous.why_interrupted()
+            if previous is not None and not previous.clean
+            else "the service stopped while it was running"
+        )
         ids = []
         for row in self.find(status=RunStatus.running):
             if self.locks.held_elsewhere(row.id):
@@ -619,10 +796,12 @@ class RunService:
             with self.repo.transaction() as s:
                 run = locked_run(s, row.id)
                 run.status, run.error = RunStatus.paused, error
-                changes = service_alarms.closed_alarm(s, row.id, ServiceAlarm.run_interrupted,
-                                                      f"run {row.id} {error}", row.cycles)
-                msgs = [append_message(s, run, {"type": "status", "status": "paused", "cycles": run.cycles,
-                                                "error": error})]
+                changes = service_alarms.closed_alarm(
+                    s, row.id, ServiceAlarm.run_interrupted, f"run {row.id} {error}", row.cycles
+                )
+                msgs = [
+                    append_message(s, run, {"type": "status", "status": "paused", "cycles": run.cycles, "error": error})
+                ]
                 msgs += [append_message(s, run, alarm_rules.alarm_change(a, e)) for a, e in changes]
             for m in msgs:
                 self.broadcaster.publish(f"run:{row.id}", m)

@@ -25,8 +25,7 @@ class ScenarioConflict(Conflict):
 
 def scenario_problems(exc: ScenarioError, prefix: Loc = ()) -> InvalidInput:
     """A scenario's problems as bad fields of a request, under ``prefix`` (where it was given)."""
-    return InvalidInput(problems=[((*prefix, *p.loc.split(".")) if p.loc else prefix, p.message)
-                                  for p in exc.problems])
+    return InvalidInput(problems=[((*prefix, *p.loc.split(".")) if p.loc else prefix, p.message) for p in exc.problems])
 
 
 @dataclass(frozen=True)
@@ -51,8 +50,10 @@ class ScenarioService:
     def names(self) -> list[ScenarioSource]:
         out = [ScenarioSource(n, p.read_text(), "builtin", str(self.folder)) for n, p in self._builtin().items()]
         with self.db.sessions() as s:
-            out += [ScenarioSource(r.name, r.text, "uploaded", str(self.folder))
-                    for r in s.scalars(select(ScenarioRow).order_by(ScenarioRow.name))]
+            out += [
+                ScenarioSource(r.name, r.text, "uploaded", str(self.folder))
+                for r in s.scalars(select(ScenarioRow).order_by(ScenarioRow.name))
+            ]
         return out
 
     def get(self, name: str) -> ScenarioSource:
@@ -92,12 +93,24 @@ class ScenarioService:
             fields: dict[str, list[str]] = {}  # one line per distinct problem, naming every field it concerns
             for p in exc.problems:
                 fields.setdefault(p.message, []).append(p.loc or "(top level)")
-            return {"name": src.name, "source": src.source, "valid": False,
-                    **{k: v for k, v in known.items() if isinstance(v, str)},
-                    "problems": [f"{', '.join(locs)}: {message}" for message, locs in fields.items()]}
-        return {"name": src.name, "source": src.source, "valid": True, "case": sc.case, "method": sc.method.value,
-                "description": sc.description, "algorithm": sc.algorithm.value, "cycles": sc.cycles,
-                "resolved": resolved_dict(sc)}
+            return {
+                "name": src.name,
+                "source": src.source,
+                "valid": False,
+                **{k: v for k, v in known.items() if isinstance(v, str)},
+                "problems": [f"{', '.join(locs)}: {message}" for message, locs in fields.items()],
+            }
+        return {
+            "name": src.name,
+            "source": src.source,
+            "valid": True,
+            "case": sc.case,
+            "method": sc.method.value,
+            "description": sc.description,
+            "algorithm": sc.algorithm.value,
+            "cycles": sc.cycles,
+            "resolved": resolved_dict(sc),
+        }
 
     def upload(self, text: str, replace: bool = False) -> ScenarioSource:
         """Validate, then store; nothing is stored from a rejected upload."""

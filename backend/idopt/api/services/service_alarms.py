@@ -27,33 +27,63 @@ class ServiceAlarm(StrEnum):
     implausible_measurement = "implausible_measurement"
 
 
-PRIORITY = {ServiceAlarm.worker_failed: Priority.high, ServiceAlarm.run_interrupted: Priority.medium,
-            ServiceAlarm.storage_fault: Priority.high, ServiceAlarm.implausible_measurement: Priority.medium}
+PRIORITY = {
+    ServiceAlarm.worker_failed: Priority.high,
+    ServiceAlarm.run_interrupted: Priority.medium,
+    ServiceAlarm.storage_fault: Priority.high,
+    ServiceAlarm.implausible_measurement: Priority.medium,
+}
 ACTOR = "service"
 
 
 def _entry(s: Session, alarm: AlarmRow, action: str, before: AlarmState | None, comment: str | None) -> AuditRow:
-    entry = AuditRow(actor=ACTOR, role="system", action=action, alarm_id=alarm.id, run_id=alarm.run_id,
-                     from_state=before, to_state=alarm.state, comment=comment, at=datetime.now(UTC))
+    entry = AuditRow(
+        actor=ACTOR,
+        role="system",
+        action=action,
+        alarm_id=alarm.id,
+        run_id=alarm.run_id,
+        from_state=before,
+        to_state=alarm.state,
+        comment=comment,
+        at=datetime.now(UTC),
+    )
     s.add(entry)
     s.flush()
     return entry
 
 
 def active(s: Session, run_id: int, kind: ServiceAlarm) -> AlarmRow | None:
-    return s.scalar(select(AlarmRow).where(AlarmRow.run_id == run_id, AlarmRow.kind == kind.value,
-                                           AlarmRow.active.is_(True)))
+    return s.scalar(
+        select(AlarmRow).where(AlarmRow.run_id == run_id, AlarmRow.kind == kind.value, AlarmRow.active.is_(True))
+    )
 
 
-def raise_alarm(s: Session, run_id: int, kind: ServiceAlarm, message: str, cycle: int,
-                values: dict[str, Any] | None = None, source: str = "service") -> list[Change]:
+def raise_alarm(
+    s: Session,
+    run_id: int,
+    kind: ServiceAlarm,
+    message: str,
+    cycle: int,
+    values: dict[str, Any] | None = None,
+    source: str = "service",
+) -> list[Change]:
     """Raise ``kind`` on the run (nothing if it is active already); its (alarm, audit) pair."""
     if active(s, run_id, kind) is not None:
         return []
     lowest = s.scalar(select(func.min(AlarmRow.engine_id)).where(AlarmRow.run_id == run_id)) or 0
-    alarm = AlarmRow(run_id=run_id, engine_id=min(lowest, 0) - 1, kind=kind.value, source=source,
-                     priority=PRIORITY[kind], state=AlarmState.unacknowledged, active=True, message=message,
-                     values=values or {}, raised_cycle=cycle)
+    alarm = AlarmRow(
+        run_id=run_id,
+        engine_id=min(lowest, 0) - 1,
+        kind=kind.value,
+        source=source,
+        priority=PRIORITY[kind],
+        state=AlarmState.unacknowledged,
+        active=True,
+        message=message,
+        values=values or {},
+        raised_cycle=cycle,
+    )
     s.add(alarm)
     s.flush()
     return [(alarm, _entry(s, alarm, "activate", None, None))]
@@ -70,8 +100,9 @@ def clear_alarm(s: Session, run_id: int, kind: ServiceAlarm, cycle: int, comment
     return [(alarm, _entry(s, alarm, "return_to_normal", before, comment))]
 
 
-def closed_alarm(s: Session, run_id: int, kind: ServiceAlarm, message: str, cycle: int,
-                 values: dict[str, Any] | None = None) -> list[Change]:
+def closed_alarm(
+    s: Session, run_id: int, kind: ServiceAlarm, message: str, cycle: int, values: dict[str, Any] | None = None
+) -> list[Change]:
     """An alarm of something that happened and is over (a crash, an outage now past): raised and
     returned to normal at once, so that it waits for an acknowledgement."""
     return raise_alarm(s, run_id, kind, message, cycle, values) + clear_alarm(s, run_id, kind, cycle)

@@ -75,8 +75,12 @@ class CycleOutcome:
 
     @classmethod
     def of(cls, engine: Run, record: CycleRecord) -> CycleOutcome:
-        return cls(record.to_json(), sanitize(engine.state()),
-                   engine.shutdown_cycles[0] if engine.shutdown_cycles else None, engine.finished)
+        return cls(
+            record.to_json(),
+            sanitize(engine.state()),
+            engine.shutdown_cycles[0] if engine.shutdown_cycles else None,
+            engine.finished,
+        )
 
 
 def step(engine: Run) -> CycleOutcome:
@@ -253,5 +257,14 @@ class ThreadWorker:
         self.host.worker_ended(run_id, None)
 
 
-__all__ = ["CommitAbandoned", "CycleHost", "CycleOutcome", "EngineSpec", "RunWorker", "ThreadWorker",
-           "WorkerFactory", "build_engine", "step"]
+__all__ = [
+    "CommitAbandoned",
+    "CycleHost",
+    "CycleOutcome",
+    "EngineSpec",
+    "RunWorker",
+    "ThreadWorker",
+    "WorkerFactory",
+    "build_engine",
+    "step",
+]

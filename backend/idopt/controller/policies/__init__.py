@@ -21,5 +21,15 @@ POLICIES: dict[str, PolicySpec] = {spec.name: spec for spec in (baseline.SPEC, e
 #: the algorithm names, in the order the service and the page show them
 ALGORITHMS: tuple[str, ...] = tuple(POLICIES)
 
-__all__ = ["ALGORITHMS", "POLICIES", "Build", "CycleContext", "Decision", "NlpStart", "OnFailure", "Policy",
-           "PolicySpec", "Settings"]
+__all__ = [
+    "ALGORITHMS",
+    "POLICIES",
+    "Build",
+    "CycleContext",
+    "Decision",
+    "NlpStart",
+    "OnFailure",
+    "Policy",
+    "PolicySpec",
+    "Settings",
+]

@@ -70,16 +70,24 @@ class Baseline:
         name = self.names[i]
         details = BaselineDetails(
             total_modifier=dict(zip(self.names, psi.tolist(), strict=True)),
-            candidates={name: dict(zip(self.inputs, sol.u.tolist(), strict=True))}, applied_candidate=name,
-            nlp={name: nlp_outcome(sol.result)})
+            candidates={name: dict(zip(self.inputs, sol.u.tolist(), strict=True))},
+            applied_candidate=name,
+            nlp={name: nlp_outcome(sol.result)},
+        )
         if sol.result.success:
             return Decision(sol.u, name, "ok", sol.result.seconds, details)
         # as the original CSTR code: whatever IPOPT returned (its status stays in the record)
         returned = sol.u if self.on_failure is OnFailure.apply_returned and np.all(np.isfinite(sol.u)) else None
-        return Decision(returned, name, sol.result.status, sol.result.seconds, details,
-                        stop=self.on_failure is OnFailure.stop)
+        return Decision(
+            returned, name, sol.result.status, sol.result.seconds, details, stop=self.on_failure is OnFailure.stop
+        )
 
 
-SPEC = PolicySpec("baseline", Baseline, BaselineDetails, BaselineSettings,
-                  "Alg. 1: the model with the least total modifier, then its MA step",
-                  identifies_by_belief=False)
+SPEC = PolicySpec(
+    "baseline",
+    Baseline,
+    BaselineDetails,
+    BaselineSettings,
+    "Alg. 1: the model with the least total modifier, then its MA step",
+    identifies_by_belief=False,
+)

@@ -97,8 +97,9 @@ class Ecm:
         costs = np.full((len(sols), len(self.models)), np.nan)
         values = np.full(len(sols), np.inf)
         # as the original CSTR code, a failed solve's returned point is scored like the others
-        scored = [s.result.success or (self.on_failure is OnFailure.apply_returned and np.all(np.isfinite(s.u)))
-                  for s in sols]
+        scored = [
+            s.result.success or (self.on_failure is OnFailure.apply_returned and np.all(np.isfinite(s.u))) for s in sols
+        ]
         for i, (s, ok) in enumerate(zip(sols, scored, strict=True)):
             if ok:
                 values[i], costs[i] = self.model_costs(ctx, s.u, also)
@@ -118,7 +119,8 @@ class Ecm:
             candidates={n: dict(zip(inputs, s.u.tolist(), strict=True)) for n, s in zip(self.names, sols, strict=True)},
             expected_cost={n: (float(v) if np.isfinite(v) else None) for n, v in zip(self.names, values, strict=True)},
             applied_candidate=None if i is None else self.names[i],
-            nlp={n: nlp_outcome(s.result) for n, s in zip(self.names, sols, strict=True)})
+            nlp={n: nlp_outcome(s.result) for n, s in zip(self.names, sols, strict=True)},
+        )
         failed = next((s.result.status for s in sols if not s.result.success), None)
         stop = failed is not None and self.on_failure is OnFailure.stop
         if i is None:

@@ -59,7 +59,7 @@ def read_alpha_draws(path: str) -> np.ndarray:
     except (TypeError, ValueError):
         draws = np.zeros(0)
     if draws.ndim != 2 or draws.size == 0 or not np.all(np.isfinite(draws)):
-        raise ValueError(f"{path}: expected {{\"draws\": [[U_1, ..., U_n] per cycle]}} of finite numbers")
+        raise ValueError(f'{path}: expected {{"draws": [[U_1, ..., U_n] per cycle]}} of finite numbers')
     if np.any((draws < 0) | (draws > 1)):
         raise ValueError(f"{path}: every draw must lie in [0, 1]")
     return draws
@@ -78,17 +78,31 @@ class AlphaSettings(Settings):
     values: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list, max_length=100)
     strata: int = Field(default=0, ge=0, le=100)
     band_only: list[Annotated[float, Field(ge=0, le=1)]] = Field(default_factory=list, max_length=100)
-    draws: DataFile = Field(default=None, description="JSON {'draws': [[U_1..U_strata] per cycle]}: the "
-                                                      "strata's uniform draws instead of the seeded stream")
-    horizon: float = Field(default=20.0, ge=0, le=1e6,
-                           description="value_of_information: T, the cycles the plant runs on what is learned "
-                                       "now; a nat is worth T U(rho) / H(rho)")
+    draws: DataFile = Field(
+        default=None,
+        description="JSON {'draws': [[U_1..U_strata] per cycle]}: the "
+        "strata's uniform draws instead of the seeded stream",
+    )
+    horizon: float = Field(
+        default=20.0,
+        ge=0,
+        le=1e6,
+        description="value_of_information: T, the cycles the plant runs on what is learned "
+        "now; a nat is worth T U(rho) / H(rho)",
+    )
     identification_value: float = Field(
-        default=0.0, ge=0, description="value_of_information: beta, what a cycle with the right model identified "
-                                       "is worth, in the units of phi (the paper's Eq. 9 reward); 0: information "
-                                       "is worth only the regret it removes")
-    min_gain: float = Field(default=1e-3, ge=0, description="value_of_information: the least extra expected "
-                                                            "information (nats) that justifies leaving ECM's input")
+        default=0.0,
+        ge=0,
+        description="value_of_information: beta, what a cycle with the right model identified "
+        "is worth, in the units of phi (the paper's Eq. 9 reward); 0: information "
+        "is worth only the regret it removes",
+    )
+    min_gain: float = Field(
+        default=1e-3,
+        ge=0,
+        description="value_of_information: the least extra expected "
+        "information (nats) that justifies leaving ECM's input",
+    )
 
     @field_validator("draws", mode="after")
     @classmethod
@@ -116,27 +130,38 @@ class JsdrSettings(Settings):
     divergence: Divergence
     divergence_weight: float = Field(gt=0, le=1e6, description="w in alpha E[phi] / cost_scale - w (1 - alpha) D")
     cost_scale: Annotated[float, Field(gt=0, le=1e12)] | Literal["case"] = Field(
-        description="phi scale; 'case' = the case's nominal |phi|")
+        description="phi scale; 'case' = the case's nominal |phi|"
+    )
     modifier_sign: Literal[1, -1]
     sensitivity_sign: Literal[1, -1]
     output_bounds: bool
-    constraint_belief: float = Field(ge=0, le=1, description="a model's constraints hold while its belief is at "
-                                                             "least this (0: every model)")
-    inputs: JsdrInputs = Field(default=JsdrInputs.shared,
-                               description="one input shared by the models, or a copy per model tied by "
-                                           "equality constraints (as coded: the same optima, another IPOPT path)")
+    constraint_belief: float = Field(
+        ge=0, le=1, description="a model's constraints hold while its belief is at least this (0: every model)"
+    )
+    inputs: JsdrInputs = Field(
+        default=JsdrInputs.shared,
+        description="one input shared by the models, or a copy per model tied by "
+        "equality constraints (as coded: the same optima, another IPOPT path)",
+    )
     alpha: AlphaSettings
     ecm_reference: bool = Field(
-        default=True, description="also solve ECM's problem at every cycle: its input is recorded, the "
-                                  "exploration metric and the value_of_information rule need it")
+        default=True,
+        description="also solve ECM's problem at every cycle: its input is recorded, the "
+        "exploration metric and the value_of_information rule need it",
+    )
     input_filter: InputFilter | None = Field(
-        default=None, description="outside: the engine filters every target; decision: the NLP optimises the "
-                                  "filtered input (bounded to one filtered step) and it is applied as is; "
-                                  "skip_exploring: a target that departs from ECM's is applied whole. Default: "
-                                  "decision for the value_of_information rule, outside otherwise")
+        default=None,
+        description="outside: the engine filters every target; decision: the NLP optimises the "
+        "filtered input (bounded to one filtered step) and it is applied as is; "
+        "skip_exploring: a target that departs from ECM's is applied whole. Default: "
+        "decision for the value_of_information rule, outside otherwise",
+    )
     exploration_tolerance: float = Field(
-        default=0.01, gt=0, le=1, description="a target departs from ECM's when an input differs by more than "
-                                              "this fraction of its range")
+        default=0.01,
+        gt=0,
+        le=1,
+        description="a target departs from ECM's when an input differs by more than this fraction of its range",
+    )
 
     @model_validator(mode="after")
     def _resolve(self) -> JsdrSettings:
@@ -168,8 +193,10 @@ class ValueOfInformation(Record):
     entropy: float = Field(description="H(rho), nats")
     price: float = Field(description="lambda = T U / H: the worth of a nat")
     alpha: Number = Field(default=None, description="the alpha of that price (null: price 0, nothing solved)")
-    exploit_expected_cost: Number = Field(default=None, description="E_rho[phi] at the NLP's alpha = 1 optimum as "
-                                                                    "applied (the exploiting input of the same set)")
+    exploit_expected_cost: Number = Field(
+        default=None,
+        description="E_rho[phi] at the NLP's alpha = 1 optimum as applied (the exploiting input of the same set)",
+    )
     explore_expected_cost: Number = Field(default=None, description="E_rho[phi] at the exploring input as applied")
     exploit_information: Number = Field(default=None, description="JS at the alpha = 1 optimum as applied, nats")
     explore_information: Number = Field(default=None, description="JS at the exploring input as applied, nats")
@@ -182,15 +209,21 @@ class JsdrDetails(Record):
 
     kind: Literal["jsdr"] = "jsdr"
     alphas: list[AlphaSolve]
-    alpha: Number = Field(default=None, description="the applied alpha (null: no eligible solve succeeded; "
-                                                    "value_of_information: 1 when ECM's input is applied)")
+    alpha: Number = Field(
+        default=None,
+        description="the applied alpha (null: no eligible solve succeeded; "
+        "value_of_information: 1 when ECM's input is applied)",
+    )
     ecm_target: Named | None = Field(default=None, description="ECM's target at this state (null: not computed)")
     ecm_u_next: Named | None = Field(default=None, description="the input ECM would apply next at this state")
     departure: Number = Field(default=None, description="max over inputs of |u_next - ecm_u_next| / input range")
     exploring: bool = Field(default=False, description="the target departs from ECM's by more than the tolerance")
-    filter_skipped: bool = Field(default=False, description="the engine applied the target whole (input_filter "
-                                                            "decision: the NLP's optimum is the filtered input; "
-                                                            "skip_exploring: an exploring target)")
+    filter_skipped: bool = Field(
+        default=False,
+        description="the engine applied the target whole (input_filter "
+        "decision: the NLP's optimum is the filtered input; "
+        "skip_exploring: an exploring target)",
+    )
     value_of_information: ValueOfInformation | None = None
 
 
@@ -206,14 +239,16 @@ class Jsdr:
         case = build.case
         self.case, self.models = case, build.models
         self.cost_scale = case.objective_scale if s.cost_scale == "case" else float(s.cost_scale)
-        self.problem = JsdrProblem(case, build.models, build.observation_model.cholesky, s, self.cost_scale,
-                                   build.rebuild)
+        self.problem = JsdrProblem(
+            case, build.models, build.observation_model.cholesky, s, self.cost_scale, build.rebuild
+        )
         self.settings = s
         self.alpha = s.alpha
         self.draws = read_alpha_draws(s.alpha.draws) if s.alpha.draws else None
         if self.draws is not None and len(self.draws) < build.horizon:
-            raise ValueError(f"alpha draws {s.alpha.draws} hold {len(self.draws)} cycles; "
-                             f"the run needs {build.horizon}")
+            raise ValueError(
+                f"alpha draws {s.alpha.draws} hold {len(self.draws)} cycles; the run needs {build.horizon}"
+            )
         self.seed = build.seed
         self.observation_model = build.observation_model
         self.ecm = Ecm(build) if s.ecm_reference else None
@@ -227,8 +262,11 @@ class Jsdr:
         candidates = list(self.alpha.values)
         n = self.alpha.strata
         if n:
-            draws = (self.draws[cycle - 1] if self.draws is not None
-                     else stream(self.seed, STREAM_ALGORITHM, cycle).uniform(size=n))
+            draws = (
+                self.draws[cycle - 1]
+                if self.draws is not None
+                else stream(self.seed, STREAM_ALGORITHM, cycle).uniform(size=n)
+            )
             candidates += [(i + draws[i]) / n for i in range(n)]
         return candidates, list(self.alpha.band_only)
 
@@ -240,8 +278,9 @@ class Jsdr:
         if self.filter is InputFilter.decision:  # the inputs one filtered step reaches
             g, u_k = ctx.input_gain, ctx.u_k
             u_bounds = (u_k + g * (self.case.u_lb - u_k), u_k + g * (self.case.u_ub - u_k))
-        return self.problem.solve(alpha, rho, ctx.u_k, ctx.thetas, mods.epsilon, mods.lam,
-                                  ctx.predictions, ctx.start_states, u_bounds)
+        return self.problem.solve(
+            alpha, rho, ctx.u_k, ctx.thetas, mods.epsilon, mods.lam, ctx.predictions, ctx.start_states, u_bounds
+        )
 
     def _whole(self, exploring: bool) -> bool:
         """Whether an NLP optimum is applied as it is (not through the engine's filter)."""
@@ -276,13 +315,25 @@ class Jsdr:
         ok = [s for s, c in solved if c and s.result.success]
         failed = next((s.result.status for s, _ in solved if not s.result.success), None)
         if not ok or (failed is not None and self.stop_on_failure):
-            return Decision(None, identified, failed or "no_candidate", seconds, JsdrDetails(alphas=alphas),
-                            stop=failed is not None and self.stop_on_failure)
+            return Decision(
+                None,
+                identified,
+                failed or "no_candidate",
+                seconds,
+                JsdrDetails(alphas=alphas),
+                stop=failed is not None and self.stop_on_failure,
+            )
         pick = min if self.alpha.rule is AlphaRule.min_value else max
         best = pick(ok, key=lambda s: s.value)
         good = np.array([s.u for s, _ in solved if s.result.success])
-        return Decision(best.u, identified, "ok", seconds, JsdrDetails(alphas=alphas, alpha=best.alpha),
-                        target_band=(good.min(axis=0), good.max(axis=0)))
+        return Decision(
+            best.u,
+            identified,
+            "ok",
+            seconds,
+            JsdrDetails(alphas=alphas, alpha=best.alpha),
+            target_band=(good.min(axis=0), good.max(axis=0)),
+        )
 
     def _value_of_information(self, ctx: CycleContext, ev: EcmEvaluation) -> Decision:
         """ECM's input, or the NLP's optimum at the price of a nat where the information it adds over
@@ -297,8 +348,13 @@ class Jsdr:
         rho = ctx.belief.predicted()
         price = exploration.price_of_information(rho, ev.costs, ev.chosen, a.horizon, a.identification_value)
         u_ecm = ev.solutions[ev.chosen].u
-        record: dict[str, Any] = dict(regret=price.regret, misidentification=price.misidentification,
-                      uncertainty_cost=price.cost, entropy=price.entropy, price=price.price)
+        record: dict[str, Any] = dict(
+            regret=price.regret,
+            misidentification=price.misidentification,
+            uncertainty_cost=price.cost,
+            entropy=price.entropy,
+            price=price.price,
+        )
         if price.price <= 0:  # nothing to learn that is worth anything: ECM
             voi = ValueOfInformation(**record)
             return Decision(u_ecm, identified, "ok", 0.0, JsdrDetails(alphas=[], alpha=1.0, value_of_information=voi))
@@ -308,21 +364,34 @@ class Jsdr:
         alphas = [_alpha_solve(sol_e, True), _alpha_solve(sol_1, True)]
         if not (sol_e.result.success and sol_1.result.success):
             voi = ValueOfInformation(**record, alpha=alpha)
-            return Decision(u_ecm, identified, "ok", seconds,
-                            JsdrDetails(alphas=alphas, alpha=1.0, value_of_information=voi))
+            return Decision(
+                u_ecm, identified, "ok", seconds, JsdrDetails(alphas=alphas, alpha=1.0, value_of_information=voi)
+            )
         whole = self._whole(True)
         v_e, v_1 = self._applied(ctx, sol_e.u, whole), self._applied(ctx, sol_1.u, whole)
         t1, te = self.terms(ctx, v_1, rho), self.terms(ctx, v_e, rho)
         choice = exploration.choose(t1, te, price.price, a.min_gain)
         v0 = ctx.u_k + ctx.input_gain * (u_ecm - ctx.u_k)
         explore = choice.explore and self._departure(v_e, v0) > self.settings.exploration_tolerance
-        voi = ValueOfInformation(**record, alpha=alpha, exploit_expected_cost=t1.expected_cost,
-                                 explore_expected_cost=te.expected_cost, exploit_information=t1.information,
-                                 explore_information=te.information, margin=choice.margin, explore=explore)
+        voi = ValueOfInformation(
+            **record,
+            alpha=alpha,
+            exploit_expected_cost=t1.expected_cost,
+            explore_expected_cost=te.expected_cost,
+            exploit_information=t1.information,
+            explore_information=te.information,
+            margin=choice.margin,
+            explore=explore,
+        )
         band = (np.minimum(u_ecm, sol_e.u), np.maximum(u_ecm, sol_e.u))
-        return Decision(sol_e.u if explore else u_ecm, identified, "ok", seconds,
-                        JsdrDetails(alphas=alphas, alpha=alpha if explore else 1.0, value_of_information=voi),
-                        target_band=band)
+        return Decision(
+            sol_e.u if explore else u_ecm,
+            identified,
+            "ok",
+            seconds,
+            JsdrDetails(alphas=alphas, alpha=alpha if explore else 1.0, value_of_information=voi),
+            target_band=band,
+        )
 
     def terms(self, ctx: CycleContext, u: np.ndarray, rho: np.ndarray) -> exploration.Terms:
         """E_rho[phi] (each model's modified prediction) and the JS of the predictions at input u,
@@ -364,21 +433,31 @@ class Jsdr:
                 whole = self._whole(exploring)
             u_next = self._applied(ctx, decision.u_target, whole)
             whole = whole and ctx.input_gain != 1.0
-            update |= {"departure": self._departure(u_next, ecm_next), "exploring": exploring,
-                       "filter_skipped": whole}
+            update |= {"departure": self._departure(u_next, ecm_next), "exploring": exploring, "filter_skipped": whole}
             decision.input_gain = 1.0 if whole else None
         decision.details = details.model_copy(update=update)
         return decision
 
 
 def _alpha_solve(s: JsdrSolution, candidate: bool) -> AlphaSolve:
-    return AlphaSolve(alpha=s.alpha, u=s.u.tolist(), value=s.value, status=s.result.status,
-                      iterations=s.result.iterations, candidate=candidate)
+    return AlphaSolve(
+        alpha=s.alpha,
+        u=s.u.tolist(),
+        value=s.value,
+        status=s.result.status,
+        iterations=s.result.iterations,
+        candidate=candidate,
+    )
 
 
 def named(names: list[str], values: np.ndarray) -> dict[str, float]:
     return {n: float(v) for n, v in zip(names, np.ravel(values), strict=True)}
 
 
-SPEC = PolicySpec("jsdr", Jsdr, JsdrDetails, JsdrSettings,
-                  "expected cost against the Jensen-Shannon divergence of the predictions, over weights alpha")
+SPEC = PolicySpec(
+    "jsdr",
+    Jsdr,
+    JsdrDetails,
+    JsdrSettings,
+    "expected cost against the Jensen-Shannon divergence of the predictions, over weights alpha",
+)

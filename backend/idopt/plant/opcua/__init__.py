@@ -18,6 +18,21 @@ from idopt.plant.opcua.limits import LimitedSetpoints, limit_setpoints
 from idopt.plant.opcua.plant import OpcUaPlant
 from idopt.plant.opcua.server import PlantServer, PlantServerThread, ServerSecurity
 
-__all__ = ["PLANT_NAMESPACE", "LimitedSetpoints", "Mode", "NodeMap", "OpcUaConnection", "OpcUaPlant",
-           "PlantConnection", "PlantServer", "PlantServerThread", "Security", "ServerSecurity", "SetpointLimit",
-           "Timing", "Validity", "limit_setpoints", "standard_node_map"]
+__all__ = [
+    "PLANT_NAMESPACE",
+    "LimitedSetpoints",
+    "Mode",
+    "NodeMap",
+    "OpcUaConnection",
+    "OpcUaPlant",
+    "PlantConnection",
+    "PlantServer",
+    "PlantServerThread",
+    "Security",
+    "ServerSecurity",
+    "SetpointLimit",
+    "Timing",
+    "Validity",
+    "limit_setpoints",
+    "standard_node_map",
+]

@@ -13,8 +13,14 @@ from cryptography.hazmat.primitives.serialization import Encoding
 from cryptography.x509.oid import ExtendedKeyUsageOID
 
 
-def make_certificate(folder: Path, name: str, application_uri: str, server: bool, days: int = 365,
-                     hosts: tuple[str, ...] = ("127.0.0.1", "localhost")) -> tuple[Path, Path]:
+def make_certificate(
+    folder: Path,
+    name: str,
+    application_uri: str,
+    server: bool,
+    days: int = 365,
+    hosts: tuple[str, ...] = ("127.0.0.1", "localhost"),
+) -> tuple[Path, Path]:
     """Write ``<name>.der`` (the certificate) and ``<name>.pem`` (its RSA 2048 key, unencrypted)
     into ``folder``; returns their paths. The certificate names ``application_uri`` and the
     ``hosts`` (and this machine's name) in its subject alternative names."""

@@ -27,13 +27,17 @@ def _node_id(text: str) -> str:
     try:
         ua.NodeId.from_string(text)
     except Exception:  # asyncua raises UaStringParsingError, ValueError or KeyError by the kind of mistake
-        raise ValueError(f"{text!r} is not an OPC UA node id (e.g. 'ns=2;s=Plant.F1', 'nsu=<uri>;s=...', "
-                         "'i=2258')") from None
+        raise ValueError(
+            f"{text!r} is not an OPC UA node id (e.g. 'ns=2;s=Plant.F1', 'nsu=<uri>;s=...', 'i=2258')"
+        ) from None
     return text
 
 
-NodeId = Annotated[str, Field(min_length=1, max_length=512, examples=["nsu=urn:idopt:plant;s=Plant.Outputs.Cb"]),
-                   AfterValidator(_node_id)]
+NodeId = Annotated[
+    str,
+    Field(min_length=1, max_length=512, examples=["nsu=urn:idopt:plant;s=Plant.Outputs.Cb"]),
+    AfterValidator(_node_id),
+]
 
 
 class Strict(BaseModel):
@@ -51,8 +55,9 @@ class InputNodes(Strict):
     """The nodes of one manipulated input."""
 
     setpoint: NodeId = Field(description="the setpoint the plant runs at (written after an approval)")
-    applied: NodeId | None = Field(default=None, description="the input at which the cycle ran (a measured "
-                                                             "value); default: the setpoint's value")
+    applied: NodeId | None = Field(
+        default=None, description="the input at which the cycle ran (a measured value); default: the setpoint's value"
+    )
     recommendation: NodeId | None = Field(default=None, description="where the recommended input is published")
 
 
@@ -77,13 +82,17 @@ class NodeMap(Strict):
     outputs: dict[str, NodeId]
     gradient: dict[str, dict[str, NodeId]] | None = Field(default=None, description="{output: {input: node}}")
     probes: dict[str, ProbeNodes] | None = Field(default=None, description="{input: probe nodes}")
-    disturbances: dict[str, NodeId] = Field(default_factory=dict, description="known disturbances; one left out "
-                                                                              "follows the case's schedule")
+    disturbances: dict[str, NodeId] = Field(
+        default_factory=dict, description="known disturbances; one left out follows the case's schedule"
+    )
     identified: NodeId | None = Field(default=None, description="String node: the identified model is published")
-    recommendation_cycle: NodeId | None = Field(default=None, description="integer node: the cycle of the "
-                                                                          "published recommendation")
-    truth: NodeId | None = Field(default=None, description="a simulated plant's noise-free facts (a JSON string "
-                                                           "node of idopt plant-server): scored economics")
+    recommendation_cycle: NodeId | None = Field(
+        default=None, description="integer node: the cycle of the published recommendation"
+    )
+    truth: NodeId | None = Field(
+        default=None,
+        description="a simulated plant's noise-free facts (a JSON string node of idopt plant-server): scored economics",
+    )
 
     @model_validator(mode="after")
     def _one_gradient_source(self) -> NodeMap:
@@ -112,8 +121,9 @@ class NodeMap(Strict):
                 same(("probes", i, "plus"), p.plus, outs)
                 same(("probes", i, "minus"), p.minus, outs)
         dist = case.disturbance_names
-        out.extend((("disturbances", d), f"unknown; expected one of {dist}") for d in self.disturbances
-                   if d not in dist)
+        out.extend(
+            (("disturbances", d), f"unknown; expected one of {dist}") for d in self.disturbances if d not in dist
+        )
         return out
 
 
@@ -122,8 +132,9 @@ class SetpointLimit(Strict):
 
     lower: float | None = None
     upper: float | None = None
-    max_step: float | None = Field(default=None, gt=0, description="largest change of one write, in the "
-                                                                  "input's unit (rate-of-change limit)")
+    max_step: float | None = Field(
+        default=None, gt=0, description="largest change of one write, in the input's unit (rate-of-change limit)"
+    )
 
 
 class Validity(Strict):
@@ -141,13 +152,18 @@ class Security(Strict):
     mode: Literal["SignAndEncrypt", "Sign"] = "SignAndEncrypt"
     certificate: str = Field(description="the client's application certificate (DER or PEM file)")
     private_key: str = Field(description="its private key (PEM or DER file)")
-    server_certificate: str = Field(description="the server's certificate (DER or PEM file): only this server "
-                                                "is trusted")
-    application_uri: str = Field(default="urn:idopt:client",
-                                 description="the client's application URI (the certificate's SAN URI)")
+    server_certificate: str = Field(
+        description="the server's certificate (DER or PEM file): only this server is trusted"
+    )
+    application_uri: str = Field(
+        default="urn:idopt:client", description="the client's application URI (the certificate's SAN URI)"
+    )
     username: str | None = Field(default=None, description="user-name token; None: anonymous")
-    password_env: str | None = Field(default=None, pattern=r"^[A-Za-z_][A-Za-z0-9_]*$",
-                                     description="environment variable holding the user's password")
+    password_env: str | None = Field(
+        default=None,
+        pattern=r"^[A-Za-z_][A-Za-z0-9_]*$",
+        description="environment variable holding the user's password",
+    )
 
     @model_validator(mode="after")
     def _password_with_user(self) -> Security:
@@ -163,8 +179,12 @@ class Security(Strict):
         for name in ("certificate", "private_key", "server_certificate"):
             path = getattr(self, name)
             if folder is not None and not Path(path).resolve().is_relative_to(folder.resolve()):
-                out.append((("security", name), f"must lie inside the service's certificate folder {folder} "
-                                                f"(IDOPT_CERTIFICATE_DIR)"))
+                out.append(
+                    (
+                        ("security", name),
+                        f"must lie inside the service's certificate folder {folder} (IDOPT_CERTIFICATE_DIR)",
+                    )
+                )
             elif not os.path.isfile(path):
                 out.append((("security", name), f"file not found: {path}"))
         return out
@@ -175,8 +195,9 @@ class Security(Strict):
             return None
         value = os.environ.get(self.password_env)
         if value is None:
-            raise InvalidInput(problems=[(("security", "password_env"),
-                                          f"the environment variable {self.password_env} is not set")])
+            raise InvalidInput(
+                problems=[(("security", "password_env"), f"the environment variable {self.password_env} is not set")]
+            )
         return value
 
 
@@ -185,12 +206,15 @@ class Timing(Strict):
 
     request_timeout: float = Field(default=5.0, gt=0, le=600, description="one request (connect, read, write)")
     publishing_interval: float = Field(default=0.05, gt=0, le=60, description="the subscription's interval")
-    cycle_timeout: float = Field(default=3600.0, gt=0, le=86400 * 7,
-                                 description="longest wait for the plant's next steady state before an alarm")
-    freshness: float = Field(default=2.0, gt=0, le=600, description="wait for every value of a cycle after its "
-                                                                    "counter moved")
-    max_age: float = Field(default=0.0, ge=0, le=86400,
-                           description="a value older than its cycle's counter by more than this is stale")
+    cycle_timeout: float = Field(
+        default=3600.0, gt=0, le=86400 * 7, description="longest wait for the plant's next steady state before an alarm"
+    )
+    freshness: float = Field(
+        default=2.0, gt=0, le=600, description="wait for every value of a cycle after its counter moved"
+    )
+    max_age: float = Field(
+        default=0.0, ge=0, le=86400, description="a value older than its cycle's counter by more than this is stale"
+    )
     reconnect_initial: float = Field(default=1.0, gt=0, le=600, description="first back-off after a fault")
     reconnect_max: float = Field(default=30.0, gt=0, le=3600, description="longest back-off")
 
@@ -198,16 +222,26 @@ class Timing(Strict):
 class OpcUaConnection(Strict):
     """A run's plant over OPC UA (the ``plant.opcua`` field of a run)."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"endpoint": "opc.tcp://127.0.0.1:4840/idopt/", "mode": "supervised",
-         "limits": {"F1": {"max_step": 0.5}}}]})
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "endpoint": "opc.tcp://127.0.0.1:4840/idopt/",
+                    "mode": "supervised",
+                    "limits": {"F1": {"max_step": 0.5}},
+                }
+            ]
+        },
+    )
     endpoint: str = Field(pattern=r"^opc\.tcp://[^\s]+$", max_length=512)
     mode: Mode = Mode.advisory
     security: Security | None = None
     nodes: NodeMap | None = Field(default=None, description="None: the node map of idopt plant-server")
     limits: dict[str, SetpointLimit] = Field(default_factory=dict, description="per input")
-    validity: dict[str, Validity] = Field(default_factory=dict, description="per output; default: the node's "
-                                                                            "EURange property")
+    validity: dict[str, Validity] = Field(
+        default_factory=dict, description="per output; default: the node's EURange property"
+    )
     timing: Timing = Field(default_factory=Timing)
 
     def node_map(self, case: Signature) -> NodeMap:
@@ -217,13 +251,19 @@ class OpcUaConnection(Strict):
     def problems(self, case: Signature) -> list[tuple[Loc, str]]:
         """What does not fit ``case``, by field (empty: the connection can be used for it)."""
         out = [(("nodes", *loc), msg) for loc, msg in self.node_map(case).problems(case)]
-        out += [(("limits", n), f"unknown input; expected one of {case.input_names}")
-                for n in self.limits if n not in case.input_names]
+        out += [
+            (("limits", n), f"unknown input; expected one of {case.input_names}")
+            for n in self.limits
+            if n not in case.input_names
+        ]
         for n, lim in self.limits.items():
             if lim.lower is not None and lim.upper is not None and lim.lower > lim.upper:
                 out.append((("limits", n), "lower is above upper"))
-        out += [(("validity", n), f"unknown output; expected one of {case.output_names}")
-                for n in self.validity if n not in case.output_names]
+        out += [
+            (("validity", n), f"unknown output; expected one of {case.output_names}")
+            for n in self.validity
+            if n not in case.output_names
+        ]
         return out
 
 
@@ -247,19 +287,50 @@ def standard_node_map(case: Signature, probe_step: dict[str, float] | None = Non
     with ``probe_step`` ({input: h}) its probe measurements; ``truth``: with the simulation's truth."""
     n = standard_node_id
     ins, outs = case.input_names, case.output_names
-    probes = None if probe_step is None else {
-        i: ProbeNodes(plus={o: n("Probes", i, "Plus", o) for o in outs},
-                      minus={o: n("Probes", i, "Minus", o) for o in outs}, step=probe_step[i]) for i in ins}
+    probes = (
+        None
+        if probe_step is None
+        else {
+            i: ProbeNodes(
+                plus={o: n("Probes", i, "Plus", o) for o in outs},
+                minus={o: n("Probes", i, "Minus", o) for o in outs},
+                step=probe_step[i],
+            )
+            for i in ins
+        }
+    )
     return NodeMap(
-        cycle=n("CycleCounter"), steady=n("SteadyState"),
-        inputs={i: InputNodes(setpoint=n("Setpoints", i), applied=n("AppliedInputs", i),
-                              recommendation=n("Recommendation", i)) for i in ins},
+        cycle=n("CycleCounter"),
+        steady=n("SteadyState"),
+        inputs={
+            i: InputNodes(
+                setpoint=n("Setpoints", i), applied=n("AppliedInputs", i), recommendation=n("Recommendation", i)
+            )
+            for i in ins
+        },
         outputs={o: n("Outputs", o) for o in outs},
-        gradient=None if probes else {o: {i: n("Gradient", o, i) for i in ins} for o in outs}, probes=probes,
+        gradient=None if probes else {o: {i: n("Gradient", o, i) for i in ins} for o in outs},
+        probes=probes,
         disturbances={d: n("Disturbances", d) for d in case.disturbance_names},
-        identified=n("Recommendation", "Identified"), recommendation_cycle=n("Recommendation", "Cycle"),
-        truth=n("Simulation", "Truth") if truth else None)
+        identified=n("Recommendation", "Identified"),
+        recommendation_cycle=n("Recommendation", "Cycle"),
+        truth=n("Simulation", "Truth") if truth else None,
+    )
 
 
-__all__ = ["PLANT_NAMESPACE", "InputNodes", "Mode", "NodeMap", "OpcUaConnection", "PlantConnection", "ProbeNodes",
-           "Security", "SetpointLimit", "Timing", "Validity", "node_name", "standard_node_id", "standard_node_map"]
+__all__ = [
+    "PLANT_NAMESPACE",
+    "InputNodes",
+    "Mode",
+    "NodeMap",
+    "OpcUaConnection",
+    "PlantConnection",
+    "ProbeNodes",
+    "Security",
+    "SetpointLimit",
+    "Timing",
+    "Validity",
+    "node_name",
+    "standard_node_id",
+    "standard_node_map",
+]

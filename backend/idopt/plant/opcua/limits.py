@@ -31,8 +31,9 @@ def setpoint_range(variable: Variable, limit: SetpointLimit | None) -> tuple[flo
     return lower, upper
 
 
-def limit_setpoints(inputs: Sequence[Variable], limits: dict[str, SetpointLimit], current: np.ndarray,
-                    target: np.ndarray) -> LimitedSetpoints:
+def limit_setpoints(
+    inputs: Sequence[Variable], limits: dict[str, SetpointLimit], current: np.ndarray, target: np.ndarray
+) -> LimitedSetpoints:
     """``target`` (n_u,) brought into range, then within ``max_step`` of ``current`` (n_u,).
 
     A setpoint that is itself out of range moves towards the range by at most ``max_step``.

@@ -32,10 +32,20 @@ log = logging.getLogger(__name__)
 NUMBER = frozenset(range(2, 12))  # SByte .. Double
 INTEGER = frozenset(range(2, 10))
 FLOATING = frozenset({10, 11})
-TYPE_OF = {"number": NUMBER, "integer": INTEGER, "floating": FLOATING, "boolean": frozenset({1}),
-           "string": frozenset({12})}
-TYPE_WORDS = {"number": "a number", "integer": "an integer", "floating": "a floating-point number",
-              "boolean": "a Boolean", "string": "a string"}
+TYPE_OF = {
+    "number": NUMBER,
+    "integer": INTEGER,
+    "floating": FLOATING,
+    "boolean": frozenset({1}),
+    "string": frozenset({12}),
+}
+TYPE_WORDS = {
+    "number": "a number",
+    "integer": "an integer",
+    "floating": "a floating-point number",
+    "boolean": "a Boolean",
+    "string": "a string",
+}
 
 
 @dataclass(frozen=True)
@@ -122,13 +132,18 @@ class Link:
                     client.set_user(sec.username)
                     client.set_password(sec.password() or "")
                 await client.set_security(
-                    security_policies.SecurityPolicyBasic256Sha256, sec.certificate, sec.private_key,
-                    server_certificate=sec.server_certificate, mode=getattr(ua.MessageSecurityMode, sec.mode))
+                    security_policies.SecurityPolicyBasic256Sha256,
+                    sec.certificate,
+                    sec.private_key,
+                    server_certificate=sec.server_certificate,
+                    mode=getattr(ua.MessageSecurityMode, sec.mode),
+                )
         except InvalidInput as exc:
             raise PlantUnavailable(f"{self.endpoint}: {exc}", kind="security") from None
         except (OSError, ValueError) as exc:
-            raise PlantUnavailable(f"{self.endpoint}: the security files cannot be read: {exc}",
-                                   kind="security") from None
+            raise PlantUnavailable(
+                f"{self.endpoint}: the security files cannot be read: {exc}", kind="security"
+            ) from None
         try:
             await asyncio.wait_for(client.connect(), t.request_timeout * 2)
         except (ua.UaStatusCodeError, ua.UaError) as exc:
@@ -149,17 +164,26 @@ class Link:
     async def _check_nodes(self, client: Client) -> None:
         """Resolve every node id and check that it exists and holds the type its role needs."""
         resolved = [Watched(w.role, w.text, w.kind, await self._resolve(client, w)) for w in watched_nodes(self.nodes)]
-        data_types = await self._request(client.read_attributes([client.get_node(_id(w)) for w in resolved],
-                                                                ua.AttributeIds.DataType), "reading the node map")
+        data_types = await self._request(
+            client.read_attributes([client.get_node(_id(w)) for w in resolved], ua.AttributeIds.DataType),
+            "reading the node map",
+        )
         for w, dv in zip(resolved, data_types, strict=True):
             if dv.StatusCode is not None and not dv.StatusCode.is_good():
-                raise PlantUnavailable(f"{self.endpoint}: node {w.text} ({w.role}) does not exist on the server "
-                                       f"({dv.StatusCode.name})", kind="node_map", source=w.role)
+                raise PlantUnavailable(
+                    f"{self.endpoint}: node {w.text} ({w.role}) does not exist on the server ({dv.StatusCode.name})",
+                    kind="node_map",
+                    source=w.role,
+                )
             dtype = dv.Value.Value if dv.Value is not None else None
             ok = isinstance(dtype, ua.NodeId) and dtype.NamespaceIndex == 0 and dtype.Identifier in TYPE_OF[w.kind]
             if not ok:
-                raise PlantUnavailable(f"{self.endpoint}: node {w.text} ({w.role}) holds {_type_name(dtype)}; "
-                                       f"it must hold {TYPE_WORDS[w.kind]}", kind="node_map", source=w.role)
+                raise PlantUnavailable(
+                    f"{self.endpoint}: node {w.text} ({w.role}) holds {_type_name(dtype)}; "
+                    f"it must hold {TYPE_WORDS[w.kind]}",
+                    kind="node_map",
+                    source=w.role,
+                )
             assert isinstance(dtype, ua.NodeId)
             self.watched[w.role] = Watched(w.role, w.text, w.kind, w.node, int(dtype.Identifier))
         for name in self.nodes.outputs:
@@ -173,8 +197,11 @@ class Link:
         try:
             index = await self._request(client.get_namespace_index(uri), "reading the namespaces")
         except ValueError:
-            raise PlantUnavailable(f"{self.endpoint}: namespace {uri} of node {w.text} ({w.role}) is not on the "
-                                   "server", kind="node_map", source=w.role) from None
+            raise PlantUnavailable(
+                f"{self.endpoint}: namespace {uri} of node {w.text} ({w.role}) is not on the server",
+                kind="node_map",
+                source=w.role,
+            ) from None
         return ua.NodeId(parsed.Identifier, index, parsed.NodeIdType)
 
     async def _validity(self, client: Client, output: str) -> tuple[float, float]:
@@ -194,24 +221,37 @@ class Link:
 
     async def _subscribe(self, client: Client) -> None:
         t = self.timing
-        sub = await self._request(client.create_subscription(t.publishing_interval * 1000, None, queue_maxsize=10_000),
-                                  "creating the subscription")
+        sub = await self._request(
+            client.create_subscription(t.publishing_interval * 1000, None, queue_maxsize=10_000),
+            "creating the subscription",
+        )
         roles = list(self.watched)
         requests = []
         for handle, role in enumerate(roles, start=1):
             params = ua.MonitoringParameters(
-                ClientHandle=handle, SamplingInterval=0.0, QueueSize=1, DiscardOldest=True,
+                ClientHandle=handle,
+                SamplingInterval=0.0,
+                QueueSize=1,
+                DiscardOldest=True,
                 # a cycle re-stamps a value that did not change: the timestamp must notify too
-                Filter=ua.DataChangeFilter(Trigger=ua.DataChangeTrigger.StatusValueTimestamp))
-            requests.append(ua.MonitoredItemCreateRequest(
-                ItemToMonitor=ua.ReadValueId(NodeId=self.watched[role].node, AttributeId=ua.AttributeIds.Value),
-                MonitoringMode=ua.MonitoringMode.Reporting, RequestedParameters=params))
+                Filter=ua.DataChangeFilter(Trigger=ua.DataChangeTrigger.StatusValueTimestamp),
+            )
+            requests.append(
+                ua.MonitoredItemCreateRequest(
+                    ItemToMonitor=ua.ReadValueId(NodeId=self.watched[role].node, AttributeId=ua.AttributeIds.Value),
+                    MonitoringMode=ua.MonitoringMode.Reporting,
+                    RequestedParameters=params,
+                )
+            )
         results = await self._request(sub.create_monitored_items(requests), "subscribing")
         for role, result in zip(roles, results, strict=True):
             if isinstance(result, ua.StatusCode):
                 w = self.watched[role]
-                raise PlantUnavailable(f"{self.endpoint}: node {w.text} ({role}) cannot be monitored ({result.name})",
-                                       kind="node_map", source=role)
+                raise PlantUnavailable(
+                    f"{self.endpoint}: node {w.text} ({role}) cannot be monitored ({result.name})",
+                    kind="node_map",
+                    source=role,
+                )
         self._subscription = sub
         self._consumer = asyncio.create_task(self._consume(sub, roles))
 
@@ -222,8 +262,11 @@ class Link:
             self._check_alive()
         self._check_alive()
         if missing:
-            raise PlantUnavailable(f"{self.endpoint}: no value of {', '.join(missing)} arrived by subscription",
-                                   kind="node_map", source=",".join(missing))
+            raise PlantUnavailable(
+                f"{self.endpoint}: no value of {', '.join(missing)} arrived by subscription",
+                kind="node_map",
+                source=",".join(missing),
+            )
 
     async def _consume(self, sub: Subscription, roles: list[str]) -> None:
         try:
@@ -232,9 +275,11 @@ class Link:
                     item = event.data.monitored_item
                     dv = item.Value
                     role = roles[item.ClientHandle - 1]
-                    self.samples[role] = Sample(dv.Value.Value if dv.Value is not None else None,
-                                                dv.StatusCode or ua.StatusCode(),
-                                                dv.SourceTimestamp or dv.ServerTimestamp)
+                    self.samples[role] = Sample(
+                        dv.Value.Value if dv.Value is not None else None,
+                        dv.StatusCode or ua.StatusCode(),
+                        dv.SourceTimestamp or dv.ServerTimestamp,
+                    )
                 elif isinstance(event, StatusChangeEvent) and not event.notification.Status.is_good():
                     self._set_lost(f"the server ended the subscription ({event.notification.Status.name})")
                 self._notify()
@@ -279,8 +324,9 @@ class Link:
         try:
             return await asyncio.wait_for(coro, self.timing.request_timeout)
         except TimeoutError:
-            raise PlantUnavailable(f"{self.endpoint} did not answer within {self.timing.request_timeout} s "
-                                   f"({what})") from None
+            raise PlantUnavailable(
+                f"{self.endpoint} did not answer within {self.timing.request_timeout} s ({what})"
+            ) from None
         except (ConnectionError, OSError) as exc:
             raise PlantUnavailable(f"lost the connection to {self.endpoint} ({what}): {_describe(exc)}") from None
 
@@ -327,13 +373,19 @@ class Link:
                 return counter
             now = self.counter()
             if now is not None and now < minimum - 1:
-                raise PlantUnavailable(f"{self.endpoint}: the plant's cycle counter went back from {minimum - 1} to "
-                                       f"{now} (its server restarted without its state?); the run holds",
-                                       kind="connection", source="cycle")
+                raise PlantUnavailable(
+                    f"{self.endpoint}: the plant's cycle counter went back from {minimum - 1} to "
+                    f"{now} (its server restarted without its state?); the run holds",
+                    kind="connection",
+                    source="cycle",
+                )
             if not await self._wait_change(deadline):
                 self._check_alive()
-                raise PlantUnavailable(f"{self.endpoint}: no steady-state cycle {minimum} from the plant within "
-                                       f"{timeout:g} s (counter at {self.counter()})", kind="timeout")
+                raise PlantUnavailable(
+                    f"{self.endpoint}: no steady-state cycle {minimum} from the plant within "
+                    f"{timeout:g} s (counter at {self.counter()})",
+                    kind="timeout",
+                )
 
     async def read_cycle(self, counter: int) -> dict[str, Any]:
         """The values of cycle ``counter`` by role; every one Good, fresh and in its validity range.
@@ -354,8 +406,11 @@ class Link:
             self._check_alive()
         self._check_alive()
         if self.counter() != counter:
-            raise PlantUnavailable(f"{self.endpoint}: the plant moved on to cycle {self.counter()} while cycle "
-                                   f"{counter} was read", kind="data", source="cycle")
+            raise PlantUnavailable(
+                f"{self.endpoint}: the plant moved on to cycle {self.counter()} while cycle {counter} was read",
+                kind="data",
+                source="cycle",
+            )
         problems, values = [], {}
         for role in roles:
             s = self.samples.get(role)
@@ -372,14 +427,21 @@ class Link:
             else:
                 values[role] = float(s.value)
                 kind, _, name = role.partition(".")
-                low, high = self.validity.get(name, (-math.inf, math.inf)) if kind == "outputs" else (-math.inf,
-                                                                                                      math.inf)
+                low, high = (
+                    self.validity.get(name, (-math.inf, math.inf)) if kind == "outputs" else (-math.inf, math.inf)
+                )
                 if not low <= s.value <= high:
-                    problems.append((role, f"{role} = {s.value:.6g} at cycle {counter} is outside its validity "
-                                           f"range [{low:g}, {high:g}]"))
+                    problems.append(
+                        (
+                            role,
+                            f"{role} = {s.value:.6g} at cycle {counter} is outside its validity "
+                            f"range [{low:g}, {high:g}]",
+                        )
+                    )
         if problems:
-            raise PlantUnavailable("; ".join(m for _, m in problems), kind="data",
-                                   source=",".join(r for r, _ in problems))
+            raise PlantUnavailable(
+                "; ".join(m for _, m in problems), kind="data", source=",".join(r for r, _ in problems)
+            )
         return values
 
     def value(self, role: str) -> float | None:
@@ -398,15 +460,18 @@ class Link:
         nodes = [self._client.get_node(_id(self.watched[r])) for r in roles]
         dvs = [ua.DataValue(_variant(self.watched[r], values[r])) for r in roles]
         try:
-            results = await self._request(self._client.uaclient.write_attributes([n.nodeid for n in nodes], dvs,
-                                                                                 ua.AttributeIds.Value), what)
+            results = await self._request(
+                self._client.uaclient.write_attributes([n.nodeid for n in nodes], dvs, ua.AttributeIds.Value), what
+            )
         except ua.UaStatusCodeError as exc:
             raise PlantUnavailable(f"{self.endpoint} refused {what}: {_describe(exc)}", kind="write") from None
-        refused = [f"{r} ({self.watched[r].text}): {st.name}" for r, st in zip(roles, results, strict=True)
-                   if not st.is_good()]
+        refused = [
+            f"{r} ({self.watched[r].text}): {st.name}" for r, st in zip(roles, results, strict=True) if not st.is_good()
+        ]
         if refused:
-            raise PlantUnavailable(f"{self.endpoint} refused {what}: {'; '.join(refused)}", kind="write",
-                                   source=",".join(roles))
+            raise PlantUnavailable(
+                f"{self.endpoint} refused {what}: {'; '.join(refused)}", kind="write", source=",".join(roles)
+            )
 
 
 def _id(w: Watched) -> ua.NodeId:

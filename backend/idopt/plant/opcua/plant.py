@@ -105,13 +105,17 @@ class OpcUaPlant:
         """Write approved setpoints (n_u,); refused (:class:`PlantUnavailable` of kind ``write``)
         when the limits do not allow them from the setpoints the plant holds now. Returns the
         setpoints before the write."""
-        return self._call(lambda: self._write_approved(np.asarray(values, dtype=float)),
-                          4 * self.timing.request_timeout + self.timing.freshness)
+        return self._call(
+            lambda: self._write_approved(np.asarray(values, dtype=float)),
+            4 * self.timing.request_timeout + self.timing.freshness,
+        )
 
     def publish_recommendation(self, cycle: int, u: np.ndarray, identified: str | None) -> bool:
         """Write the recommendation to its nodes (those mapped); False when none is mapped."""
-        return self._call(lambda: self._publish(cycle, np.asarray(u, dtype=float), identified),
-                          4 * self.timing.request_timeout + self.timing.freshness)
+        return self._call(
+            lambda: self._publish(cycle, np.asarray(u, dtype=float), identified),
+            4 * self.timing.request_timeout + self.timing.freshness,
+        )
 
     def add_listener(self, listener: Callable[[], None]) -> None:
         """``listener()`` is called (from the plant's thread) on every change: a notification, a
@@ -198,8 +202,12 @@ class OpcUaPlant:
         values = {n: link.value(f"setpoints.{n}") for n in self.case.input_names}
         unknown = [f"setpoints.{n} ({link.watched[f'setpoints.{n}'].text})" for n, v in values.items() if v is None]
         if unknown:
-            raise PlantUnavailable(f"{self.connection.endpoint}: {', '.join(unknown)} not readable (not Good); "
-                                   "nothing is written without the current setpoint", kind="data", source="setpoints")
+            raise PlantUnavailable(
+                f"{self.connection.endpoint}: {', '.join(unknown)} not readable (not Good); "
+                "nothing is written without the current setpoint",
+                kind="data",
+                source="setpoints",
+            )
         return np.array([values[n] for n in self.case.input_names], dtype=float)
 
     async def _observe(self, cycle: int, u: np.ndarray) -> Reading:
@@ -227,24 +235,35 @@ class OpcUaPlant:
         return self._reading(cycle, values, setpoints)
 
     async def _write(self, link: Link, values: np.ndarray) -> None:
-        await link.write({f"setpoints.{n}": float(v) for n, v in zip(self.case.input_names, values, strict=True)},
-                         "the setpoints")
+        await link.write(
+            {f"setpoints.{n}": float(v) for n, v in zip(self.case.input_names, values, strict=True)}, "the setpoints"
+        )
 
     async def _write_approved(self, values: np.ndarray) -> np.ndarray:
         current = await self._setpoints()
         allowed = limit_setpoints(self.case.inputs, self.connection.limits, current, values)
-        beyond = [f"{n} = {v:.6g} (allowed {a:.6g} from the current {c:.6g})" for n, v, a, c in
-                  zip(self.case.input_names, values, allowed.values, current, strict=True) if a != v]
+        beyond = [
+            f"{n} = {v:.6g} (allowed {a:.6g} from the current {c:.6g})"
+            for n, v, a, c in zip(self.case.input_names, values, allowed.values, current, strict=True)
+            if a != v
+        ]
         if beyond:
-            raise PlantUnavailable("the limits do not allow the approved setpoints from the setpoints the plant "
-                                   f"holds now: {'; '.join(beyond)}", kind="write", source="limits")
+            raise PlantUnavailable(
+                "the limits do not allow the approved setpoints from the setpoints the plant "
+                f"holds now: {'; '.join(beyond)}",
+                kind="write",
+                source="limits",
+            )
         await self._write(await self._open(), values)
         return current
 
     async def _publish(self, cycle: int, u: np.ndarray, identified: str | None) -> bool:
         link = await self._open()
-        values: dict[str, Any] = {f"recommendation.{n}": float(v) for n, v in zip(self.case.input_names, u, strict=True)
-                                  if self.nodes.inputs[n].recommendation}
+        values: dict[str, Any] = {
+            f"recommendation.{n}": float(v)
+            for n, v in zip(self.case.input_names, u, strict=True)
+            if self.nodes.inputs[n].recommendation
+        }
         if self.nodes.identified and identified is not None:
             values["identified"] = identified
         if self.nodes.recommendation_cycle:
@@ -256,8 +275,13 @@ class OpcUaPlant:
     def _reading(self, cycle: int, values: dict[str, Any], setpoints: np.ndarray | None) -> Reading:
         case, nodes = self.case, self.nodes
         ins, outs = case.input_names, case.output_names
-        u = np.array([values[f"applied.{n}"] if nodes.inputs[n].applied or setpoints is None else setpoints[j]
-                      for j, n in enumerate(ins)], dtype=float)
+        u = np.array(
+            [
+                values[f"applied.{n}"] if nodes.inputs[n].applied or setpoints is None else setpoints[j]
+                for j, n in enumerate(ins)
+            ],
+            dtype=float,
+        )
         y = np.array([values[f"outputs.{o}"] for o in outs])
         evaluations = None
         if nodes.probes is not None:
@@ -269,14 +293,20 @@ class OpcUaPlant:
         else:
             dydu = np.array([[values[f"gradient.{o}.{i}"] for i in ins] for o in outs])
         scheduled = case.disturbance_at(cycle)
-        d = np.array([values.get(f"disturbances.{n}", scheduled[k]) for k, n in enumerate(case.disturbance_names)],
-                     dtype=float)
+        d = np.array(
+            [values.get(f"disturbances.{n}", scheduled[k]) for k, n in enumerate(case.disturbance_names)], dtype=float
+        )
         truth = None
         facts = values.get("truth")
         if facts:
-            truth = PlantTruth(np.array(facts["x"], dtype=float), np.array(facts["y"], dtype=float),
-                               np.array(facts["dydu"], dtype=float), facts["state"], dict(facts["health"]),
-                               int(facts["plant_cycle"]))
+            truth = PlantTruth(
+                np.array(facts["x"], dtype=float),
+                np.array(facts["y"], dtype=float),
+                np.array(facts["dydu"], dtype=float),
+                facts["state"],
+                dict(facts["health"]),
+                int(facts["plant_cycle"]),
+            )
         return Reading(Observation(cycle, u, y, dydu, d), truth, truth.label if truth else None, evaluations)
 
 

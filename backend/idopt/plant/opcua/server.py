@@ -72,8 +72,9 @@ class _Users(UserManager):
     def __init__(self, users: dict[str, str]) -> None:
         self.users = users
 
-    def get_user(self, iserver: Any, username: str | None = None, password: str | None = None,
-                 certificate: Any = None) -> User | None:
+    def get_user(
+        self, iserver: Any, username: str | None = None, password: str | None = None, certificate: Any = None
+    ) -> User | None:
         if username is not None and self.users.get(username) == password:
             return User(role=UserRole.User, name=username)
         return None
@@ -90,8 +91,12 @@ class PublishedCycle:
 
 
 def _eu(unit: str) -> ua.EUInformation:
-    return ua.EUInformation(NamespaceUri="http://www.opcfoundation.org/UA/units/un/cefact", UnitId=-1,
-                            DisplayName=ua.LocalizedText(unit), Description=ua.LocalizedText(unit))
+    return ua.EUInformation(
+        NamespaceUri="http://www.opcfoundation.org/UA/units/un/cefact",
+        UnitId=-1,
+        DisplayName=ua.LocalizedText(unit),
+        Description=ua.LocalizedText(unit),
+    )
 
 
 def _stamped(value: Any, kind: ua.VariantType, ts: datetime) -> ua.DataValue:
@@ -121,9 +126,16 @@ class PlantServer:
         info: ``Info.*`` strings (scenario, case, seed).
     """
 
-    def __init__(self, plant: SimulatedPlant, u0: np.ndarray, endpoint: str = "opc.tcp://127.0.0.1:4840/idopt/",
-                 settle: float | None = 1.0, period: float | None = None, security: ServerSecurity | None = None,
-                 info: dict[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        plant: SimulatedPlant,
+        u0: np.ndarray,
+        endpoint: str = "opc.tcp://127.0.0.1:4840/idopt/",
+        settle: float | None = 1.0,
+        period: float | None = None,
+        security: ServerSecurity | None = None,
+        info: dict[str, str] | None = None,
+    ) -> None:
         self.plant, self.case = plant, plant.case
         self.endpoint, self.settle, self.period, self.security = endpoint, settle, period, security
         self.info = info or {}
@@ -144,8 +156,9 @@ class PlantServer:
         self.writes = 0  # setpoint writes by clients so far
 
     @classmethod
-    def from_scenario(cls, scenario, seed: int | None = None, noise_file: str | None = None,
-                      **kwargs: Any) -> PlantServer:
+    def from_scenario(
+        cls, scenario, seed: int | None = None, noise_file: str | None = None, **kwargs: Any
+    ) -> PlantServer:
         """The server of a scenario's simulated plant (its noise from ``seed``, default the scenario's)."""
         from idopt.engine.assembly import initial_input, simulated_plant
 
@@ -174,10 +187,15 @@ class PlantServer:
             try:
                 await store.load()
             except ValueError:  # asyncua: "can't create an empty store"
-                raise InvalidInput(f"no trusted client certificate (DER or PEM) in {', '.join(map(str, sec.trusted))}: "
-                                   "put each client's certificate there") from None
-            server.set_certificate_validator(CertificateValidator(
-                CertificateValidatorOptions.TRUSTED_VALIDATION | CertificateValidatorOptions.PEER_CLIENT, store))
+                raise InvalidInput(
+                    f"no trusted client certificate (DER or PEM) in {', '.join(map(str, sec.trusted))}: "
+                    "put each client's certificate there"
+                ) from None
+            server.set_certificate_validator(
+                CertificateValidator(
+                    CertificateValidatorOptions.TRUSTED_VALIDATION | CertificateValidatorOptions.PEER_CLIENT, store
+                )
+            )
         idx = await server.register_namespace(PLANT_NAMESPACE)
         await self._build(server, idx)
         server.subscribe_server_callback(CallbackType.PostWrite, self._post_write)
@@ -222,22 +240,26 @@ class PlantServer:
             key = ".".join(parts)
             if key not in folders:
                 parent = await folder(*parts[:-1]) if len(parts) > 1 else root
-                folders[key] = await parent.add_folder(_nid(node_name(*parts), idx),
-                                                       ua.QualifiedName(parts[-1], idx))
+                folders[key] = await parent.add_folder(_nid(node_name(*parts), idx), ua.QualifiedName(parts[-1], idx))
             return folders[key]
 
-        async def var(parts: tuple[str, ...], value: ua.Variant, writable: bool = False,
-                      meta: Variable | None = None) -> Node:
+        async def var(
+            parts: tuple[str, ...], value: ua.Variant, writable: bool = False, meta: Variable | None = None
+        ) -> Node:
             parent = await folder(*parts[:-1]) if len(parts) > 1 else root
             name = node_name(*parts)
             node = await parent.add_variable(_nid(name, idx), ua.QualifiedName(parts[-1], idx), value)
             if writable:
                 await node.set_writable()
             if meta is not None:
-                await node.add_property(_nid(f"{name}.EngineeringUnits", idx),
-                                        ua.QualifiedName("EngineeringUnits", 0), _eu(meta.unit))
-                await node.add_property(_nid(f"{name}.EURange", idx), ua.QualifiedName("EURange", 0),
-                                        ua.Range(float(meta.lower), float(meta.upper)))
+                await node.add_property(
+                    _nid(f"{name}.EngineeringUnits", idx), ua.QualifiedName("EngineeringUnits", 0), _eu(meta.unit)
+                )
+                await node.add_property(
+                    _nid(f"{name}.EURange", idx),
+                    ua.QualifiedName("EURange", 0),
+                    ua.Range(float(meta.lower), float(meta.upper)),
+                )
             self._nodes[name] = node
             return node
 
@@ -259,8 +281,11 @@ class PlantServer:
             await var(("Outputs", y.name), dbl(), meta=y)
         for j, u in enumerate(case.inputs):
             probes = await folder("Probes", u.name)
-            await probes.add_property(_nid(f"{node_name('Probes', u.name)}.ProbeStep", idx),
-                                      ua.QualifiedName("ProbeStep", idx), float(self.plant.step[j]))
+            await probes.add_property(
+                _nid(f"{node_name('Probes', u.name)}.ProbeStep", idx),
+                ua.QualifiedName("ProbeStep", idx),
+                float(self.plant.step[j]),
+            )
             for side in ("Plus", "Minus"):
                 for y in case.outputs:
                     await var(("Probes", u.name, side, y.name), dbl(), meta=y)
@@ -276,8 +301,11 @@ class PlantServer:
         """A client wrote setpoints: the plant leaves its steady state and settles again."""
         if not event.is_external:
             return
-        written = [w.NodeId for w, status in zip(event.request_params.NodesToWrite, event.response_params, strict=True)
-                   if status.is_good() and w.AttributeId == ua.AttributeIds.Value]
+        written = [
+            w.NodeId
+            for w, status in zip(event.request_params.NodesToWrite, event.response_params, strict=True)
+            if status.is_good() and w.AttributeId == ua.AttributeIds.Value
+        ]
         if not any(nid in self._setpoints for nid in written):
             self._wake()  # a recommendation was published
             return
@@ -333,6 +361,7 @@ class PlantServer:
 
     async def wait_for(self, what: str, done: Callable[[], bool], timeout: float) -> None:
         """Wait (at most ``timeout`` s) until ``done()``, checked after every cycle and write."""
+
         async def reached() -> None:
             while not done():
                 assert self._cycle_event is not None
@@ -341,8 +370,10 @@ class PlantServer:
         try:
             await asyncio.wait_for(reached(), timeout)
         except TimeoutError:
-            raise TimeoutError(f"the plant server: {what} did not happen within {timeout} s (at cycle "
-                               f"{self.counter}, {self.writes} setpoint writes)") from None
+            raise TimeoutError(
+                f"the plant server: {what} did not happen within {timeout} s (at cycle "
+                f"{self.counter}, {self.writes} setpoint writes)"
+            ) from None
 
     async def wait_cycle(self, counter: int, timeout: float) -> None:
         """Wait (at most ``timeout`` s) until cycle ``counter`` is published."""
@@ -375,15 +406,27 @@ class PlantServer:
                 values[node_name("Disturbances", d.name)] = obs.disturbance[i]
         names = [node_name("AppliedInputs", v.name) for v in case.inputs]
         names += [node_name("Outputs", y.name) for y in case.outputs]
-        names += [node_name("Probes", v.name, s, y.name) for v in case.inputs for s in ("Plus", "Minus")
-                  for y in case.outputs]
+        names += [
+            node_name("Probes", v.name, s, y.name) for v in case.inputs for s in ("Plus", "Minus") for y in case.outputs
+        ]
         names += [node_name("Gradient", y.name, v.name) for y in case.outputs for v in case.inputs]
         names += [node_name("Disturbances", d.name) for d in case.disturbances]
         for name in names:  # a value missing (no steady state) is published Bad
             await self._publish_value(k, name, values.get(name), ts)
-        truth = "{}" if reading is None or reading.truth is None else json.dumps({
-            "state": reading.truth.label, "health": reading.truth.health, "plant_cycle": reading.truth.plant_cycle,
-            "x": reading.truth.x.tolist(), "y": reading.truth.y.tolist(), "dydu": reading.truth.dydu.tolist()})
+        truth = (
+            "{}"
+            if reading is None or reading.truth is None
+            else json.dumps(
+                {
+                    "state": reading.truth.label,
+                    "health": reading.truth.health,
+                    "plant_cycle": reading.truth.plant_cycle,
+                    "x": reading.truth.x.tolist(),
+                    "y": reading.truth.y.tolist(),
+                    "dydu": reading.truth.dydu.tolist(),
+                }
+            )
+        )
         await self._write(node_name("Simulation", "Truth"), _stamped(truth, ua.VariantType.String, ts))
         await self._write(node_name("CycleCounter"), _stamped(k, ua.VariantType.UInt32, ts))
         await self._write(node_name("SteadyState"), _stamped(True, ua.VariantType.Boolean, ts))
@@ -443,6 +486,7 @@ class PlantServerThread:
 
     def call(self, fn: Callable[[], Awaitable[T]], timeout: float = 30.0) -> T:
         """Run ``fn()`` on the server's loop; its result (or its exception)."""
+
         async def run() -> T:
             return await fn()
 

@@ -32,8 +32,12 @@ POLICY_KEYS = {
     "jsdr": ("alphas", "alpha"),
 }
 ALL_POLICY_KEYS = frozenset(k for keys in POLICY_KEYS.values() for k in keys)  # u_band stays at the top
-TRUTH_KEYS = {"y_true": "y", "phi_true": "phi", "constraint_margins_true": "constraint_margins",
-              "production_true": "production"}
+TRUTH_KEYS = {
+    "y_true": "y",
+    "phi_true": "phi",
+    "constraint_margins_true": "constraint_margins",
+    "production_true": "production",
+}
 OPTIMUM_KEYS = ("u_optimum", "phi_optimum")
 #: what the live stream leaves out of the policy's figures (as NOT_STREAMED did then and does now)
 POLICY_NOT_STREAMED = frozenset({"alphas", "expected_cost", "total_modifier"})
@@ -42,15 +46,19 @@ POLICY_NOT_STREAMED = frozenset({"alphas", "expected_cost", "total_modifier"})
 def record_v2(old: dict[str, Any], algorithm: str) -> dict[str, Any]:
     """A flat record of 58fcff7 in the typed layout (a record already in it is returned as it is)."""
     if any(k in old for k in ("policy", "truth", "optimum")) or not any(
-            k in old for k in (*ALL_POLICY_KEYS, *TRUTH_KEYS, *OPTIMUM_KEYS)):  # already typed, or nothing to move
+        k in old for k in (*ALL_POLICY_KEYS, *TRUTH_KEYS, *OPTIMUM_KEYS)
+    ):  # already typed, or nothing to move
         return old
     new = {k: v for k, v in old.items() if k not in ALL_POLICY_KEYS and k not in TRUTH_KEYS and k not in OPTIMUM_KEYS}
     keys = POLICY_KEYS.get(algorithm, ())
     if any(k in old for k in keys):
         new["policy"] = {"kind": algorithm, **{k: old[k] for k in keys if k in old}}
     if "phi_true" in old:
-        new["truth"] = {"state": old.get("true_state"), "health": {},
-                        **{TRUTH_KEYS[k]: old[k] for k in TRUTH_KEYS if k in old}}
+        new["truth"] = {
+            "state": old.get("true_state"),
+            "health": {},
+            **{TRUTH_KEYS[k]: old[k] for k in TRUTH_KEYS if k in old},
+        }
     if "u_optimum" in old and "phi_optimum" in old:
         new["optimum"] = {"u": old["u_optimum"], "phi": old["phi_optimum"]}
     return new
@@ -76,22 +84,35 @@ def upgrade() -> None:
     bind = op.get_bind()
     meta = sa.MetaData()
     runs = sa.Table("runs", meta, sa.Column("id", sa.Integer), sa.Column("algorithm", sa.String))
-    cycles = sa.Table("cycles", meta, sa.Column("run_id", sa.Integer), sa.Column("cycle", sa.Integer),
-                      sa.Column("record", sa.JSON), sa.Column("state", sa.JSON))
-    messages = sa.Table("messages", meta, sa.Column("run_id", sa.Integer), sa.Column("seq", sa.Integer),
-                        sa.Column("payload", sa.JSON))
+    cycles = sa.Table(
+        "cycles",
+        meta,
+        sa.Column("run_id", sa.Integer),
+        sa.Column("cycle", sa.Integer),
+        sa.Column("record", sa.JSON),
+        sa.Column("state", sa.JSON),
+    )
+    messages = sa.Table(
+        "messages", meta, sa.Column("run_id", sa.Integer), sa.Column("seq", sa.Integer), sa.Column("payload", sa.JSON)
+    )
     algorithm = dict(bind.execute(sa.select(runs.c.id, runs.c.algorithm)).all())
     for run_id, cycle, record, state in bind.execute(sa.select(cycles)).all():
         new_record, new_state = record_v2(record, algorithm[run_id]), state_v2(state)
         if new_record is not record or new_state is not state:
-            bind.execute(cycles.update().where(cycles.c.run_id == run_id, cycles.c.cycle == cycle)
-                         .values(record=new_record, state=new_state))
+            bind.execute(
+                cycles.update()
+                .where(cycles.c.run_id == run_id, cycles.c.cycle == cycle)
+                .values(record=new_record, state=new_state)
+            )
     for run_id, seq, payload in bind.execute(sa.select(messages)).all():
         if payload.get("type") == "cycle" and isinstance(payload.get("data"), dict):
             data = streamed_v2(payload["data"], algorithm[run_id])
             if data is not payload["data"]:
-                bind.execute(messages.update().where(messages.c.run_id == run_id, messages.c.seq == seq)
-                             .values(payload={**payload, "data": data}))
+                bind.execute(
+                    messages.update()
+                    .where(messages.c.run_id == run_id, messages.c.seq == seq)
+                    .values(payload={**payload, "data": data})
+                )
 
 
 def downgrade() -> None:
