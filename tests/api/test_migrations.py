@@ -12,7 +12,6 @@ import pytest
 import yaml
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, inspect
 
 from idopt import Run, parse_scenario
@@ -28,7 +27,7 @@ from idopt.api.migrate import (
 )
 from idopt.engine import CycleRecord
 
-from .conftest import make_settings, receive_json, wait_for
+from .conftest import LocalClient, make_settings, receive_json, wait_for
 
 LEGACY = Path(__file__).with_name("legacy_db")
 LEGACY_DB = LEGACY / "idopt-58fcff7.sqlite3"
@@ -58,8 +57,9 @@ def migrate(url: str, revision: str = "head") -> None:
         engine.dispose()
 
 
-#: the tables and columns the revisions after 0001 add (0003_opcua: a run's plant connection, approvals)
-ADDED_TABLES = {"approvals", "setpoint_audit"}
+#: the tables and columns the revisions after 0001 add (0003_opcua: a run's plant connection, approvals;
+#: 0004: named tokens, advisory observations as received, the run audit, the readiness probe)
+ADDED_TABLES = {"approvals", "setpoint_audit", "tokens", "observations", "run_audit", "probe"}
 CHANGED_TABLES = {"runs"}
 
 
@@ -79,15 +79,16 @@ def as_then(run: dict) -> dict:
     return {k: v for k, v in run.items() if k not in ADDED_RUN_FIELDS or v != ADDED_RUN_FIELDS[k]}
 
 
-def read_back(client: TestClient) -> dict:
+def read_back(client: LocalClient) -> dict:
     """What the service says about the database, in the shape of EXPECTED."""
     runs = [as_then(r) for r in client.get("/api/runs").json()]
     messages = {}
     for r in runs:
         with client.websocket_connect(f"/ws/runs/{r['id']}?resume_from=0") as ws:
             assert receive_json(ws, f"the hello of run {r['id']}")["type"] == "hello"
-            messages[str(r["id"])] = [receive_json(ws, f"message {n} of run {r['id']}'s backlog")
-                                      for n in range(1, r["last_seq"] + 1)]
+            messages[str(r["id"])] = [
+                receive_json(ws, f"message {n} of run {r['id']}'s backlog") for n in range(1, r["last_seq"] + 1)
+            ]
     return {
         "commit": EXPECTED["commit"],
         "runs": runs,
@@ -134,17 +135,20 @@ def closed_at_start(alarms: list[dict], audit: list[dict], expected: dict) -> No
     """The alarms and audit trail of 58fcff7 as the service has them after its first start: the
     active alarms of ended runs returned to normal (issue 17), by id, each change audited."""
     ended = {r["id"] for r in expected["runs"] if r["status"] in ("finished", "stopped", "failed")}
-    closing = [a for a in audit[len(expected["audit"]):] if a["action"] == "return_to_normal"]
-    assert audit[:len(expected["audit"])] == expected["audit"]
+    closing = [a for a in audit[len(expected["audit"]) :] if a["action"] == "return_to_normal"]
+    assert audit[: len(expected["audit"])] == expected["audit"]
     assert len(closing) == len(audit) - len(expected["audit"])
-    assert {a["alarm_id"] for a in closing} == {a["id"] for a in expected["alarms"]
-                                                 if a["active"] and a["run_id"] in ended}
+    assert {a["alarm_id"] for a in closing} == {
+        a["id"] for a in expected["alarms"] if a["active"] and a["run_id"] in ended
+    }
     changed = {a["alarm_id"]: a["to_state"] for a in closing}
     unchanged = ("active", "state", "cleared_cycle", "updated_at")
-    for old, new in zip(sorted(expected["alarms"], key=lambda a: a["id"]), sorted(alarms, key=lambda a: a["id"]),
-                        strict=True):
-        assert {k: v for k, v in new.items() if k not in unchanged} == {k: v for k, v in old.items()
-                                                                        if k not in unchanged}
+    for old, new in zip(
+        sorted(expected["alarms"], key=lambda a: a["id"]), sorted(alarms, key=lambda a: a["id"]), strict=True
+    ):
+        assert {k: v for k, v in new.items() if k not in unchanged} == {
+            k: v for k, v in old.items() if k not in unchanged
+        }
         if old["id"] in changed:
             assert not new["active"] and new["state"] == changed[old["id"]]
         else:
@@ -159,8 +163,9 @@ def assert_read_back(got: dict, normalize=lambda value: value) -> None:
     skip = ("cycles", "messages", "scenario", "alarms", "audit")
     assert {k: v for k, v in got.items() if k not in skip} == {k: v for k, v in expected.items() if k not in skip}
     # the resolved scenario is computed when read: fields added since 58fcff7 appear, the old ones are unchanged
-    assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == \
-        {k: v for k, v in expected["scenario"].items() if k != "resolved"}
+    assert {k: v for k, v in got["scenario"].items() if k != "resolved"} == {
+        k: v for k, v in expected["scenario"].items() if k != "resolved"
+    }
     assert same(got["scenario"]["resolved"], expected["scenario"]["resolved"], added_ok=True)
     assert got["cycles"].keys() == expected["cycles"].keys()
     for run_id, records in got["cycles"].items():
@@ -201,13 +206,13 @@ def test_the_first_revision_makes_the_schema_of_main(tmp_path):
 def test_a_database_of_main_58fcff7_is_upgraded_and_read_back(tmp_path):
     path = legacy_copy(tmp_path)
     before = sqlite_schema(path)
-    with TestClient(create_app(make_settings(tmp_path))) as client:
+    with LocalClient(create_app(make_settings(tmp_path))) as client:
         assert_read_back(read_back(client))
     assert revision_of(f"sqlite:///{path}") == head_revision()
     after = sqlite_schema(path)  # stamped and upgraded, not rebuilt: only the later revisions' changes
     assert {r[1] for r in before - after} <= CHANGED_TABLES
-    assert {r[1] for r in after - before} <= CHANGED_TABLES | ADDED_TABLES
-    with TestClient(create_app(make_settings(tmp_path))) as client:  # and a second start changes nothing
+    assert {r[2] for r in after - before} == CHANGED_TABLES | ADDED_TABLES
+    with LocalClient(create_app(make_settings(tmp_path))) as client:  # and a second start changes nothing
         assert_read_back(read_back(client))
 
 
@@ -218,7 +223,7 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch)
     legacy_copy(tmp_path)
     paused = EXPECTED["run"]["2"]
     assert (paused["status"], paused["cycles"]) == ("paused", 3)
-    with TestClient(create_app(make_settings(tmp_path))) as client:
+    with LocalClient(create_app(make_settings(tmp_path))) as client:
         assert client.post("/api/runs/2/resume").status_code == 200
         wait_for(lambda: client.get("/api/runs/2").json()["status"] == "finished")
         cycles = client.get("/api/runs/2/cycles").json()
@@ -235,14 +240,16 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch)
         return [strip(v, leave) for v in record] if isinstance(record, list) else record
 
     assert len(cycles) == len(uninterrupted)
-    # the cycles 58fcff7 stored hold what it wrote (no blend weights, no IPOPT outcomes) ...
+    # the cycles 58fcff7 stored hold what it wrote (no blend weights, IPOPT outcomes, information, no
+    # monitor-only flag of the baseline's belief, no production at the optimum) ...
     # (alarm events aside: 58fcff7's alarm tracker had no delays; its stored state resumes into today's
     # rules, which an uninterrupted run applies from cycle 1)
-    not_then = ("seconds", "health", "nlp", "iterations", "alarms")
+    not_then = ("seconds", "health", "nlp", "iterations", "information", "alarms", "belief_monitor_only", "production")
     assert [strip(c, not_then) for c in cycles[:3]] == [strip(u, not_then) for u in uninterrupted[:3]]
     # ... and the run went on exactly as if uninterrupted
-    assert [strip(c, ("seconds", "alarms")) for c in cycles[3:]] == [strip(c, ("seconds", "alarms"))
-                                                                      for c in uninterrupted[3:]]
+    assert [strip(c, ("seconds", "alarms")) for c in cycles[3:]] == [
+        strip(c, ("seconds", "alarms")) for c in uninterrupted[3:]
+    ]
 
 
 def test_a_database_that_is_not_idopts_is_refused_untouched(tmp_path):

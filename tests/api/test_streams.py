@@ -30,8 +30,10 @@ def test_reconnect_with_resume_from_misses_no_cycle_and_repeats_none(client):
             if msg["type"] == "cycle":
                 seen.append(msg["cycle"])
     # The client is gone while the run goes on.
-    wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["cycles"] >= len(seen) + 3,
-             what="three more cycles committed after the client left")
+    wait_for(
+        lambda: client.get(f"/api/runs/{run['id']}").json()["cycles"] >= len(seen) + 3,
+        what="three more cycles committed after the client left",
+    )
     with client.websocket_connect(f"/ws/runs/{run['id']}?resume_from={last}") as ws:
         assert receive_json(ws, "the hello of the resumed connection")["type"] == "hello"
         msgs = []
@@ -66,37 +68,41 @@ def test_a_client_that_does_not_read_is_closed_and_the_run_goes_on(tmp_path, mon
     releases it, so the client provably reads nothing more. Meanwhile the run goes to its end (60
     cycles: more messages than the client's queue of 8), so the queue overflows by construction.
     Released, the client gets the stalled message and then the close 4008; every cycle is committed."""
-    from fastapi.testclient import TestClient
+    import json
+
     from starlette.websockets import WebSocket, WebSocketDisconnect
 
     from idopt.api import create_app
 
-    from .conftest import WAIT_SECONDS, make_settings
+    from .conftest import WAIT_SECONDS, LocalClient, make_settings
 
     stalled, release = threading.Event(), threading.Event()
-    send = WebSocket.send_json
+    send = WebSocket.send_text  # the service sends its messages encoded (off the event loop)
 
-    async def stalling_send(self, data, mode="text"):
-        if data.get("type") not in ("hello", "snapshot") and not release.is_set():
+    async def stalling_send(self, data):
+        if json.loads(data).get("type") not in ("hello", "snapshot") and not release.is_set():
             stalled.set()
             if not await anyio.to_thread.run_sync(release.wait, WAIT_SECONDS):
                 raise AssertionError("the test never released the stalled send")
-        await send(self, data, mode)
+        await send(self, data)
 
-    monkeypatch.setattr(WebSocket, "send_json", stalling_send)
+    monkeypatch.setattr(WebSocket, "send_text", stalling_send)
     app = create_app(make_settings(tmp_path, websocket_queue=8))
-    with TestClient(app) as client:
+    with LocalClient(app) as client:
         upload(client, CSTR_SHORT.replace("cycles: 12", "cycles: 60"))
-        run = client.post("/api/runs", json={"scenario": "cstr_short", "algorithm": "baseline",
-                                             "as_fast_as_possible": True}).json()
+        run = client.post(
+            "/api/runs", json={"scenario": "cstr_short", "algorithm": "baseline", "as_fast_as_possible": True}
+        ).json()
         with client.websocket_connect(f"/ws/runs/{run['id']}") as ws:
             assert receive_json(ws, "the hello")["type"] == "hello"
             assert receive_json(ws, "the snapshot")["type"] == "snapshot"
             client.post(f"/api/runs/{run['id']}/start")
             assert stalled.wait(WAIT_SECONDS), "the server never sent a live message"
             # The run is not slowed by the stalled client: it finishes while the send is blocked.
-            wait_for(lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished",
-                     what="the run to finish while its client is stalled")
+            wait_for(
+                lambda: client.get(f"/api/runs/{run['id']}").json()["status"] == "finished",
+                what="the run to finish while its client is stalled",
+            )
             subscribers = app.state.broadcaster.topics[f"run:{run['id']}"]
             assert len(subscribers) == 1 and all(sub.dropped for sub in subscribers)
             release.set()
@@ -115,11 +121,16 @@ def test_alarm_stream_snapshot_and_changes(client):
         assert receive_json(ws, "the hello")["type"] == "hello"
         snap = receive_json(ws, "the snapshot")
         assert snap["type"] == "snapshot" and snap["alarms"] == []
-        client.post("/api/runs", json={"scenario": "subsea_quick", "algorithm": "baseline",
-                                       "as_fast_as_possible": True, "start": True})
+        client.post(
+            "/api/runs",
+            json={"scenario": "subsea_quick", "algorithm": "baseline", "as_fast_as_possible": True, "start": True},
+        )
         msg = receive_json(ws, "the first alarm of a subsea run that degrades to D2")
-        assert msg["type"] == "alarm" and msg["seq"] > snap["seq"] and msg["alarm"]["state"] in (
-            "unacknowledged", "suppressed")
+        assert (
+            msg["type"] == "alarm"
+            and msg["seq"] > snap["seq"]
+            and msg["alarm"]["state"] in ("unacknowledged", "suppressed")
+        )
 
 
 def test_a_message_that_never_comes_fails_naming_what_was_awaited(client):
@@ -131,6 +142,8 @@ def test_a_message_that_never_comes_fails_naming_what_was_awaited(client):
         receive_json(ws, "the snapshot")
         with pytest.raises(AssertionError, match=r"within 0\.2 s while waiting for an alarm nobody raised"):
             receive_json(ws, "an alarm nobody raised", timeout=0.2)
-        client.post("/api/runs", json={"scenario": "subsea_quick", "algorithm": "baseline",
-                                       "as_fast_as_possible": True, "start": True})
+        client.post(
+            "/api/runs",
+            json={"scenario": "subsea_quick", "algorithm": "baseline", "as_fast_as_possible": True, "start": True},
+        )
         assert receive_json(ws, "the first alarm of a subsea run that degrades to D2")["type"] == "alarm"

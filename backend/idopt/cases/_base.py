@@ -52,8 +52,7 @@ class ModelParameterEstimator(ABC):
     """
 
     @abstractmethod
-    def update(self, observation: Observation, disturbance: np.ndarray,
-               truth: PlantTruth | None) -> np.ndarray:
+    def update(self, observation: Observation, disturbance: np.ndarray, truth: PlantTruth | None) -> np.ndarray:
         """Return theta for this cycle, shape (n_theta,)."""
 
     def state(self) -> dict:
@@ -92,6 +91,9 @@ class CaseStudy(ABC):
     objective_scale: float
     #: unit of :meth:`production`, or None for a case without a production figure
     production_unit: str | None = None
+    #: physically possible values of measured outputs and disturbances, {name: (lower, upper)}
+    #: (advisory input outside them is refused; absent names are unbounded)
+    measured_ranges: ClassVar[dict[str, tuple[float, float]]] = {}
 
     @property
     def input_names(self) -> list[str]:

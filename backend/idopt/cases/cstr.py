@@ -7,7 +7,7 @@ The economic objective is phi = -C_C [mol/L] (maximize the product concentration
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -35,12 +35,12 @@ class Impurity(StrEnum):
 class Kinetics(BaseModel):
     """Rate constants of one model. Families 1 and 3: L/(mol min); family 2: L^2/(mol^2 min)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     family: Literal[1, 2, 3]
-    k1: float | None = Field(default=None, gt=0)
-    k2: float | None = Field(default=None, gt=0)
-    k3: float | None = Field(default=None, gt=0)
-    k4: float | None = Field(default=None, gt=0)
+    k1: float | None = Field(default=None, gt=0, le=1e4)
+    k2: float | None = Field(default=None, gt=0, le=1e4)
+    k3: float | None = Field(default=None, gt=0, le=1e4)
+    k4: float | None = Field(default=None, gt=0, le=1e4)
 
     @model_validator(mode="after")
     def _rates_of_family(self) -> Kinetics:
@@ -51,34 +51,68 @@ class Kinetics(BaseModel):
         return self
 
 
+#: Candidate rate constants, by source. ``code``: the original code's ``par.k`` (spec cstr.md
+#: section 3), what the recorded runs used. ``paper_table1``: the paper's Table 1 (spec cstr.md
+#: section 16): M12 k2 = 1.20, family 2 ten times the code's, family 3 rounded.
+MODEL_TABLES: dict[str, dict[str, dict[str, float | int]]] = {
+    "code": {
+        "M11": {"family": 1, "k1": 0.75, "k2": 1.2},
+        "M12": {"family": 1, "k1": 0.72, "k2": 1.5},
+        "M13": {"family": 1, "k1": 0.75, "k2": 1.5},
+        "M21": {"family": 2, "k3": 0.0254, "k4": 0.0166},
+        "M22": {"family": 2, "k3": 0.02, "k4": 0.02},
+        "M23": {"family": 2, "k3": 0.028, "k4": 0.02},
+        "M31": {"family": 3, "k1": 0.1295},
+        "M32": {"family": 3, "k1": 0.135},
+        "M33": {"family": 3, "k1": 0.12},
+    },
+    "paper_table1": {
+        "M11": {"family": 1, "k1": 0.75, "k2": 1.20},
+        "M12": {"family": 1, "k1": 0.72, "k2": 1.20},
+        "M13": {"family": 1, "k1": 0.75, "k2": 1.50},
+        "M21": {"family": 2, "k3": 0.25, "k4": 0.17},
+        "M22": {"family": 2, "k3": 0.20, "k4": 0.20},
+        "M23": {"family": 2, "k3": 0.28, "k4": 0.20},
+        "M31": {"family": 3, "k1": 0.13},
+        "M32": {"family": 3, "k1": 0.14},
+        "M33": {"family": 3, "k1": 0.12},
+    },
+}
+
+
+def model_table(name: str) -> dict[str, Kinetics]:
+    """The candidate models of a named parameter table (see :data:`MODEL_TABLES`)."""
+    return {m: Kinetics.model_validate(k) for m, k in MODEL_TABLES[name].items()}
+
+
 def _default_models() -> dict[str, Kinetics]:
-    # The table of the original code (cstr.md section 3); the paper's Table 1 differs (docs/method.md).
-    return {
-        "M11": Kinetics(family=1, k1=0.75, k2=1.2),
-        "M12": Kinetics(family=1, k1=0.72, k2=1.5),
-        "M13": Kinetics(family=1, k1=0.75, k2=1.5),
-        "M21": Kinetics(family=2, k3=0.0254, k4=0.0166),
-        "M22": Kinetics(family=2, k3=0.02, k4=0.02),
-        "M23": Kinetics(family=2, k3=0.028, k4=0.02),
-        "M31": Kinetics(family=3, k1=0.1295),
-        "M32": Kinetics(family=3, k1=0.135),
-        "M33": Kinetics(family=3, k1=0.12),
-    }
+    return model_table("code")
 
 
 class CstrParameters(BaseModel):
     """Plant and model data of the CSTR case (scenario section ``plant``)."""
 
-    model_config = ConfigDict(extra="forbid")
-    volume: float = Field(default=500.0, gt=0, description="reactor volume V [L]")
-    f2: float = Field(default=5.0, gt=0, description="B feed flow F2 [L/min]")
-    ca_in: float = Field(default=2.0, gt=0, description="C_A,in [mol/L]")
-    cb_in: float = Field(default=1.5, gt=0, description="C_B,in [mol/L]")
-    k1: float = Field(default=0.75, gt=0, description="plant rate constant of A + B -> C [L/(mol min)]")
-    k2: float = Field(default=1.5, gt=0, description="plant rate constant of 2B -> D [L/(mol min)]")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    volume: float = Field(default=500.0, gt=0, le=1e6, description="reactor volume V [L]")
+    f2: float = Field(default=5.0, gt=0, le=1e4, description="B feed flow F2 [L/min]")
+    ca_in: float = Field(default=2.0, gt=0, le=10, description="C_A,in [mol/L]")
+    cb_in: float = Field(default=1.5, gt=0, le=10, description="C_B,in [mol/L]")
+    k1: float = Field(default=0.75, gt=0, le=1e4, description="plant rate constant of A + B -> C [L/(mol min)]")
+    k2: float = Field(default=1.5, gt=0, le=1e4, description="plant rate constant of 2B -> D [L/(mol min)]")
     true_model: str = Field(default="M13", description="candidate that the plant equals (for scoring)")
     impurity: Impurity = Field(default=Impurity.measured_mean, description="family-3 impurity source")
-    models: dict[str, Kinetics] = Field(default_factory=_default_models)
+    model_table: Literal["code", "paper_table1"] = Field(
+        default="code",
+        description="candidate rate constants: the original code's table or the paper's Table 1 "
+        "(docs/method.md); 'models' given explicitly wins",
+    )
+    models: dict[str, Kinetics] = Field(default_factory=_default_models, min_length=1, max_length=50)
+
+    @model_validator(mode="after")
+    def _models_of_table(self) -> CstrParameters:
+        if "models" not in self.model_fields_set:
+            self.models = model_table(self.model_table)
+        return self
 
 
 class CstrCase(CaseStudy):
@@ -90,6 +124,8 @@ class CstrCase(CaseStudy):
         Variable("Cc", "mol/L", description="outlet concentration of C"),
         Variable("Cd", "mol/L", description="outlet concentration of D"),
     )
+    #: outlet concentrations: never negative, never above the model's state bound
+    measured_ranges: ClassVar[dict[str, tuple[float, float]]] = {n: (0.0, 10.0) for n in ("Cb", "Cc", "Cd")}
     states = (
         Variable("Ca", "mol/L", 1e-8, 10.0),
         Variable("Cb", "mol/L", 1e-8, 10.0),
@@ -126,19 +162,20 @@ class CstrCase(CaseStudy):
         if kinetics.family == 1:
             assert kinetics.k1 is not None and kinetics.k2 is not None  # by Kinetics' validator
             r1, r2 = kinetics.k1 * ca_ * cb, kinetics.k2 * cb**2
-            f = ca.vertcat(feed_a - dil * ca_ - r1, feed_b - dil * cb - r1 - 2 * r2,
-                           -dil * cc + r1, -dil * cd + r2)
+            f = ca.vertcat(feed_a - dil * ca_ - r1, feed_b - dil * cb - r1 - 2 * r2, -dil * cc + r1, -dil * cd + r2)
         elif kinetics.family == 2:
             # "A + B -> 2C" and "C + 2B -> D", both third order as in the original models.
             assert kinetics.k3 is not None and kinetics.k4 is not None
             r3, r4 = kinetics.k3 * ca_ * cb**2, kinetics.k4 * cc * cb**2
-            f = ca.vertcat(feed_a - dil * ca_ - r3, feed_b - dil * cb - r3 - 2 * r4,
-                           -dil * cc + 2 * r3 - r4, -dil * cd + r4)
+            f = ca.vertcat(
+                feed_a - dil * ca_ - r3, feed_b - dil * cb - r3 - 2 * r4, -dil * cc + 2 * r3 - r4, -dil * cd + r4
+            )
         else:
             assert kinetics.k1 is not None
             r1 = kinetics.k1 * ca_ * cb
-            f = ca.vertcat(feed_a - dil * ca_ - r1, feed_b - dil * cb - r1,
-                           -dil * cc + r1, p.f2 * theta / p.volume - dil * cd)
+            f = ca.vertcat(
+                feed_a - dil * ca_ - r1, feed_b - dil * cb - r1, -dil * cc + r1, p.f2 * theta / p.volume - dil * cd
+            )
         return ca.Function(name, [x, u, theta], [f])
 
     def candidate_models(self) -> dict[str, SteadyStateModel]:

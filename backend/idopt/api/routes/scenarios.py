@@ -3,6 +3,7 @@
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
+from fastapi.concurrency import run_in_threadpool
 
 from idopt.api.deps import Engineer, Scenarios, Viewer
 from idopt.api.http_errors import RESPONSES
@@ -18,10 +19,14 @@ SCENARIO_BODY: dict[str, Any] = {
         "required": True,
         "description": "a scenario as YAML (or JSON) text",
         "content": {
-            "application/yaml": {"schema": {"type": "string"},
-                                 "example": "name: my_cstr\ncase: cstr\nmethod: paper\nalgorithm: ecm\nseed: 4\n"},
-            "application/json": {"schema": {"type": "object"},
-                                 "example": {"name": "my_cstr", "case": "cstr", "method": "paper"}},
+            "application/yaml": {
+                "schema": {"type": "string"},
+                "example": "name: my_cstr\ncase: cstr\nmethod: paper\nalgorithm: ecm\nseed: 4\n",
+            },
+            "application/json": {
+                "schema": {"type": "object"},
+                "example": {"name": "my_cstr", "case": "cstr", "method": "paper"},
+            },
         },
     }
 }
@@ -33,11 +38,13 @@ async def _text(request: Request) -> str:
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > limit:
         raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"a scenario is at most {limit} bytes")
-    body = b""
+    chunks, size = [], 0
     async for chunk in request.stream():
-        body += chunk
-        if len(body) > limit:
+        chunks.append(chunk)
+        size += len(chunk)
+        if size > limit:
             raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"a scenario is at most {limit} bytes")
+    body = b"".join(chunks)
     try:
         return body.decode("utf-8")
     except UnicodeDecodeError:
@@ -56,25 +63,39 @@ def get_scenario(name: str, scenarios: Scenarios, _: Viewer) -> dict[str, Any]:
     return {"text": src.text, "resolved": None, **scenarios.describe(src)}
 
 
-@router.post("/validate", response_model=ValidationOut, responses=ERRORS, openapi_extra=SCENARIO_BODY,
-             summary="Validate a scenario without storing it; 422 names every bad field")
+@router.post(
+    "/validate",
+    response_model=ValidationOut,
+    responses=ERRORS,
+    openapi_extra=SCENARIO_BODY,
+    summary="Validate a scenario without storing it; 422 names every bad field",
+)
 async def validate(request: Request, scenarios: Scenarios, _: Viewer) -> dict[str, Any]:
     text = await _text(request)
-    try:
-        sc = scenarios.parse(text, "body")
+    try:  # parsing and validating is CPU work: off the event loop
+        sc = await run_in_threadpool(scenarios.parse, text, "body")
     except ScenarioError as exc:
         raise scenario_problems(exc, ("body",)) from None
     return {"valid": True, "name": sc.name, "resolved": resolved_dict(sc)}
 
 
-@router.post("", status_code=201, response_model=ScenarioOut, responses=ERRORS, openapi_extra=SCENARIO_BODY,
-             summary="Upload a scenario (engineer); nothing is stored from a rejected upload")
-async def upload(request: Request, scenarios: Scenarios, _: Engineer,
-                 replace: bool = Query(default=False, description="overwrite an uploaded scenario of that name")
-                 ) -> dict[str, Any]:
+@router.post(
+    "",
+    status_code=201,
+    response_model=ScenarioOut,
+    responses=ERRORS,
+    openapi_extra=SCENARIO_BODY,
+    summary="Upload a scenario (engineer); nothing is stored from a rejected upload",
+)
+async def upload(
+    request: Request,
+    scenarios: Scenarios,
+    _: Engineer,
+    replace: bool = Query(default=False, description="overwrite an uploaded scenario of that name"),
+) -> dict[str, Any]:
     text = await _text(request)
     try:
-        src = scenarios.upload(text, replace=replace)  # a name taken is a Conflict: 409
+        src = await run_in_threadpool(scenarios.upload, text, replace)  # a name taken is a Conflict: 409
     except ScenarioError as exc:
         raise scenario_problems(exc, ("body",)) from None
-    return {"text": src.text, "resolved": None, **scenarios.describe(src)}
+    return {"text": src.text, "resolved": None, **await run_in_threadpool(scenarios.describe, src)}

@@ -22,9 +22,9 @@ from idopt.plant import Observation
 
 
 class Settings(BaseModel):
-    """Base of a policy's settings: its section of the scenario (no unknown fields)."""
+    """Base of a policy's settings: its section of the scenario (no unknown fields, every number finite)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class OnFailure(StrEnum):
@@ -62,6 +62,8 @@ class CycleContext:
     #: the state x each model's NLP starts from, (M, n_x); None: the model's own steady state at u_k.
     #: The as-coded start (scenario field ``nlp_start: plant_state``) is the noise-free plant state.
     start_states: np.ndarray | None = None
+    #: the input filter gain the engine will apply to the target: u_{k+1} = u_k + gain (u* - u_k)
+    input_gain: float = 1.0
 
     @property
     def u_k(self) -> np.ndarray:
@@ -90,6 +92,8 @@ class Decision:
         details: the policy's own figures (its ``details`` record), or None.
         target_band: (lower, upper) of the targets the policy weighed, each shape (n_u,), or None
             (JSDR: the optima over its alphas; the engine records them filtered as ``u_band``).
+        input_gain: the filter gain to apply to this target instead of the engine's (1: the whole
+            move, an exploring JSDR target with ``input_filter: skip_exploring``); None: the engine's.
         stop: the run must stop (``on_solver_failure: stop``, or JSDR under ``apply_returned``).
     """
 
@@ -99,6 +103,7 @@ class Decision:
     seconds: float = 0.0
     details: Record | None = None
     target_band: tuple[np.ndarray, np.ndarray] | None = None
+    input_gain: float | None = None
     stop: bool = False
 
 
@@ -156,6 +161,9 @@ class PolicySpec:
         details: the record of its per-cycle figures (a :class:`idopt.data.Record` with a
             ``kind`` field equal to ``name``).
         description: one line for users.
+        identifies_by_belief: whether the policy's identification is the belief's most probable
+            model; a policy that identifies otherwise (the baseline) still reports a belief, as a
+            monitor only (``CycleRecord.belief_monitor_only``).
     """
 
     name: str
@@ -163,3 +171,4 @@ class PolicySpec:
     details: type[Record]
     settings: type[Settings] | None = None
     description: str = ""
+    identifies_by_belief: bool = True
