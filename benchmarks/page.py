@@ -7,7 +7,8 @@ page watches it at 1366x768. Measured in the page:
   from the first cycle to the last: count, total, max;
 * commit-to-screen per cycle message: from the service's commit (``committed_at`` in the message)
   to the first animation frame after every chart on screen has drawn it (the end of a drawing
-  round that began after the message arrived; the frame it is painted in); p50, p95, max. Both clocks are this machine's.
+  round that began after the message arrived; the frame it is painted in); p50, p95, max.
+  Both clocks are this machine's.
 
     python benchmarks/page.py [--pace 8] [--scenario subsea_repairs] [--algorithm ecm] [--cycles N] [--profile]
 
