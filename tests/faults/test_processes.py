@@ -51,7 +51,9 @@ def test_a_dead_worker_process_fails_its_runs_with_an_alarm_and_the_service_goes
         (alarm,) = [
             a for a in api.get("/api/alarms", params={"run_id": run["id"]}).json() if a["kind"] == "worker_failed"
         ]
-        assert alarm["priority"] == "high" and alarm["state"] == "unacknowledged" and str(worker) in alarm["message"]
+        # the run has ended, so its alarm has returned to normal, and it waits for an acknowledgement
+        assert alarm["priority"] == "high" and alarm["state"] == "rtn_unacknowledged"
+        assert str(worker) in alarm["message"]
         assert api.get("/readyz").status_code == 200
         # A new process takes the next run, which steps to its end.
         other = api.post(

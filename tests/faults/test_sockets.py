@@ -142,7 +142,8 @@ def test_tokens_stay_out_of_the_logs(running):
     opcode, payload = client.frame()
     assert opcode == CLOSE and int.from_bytes(payload[:2], "big") == 4401
     client.close()
-    assert httpx.get(f"{server.url}/api/runs?token={token}", timeout=10).status_code == 401
+    in_url = httpx.get(f"{server.url}/api/runs?token={token}", timeout=10)  # no such parameter: refused
+    assert in_url.status_code == 422 and "token" in in_url.text and token not in in_url.text
     assert (
         httpx.get(f"{server.url}/api/runs", headers={"authorization": f"Bearer {token}"}, timeout=10).status_code == 200
     )
