@@ -148,10 +148,13 @@ start() {
 }
 
 # token NAME: the engineer token the container generated and logged (no IDOPT_TOKENS given)
-token() {
-  local t
-  t="$(pm logs "$1" 2>&1 | grep -o '#token=[A-Za-z0-9_-]*' | tail -n 1 | cut -d= -f2)"
-  [ -n "$t" ] || { pm logs "$1" | tail -n 20; fail "$1 logged no token URL"; }
+token() {  # the bootstrap token's URL is in a file the service names in its log (never the token itself)
+  local path t
+  path="$(pm logs "$1" 2>&1 | grep -o 'its URL is in [^ ]*' | tail -n 1 | cut -d' ' -f5)"
+  [ -n "$path" ] || path=/data/bootstrap-token  # a later server on the same volume: the first one's file
+  t="$(pm exec "$1" cat "$path" 2>/dev/null | grep -o '#token=[A-Za-z0-9_-]*' | tail -n 1 | cut -d= -f2)"
+  [ -n "$t" ] || { pm logs "$1" | tail -n 20; fail "$1 wrote no token URL (looked in $path)"; }
+  pm logs "$1" 2>&1 | grep -q "$t" && fail "$1 logged its token"
   echo "$t"
 }
 

@@ -325,12 +325,31 @@ def mean_ci(values: list[float]) -> dict:
 
 
 def aggregate(rows: list[dict]) -> dict[str, dict[str, dict]]:
-    """Per group (``group`` key of each row) and metric: :func:`mean_ci` over the rows."""
+    """Per group (``group`` key of each row) and metric: :func:`mean_ci` over the rows (descriptive).
+
+    A time to an event (``label_delay_*``, ``held_from_cycle``, ``shutdown_cycle``) also gets its
+    Kaplan-Meier median with a 95 % interval and the count of runs with the event (``km_*``,
+    ``events``, ``at_risk``): the mean over the runs that reach the event is not an estimate of
+    anything when some runs never do.
+    """
+    from idopt.study.statistics import censoring_metric, survival_of
+
     groups: dict[str, list[dict]] = {}
     for row in rows:
-        groups.setdefault(row["group"], []).append(row["metrics"])
+        groups.setdefault(row["group"], []).append(row)
     out = {}
-    for group, metrics in groups.items():
+    for group, grows in groups.items():
+        metrics = [r["metrics"] for r in grows]
         names = sorted({k for m in metrics for k in m})
         out[group] = {k: mean_ci([m.get(k, math.nan) for m in metrics]) for k in names}
+        for k in names:
+            if censoring_metric(k) is not None:
+                km = survival_of(grows, k)
+                out[group][k].update(
+                    km_median=km.median,
+                    km_low=km.median_low,
+                    km_high=km.median_high,
+                    events=km.events,
+                    at_risk=km.n,
+                )
     return out
