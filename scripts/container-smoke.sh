@@ -150,11 +150,11 @@ start() {
 # token NAME: the engineer token the container generated and logged (no IDOPT_TOKENS given)
 token() {  # the bootstrap token's URL is in a file the service names in its log (never the token itself)
   local path t
-  path="$(pm logs "$1" 2>&1 | grep -o 'its URL is in [^ ]*' | tail -n 1 | cut -d' ' -f5)"
+  path="$(pm logs "$1" 2>&1 | grep -o 'its URL is in [^ ]*' | tail -n 1 | cut -d' ' -f5 || true)"
   [ -n "$path" ] || path=/data/bootstrap-token  # a later server on the same volume: the first one's file
-  t="$(pm exec "$1" cat "$path" 2>/dev/null | grep -o '#token=[A-Za-z0-9_-]*' | tail -n 1 | cut -d= -f2)"
+  t="$(pm exec "$1" cat "$path" 2>/dev/null | grep -o '#token=[A-Za-z0-9_-]*' | tail -n 1 | cut -d= -f2 || true)"
   [ -n "$t" ] || { pm logs "$1" | tail -n 20; fail "$1 wrote no token URL (looked in $path)"; }
-  pm logs "$1" 2>&1 | grep -q "$t" && fail "$1 logged its token"
+  if pm logs "$1" 2>&1 | grep -qF "$t"; then fail "$1 logged its token"; fi
   echo "$t"
 }
 
@@ -188,7 +188,7 @@ export TOKEN
 TOKEN="$(token "$first")"
 base_url="http://127.0.0.1:$port"
 ( TOKEN='' http GET "$base_url/api/runs" >/dev/null 2>&1 ) && fail "the API answered without the token"
-http GET "$base_url/" | grep -q '<title>idopt · operator</title>' || fail "the page's HTML is not served"
+http GET "$base_url/" | grep -q '<title>idopt · operator console</title>' || fail "the page's HTML is not served"
 plotly_bytes="$(http GET "$base_url/vendor/plotly.min.js" | wc -c)"
 [ "$plotly_bytes" -gt 1000000 ] || fail "plotly.js is not served ($plotly_bytes bytes)"
 say "the page and plotly.js ($plotly_bytes bytes) are served; the API needs the logged token"

@@ -8,7 +8,6 @@ import logging
 import os
 import sys
 from collections.abc import AsyncIterator
-from pathlib import Path
 
 from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
@@ -164,8 +163,9 @@ def _bootstrap_token(settings: ServiceSettings, tokens: TokenService, host: str,
     names = {t.name for t in tokens.list()}
     name = next(n for n in ("bootstrap", *(f"bootstrap-{i}" for i in range(2, 10_000))) if n not in names)
     token = tokens.create(name, Role.engineer)
-    folder = settings.data_dir if settings.database_url is None else Path(".")
-    path = (folder / BOOTSTRAP_FILE).resolve()
+    # the data directory also with PostgreSQL: the one folder the service may write (the image's /data)
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    path = (settings.data_dir / BOOTSTRAP_FILE).resolve()
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w") as f:
         f.write(f"http://<this host>:{port}/#token={token}\n")
