@@ -59,6 +59,25 @@ JSDR_STEPS = (
     Step("alpha", "8", "JSDR alpha rule -> least V*(alpha) over {0.05, 0.95}", ("jsdr.alpha",), ("jsdr",)),
 )
 
+#: steps both case studies take the same way
+NLP_START = Step("nlp_start", "14", "solver start: noise-free plant state -> each model's own state", ("nlp_start",))
+MODEL_STEPS = (
+    Step(
+        "total_modifier",
+        "2",
+        "baseline total modifier: squared -> Frobenius norms (Eq. 7)",
+        ("baseline.total_modifier",),
+        ("baseline",),
+    ),
+    Step(
+        "covariance",
+        "3",
+        "covariance: recorded matrix -> estimated from 100 observations",
+        ("covariance",),
+        ("ecm", "jsdr"),
+    ),
+)
+
 STEPS: dict[str, tuple[Step, ...]] = {
     "subsea": (
         Step(
@@ -79,24 +98,11 @@ STEPS: dict[str, tuple[Step, ...]] = {
             "known disturbance: optimize for cycle k -> for cycle k + 1",
             ("feedforward_disturbance",),
         ),
-        Step("nlp_start", "14", "solver start: noise-free plant state -> each model's own state", ("nlp_start",)),
+        NLP_START,
         Step(
             "solver_failure", "16", "a failed NLP: stop the run -> hold the input with an alarm", ("on_solver_failure",)
         ),
-        Step(
-            "total_modifier",
-            "2",
-            "baseline total modifier: squared -> Frobenius norms (Eq. 7)",
-            ("baseline.total_modifier",),
-            ("baseline",),
-        ),
-        Step(
-            "covariance",
-            "3",
-            "covariance: recorded matrix -> estimated from 100 observations",
-            ("covariance",),
-            ("ecm", "jsdr"),
-        ),
+        *MODEL_STEPS,
         Step(
             "belief",
             "4",
@@ -116,27 +122,14 @@ STEPS: dict[str, tuple[Step, ...]] = {
             (),
         ),
         Step("impurity", "10", "impurity C_D,in: true plant -> running mean of the measured C_D", ("plant.impurity",)),
-        Step("nlp_start", "14", "solver start: noise-free plant state -> each model's own state", ("nlp_start",)),
+        NLP_START,
         Step(
             "solver_failure",
             "16",
             "a failed NLP: apply IPOPT's returned point (JSDR: stop) -> hold the input with an alarm",
             ("on_solver_failure",),
         ),
-        Step(
-            "total_modifier",
-            "2",
-            "baseline total modifier: squared -> Frobenius norms (Eq. 7)",
-            ("baseline.total_modifier",),
-            ("baseline",),
-        ),
-        Step(
-            "covariance",
-            "3",
-            "covariance: recorded matrix -> estimated from 100 observations",
-            ("covariance",),
-            ("ecm", "jsdr"),
-        ),
+        *MODEL_STEPS,
         Step(
             "signs",
             "5",
