@@ -86,7 +86,7 @@ def test_premature_shutdown_is_judged_by_the_plant(reference):
     m = run_metrics(result)
     assert m["shutdown_cycle"] == 160
     assert m["shutdown_plant_weight"] == pytest.approx(2.033333 + (3.666667 - 2.033333) * 9 / 49, rel=1e-4)
-    assert m["premature_shutdown_plant"] == 0.0 and m["label_false_shutdown"] == 1.0  # the label-based one says false
+    assert m["premature_shutdown"] == 0.0 and m["label_false_shutdown"] == 1.0  # the label-based one says false
     assert m["last_operating_cycle"] == 160 and m["followup_D2"] == 160 - 151
     assert not math.isnan(m["label_delay_D2"])
 

@@ -17,7 +17,7 @@ TABLE_METRICS = {
         ("shutdown_cycle", "shutdown"),
         ("label_delay_D1", "D1 delay"),
         ("label_delay_D2", "D2 delay"),
-        ("premature_shutdown_plant", "premature"),
+        ("premature_shutdown", "premature"),
         ("mean_economic_gap", "gap"),
     ),
     "cstr": (
@@ -72,7 +72,7 @@ def seeded_cell(rows: list[dict], metric: str) -> str:
     vals = [v for v in vals if _finite(v)]
     if not vals:
         return "-"
-    if metric == "premature_shutdown_plant":
+    if metric == "premature_shutdown":
         return f"{int(sum(vals))}/{len(vals)}"
     return _num(sum(vals) / len(vals), 3)
 

@@ -139,15 +139,7 @@ def plant_metrics(result: RunResult, settle: int) -> dict:
         m[f"time_to_identify_{model}"] = (holds - span[0].cycle) if holds is not None else math.nan
     if result.shutdown_model is not None:
         shutdown = result.shutdown_cycle
-        record = next((c for c in result.cycles if c.cycle == shutdown), None)
-        weight = (
-            record.truth.health.get(result.shutdown_model) if record is not None and record.truth is not None else None
-        )
         crossing = next((c.cycle for c, d in scored if d == result.shutdown_model), None)
-        if shutdown is None:
-            m["premature_shutdown"] = 0.0
-        elif weight is not None:
-            m["premature_shutdown"] = float(weight < 0.5)
         m["shutdown_after_crossing"] = (
             shutdown - crossing if shutdown is not None and crossing is not None else math.nan
         )
@@ -265,7 +257,7 @@ def followup_metrics(result: RunResult) -> dict:
       the censoring time of ``delay_<S>`` when S is never identified.
     * ``shutdown_plant_weight``: the plant's blend weight of the shutdown model at the shutdown
       cycle (``truth.health``; above 1 where a schedule extrapolates beyond the model).
-    * ``premature_shutdown_plant``: 1 if the plant was shut down while that weight was below 0.5,
+    * ``premature_shutdown``: 1 if the plant was shut down while that weight was below 0.5,
       else 0 (also 0 without a shutdown); absent when the records carry no plant health.
     """
     cycles = result.cycles
@@ -282,7 +274,7 @@ def followup_metrics(result: RunResult) -> dict:
         at = next((c for c in cycles if c.cycle == result.shutdown_cycle), None)
         weight = at.truth.health.get(model, 0.0) if at is not None and at.truth is not None else math.nan
         m["shutdown_plant_weight"] = weight
-        m["premature_shutdown_plant"] = float(result.shutdown_cycle is not None and weight < 0.5)
+        m["premature_shutdown"] = float(result.shutdown_cycle is not None and weight < 0.5)
     return m
 
 

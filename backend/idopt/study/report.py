@@ -26,7 +26,7 @@ DESCRIPTIONS = {
     "fraction_correct": "fraction of operating cycles identifying the plant's dominant model (largest true weight)",
     "fraction_correct_after_settle": "the same, after the settling cycles",
     "held_from_cycle": "cycle from which the final dominant model is identified to the end",
-    "premature_shutdown": "shutdown while the plant's true weight of the shutdown model was below 0.5",
+    "premature_shutdown": "shutdown while the plant's true weight of the shutdown model was below 0.5 (0 if none)",
     "shutdown_after_crossing": "cycles from the shutdown model becoming dominant to the shutdown (negative: before)",
     "shutdown_cycle": "cycle of the N-th consecutive shutdown-state identification",
     "mean_economic_gap": "mean phi_true - phi* over the run's own operating cycles (runs that shut down "
@@ -54,7 +54,6 @@ DESCRIPTIONS = {
     "alpha_exploring_cycles": "labels: JSDR cycles whose applied alpha is below 0.5 (the rule's label, not a move)",
     "seconds_per_cycle": "wall-clock seconds per cycle (not deterministic)",
     "shutdown_plant_weight": "the plant's blend weight of the shutdown model at the shutdown (truth.health)",
-    "premature_shutdown_plant": "shut down while the plant's weight of the shutdown model was below 0.5 (0 if none)",
 }
 #: bookkeeping metrics (censoring times), in the CSV but not in the tables
 HIDDEN = ("last_operating_cycle", "followup_")

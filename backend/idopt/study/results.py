@@ -368,8 +368,7 @@ def claims(jobs: dict[str, Job | None], fig: dict[str, str]) -> list[Claim]:
             )
         )
         prem = {
-            a: [r["metrics"].get("premature_shutdown_plant") for r in _rows(head, a)]
-            for a in ("baseline", "ecm", "jsdr")
+            a: [r["metrics"].get("premature_shutdown") for r in _rows(head, a)] for a in ("baseline", "ecm", "jsdr")
         }
         counts = {a: (int(sum(v for v in vs if _ok(v))), sum(1 for v in vs if _ok(v))) for a, vs in prem.items()}
         jsdr_only = counts["jsdr"][0] == 0 and counts["baseline"][0] > 0 and counts["ecm"][0] > 0
@@ -513,7 +512,7 @@ SENSITIVITY_METRICS = {
         ("label_delay_D1", "D1 delay"),
         ("label_delay_D2", "D2 delay"),
         ("shutdown_cycle", "shutdown"),
-        ("premature_shutdown_plant", "premature"),
+        ("premature_shutdown", "premature"),
         ("label_false_identifications", "false ids"),
         ("mean_economic_gap", "gap"),
     ),
@@ -539,7 +538,7 @@ def sensitivity_markdown(job: Job) -> str:
             stat = summary[g].get(m)
             if stat is None:
                 cells.append("-")
-            elif m == "premature_shutdown_plant":
+            elif m == "premature_shutdown":
                 cells.append(f"{round(stat['mean'] * stat['n'])}/{stat['n']}" if stat["n"] else "-")
             else:
                 cells.append(fmt(stat, 3))
@@ -777,7 +776,7 @@ KEY_METRICS = (
     "label_delay_D1",
     "label_delay_D2",
     "shutdown_cycle",
-    "premature_shutdown_plant",
+    "premature_shutdown",
     "mean_economic_gap",
     "total_production",
 )

@@ -279,7 +279,7 @@ def event_times(rows: list[dict], metric: str) -> tuple[list[float], list[bool],
         m = r["metrics"]
         value = m.get(metric)
         if metric == "shutdown_cycle":
-            if "label_false_shutdown" not in m and "premature_shutdown_plant" not in m:
+            if "label_false_shutdown" not in m and "premature_shutdown" not in m:
                 continue  # the case has no shutdown rule
         elif metric not in m:
             continue
