@@ -14,6 +14,10 @@ page watches it at 1366x768. Measured in the page:
 
   ``--profile`` also times, in the page, every Plotly call (per chart and call) and every animation
   frame callback, and prints where the main thread's time went.
+  ``--trace`` records Chromium's timeline (devtools.timeline) and a V8 CPU profile of the page and
+  prints the renderer main thread's time by kind (script, style, layout, paint, GC) and the
+  functions with the most self time; ``--plotly-src plotly.js`` serves that (unminified, same
+  version) build in place of plotly.min.js so that the functions have their names.
 
 * CPU seconds the browser's processes (renderer, GPU, browser) and the service used over the
   run, per cycle: the page's own cost, which a loaded machine does not inflate the way it inflates
@@ -92,6 +96,52 @@ PROFILE = """() => {
 }"""
 
 
+def main_thread_time(trace: dict) -> dict[str, float]:
+    """Exclusive time (ms) per timeline event name on the busiest renderer main thread."""
+    names = {
+        (e["pid"], e["tid"])
+        for e in trace["traceEvents"]
+        if e.get("ph") == "M" and e.get("name") == "thread_name" and e["args"].get("name") == "CrRendererMain"
+    }
+    by_thread: dict[tuple[int, int], list[dict]] = {}
+    for e in trace["traceEvents"]:
+        if e.get("ph") == "X" and (e["pid"], e["tid"]) in names and "dur" in e:
+            by_thread.setdefault((e["pid"], e["tid"]), []).append(e)
+    events = max(by_thread.values(), key=lambda ev: sum(e["dur"] for e in ev if e["name"] == "RunTask"))
+    events.sort(key=lambda e: (e["ts"], -e["dur"]))
+    out: dict[str, float] = {}
+    stack: list[dict] = []
+    for e in events:
+        while stack and stack[-1]["ts"] + stack[-1]["dur"] <= e["ts"]:
+            stack.pop()
+        if stack:
+            out[stack[-1]["name"]] = out.get(stack[-1]["name"], 0.0) - e["dur"] / 1000
+        out[e["name"]] = out.get(e["name"], 0.0) + e["dur"] / 1000
+        stack.append(e)
+    return out
+
+
+def profile_times(profile: dict) -> tuple[dict[str, float], dict[str, float]]:
+    """Self and total (self and callees) time (ms) per function (name file:line) of a V8 CPU profile."""
+
+    def name(f: dict) -> str:
+        return f"{f['functionName'] or '(anonymous)'} {f['url'].rsplit('/', 1)[-1]}:{f['lineNumber'] + 1}"
+
+    names = {n["id"]: name(n["callFrame"]) for n in profile["nodes"]}
+    parent = {c: n["id"] for n in profile["nodes"] for c in n.get("children", [])}
+    own: dict[str, float] = {}
+    total: dict[str, float] = {}
+    for node, dt in zip(profile["samples"], profile["timeDeltas"], strict=True):
+        own[names[node]] = own.get(names[node], 0.0) + dt / 1000
+        seen = set()
+        while node is not None:
+            if names[node] not in seen:
+                seen.add(names[node])
+                total[names[node]] = total.get(names[node], 0.0) + dt / 1000
+            node = parent.get(node)
+    return own, total
+
+
 def summary(ms: list[float]) -> str:
     """count, total, p50, p95, max of durations in ms."""
     d = sorted(ms)
@@ -108,6 +158,8 @@ def main() -> int:
     ap.add_argument("--width", type=int, default=1366)
     ap.add_argument("--height", type=int, default=768)
     ap.add_argument("--profile", action="store_true", help="time each Plotly call and animation frame")
+    ap.add_argument("--trace", action="store_true", help="main-thread time by kind and function (Chromium)")
+    ap.add_argument("--plotly-src", type=Path, help="with --trace: an unminified plotly.js of the same version")
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -123,6 +175,9 @@ def main() -> int:
                 page = browser.new_page(viewport={"width": args.width, "height": args.height})
                 errors: list[str] = []
                 page.on("pageerror", lambda exc: errors.append(str(exc)))
+                if args.plotly_src:
+                    src = args.plotly_src.read_bytes()
+                    page.route("**/vendor/plotly.min.js", lambda r: r.fulfill(body=src, content_type="text/javascript"))
                 page.goto(f"{srv.url}/?run={run['id']}")
                 page.wait_for_function("() => document.body.dataset.ready === 'true'", timeout=60_000)
                 page.wait_for_function("() => window.idoptPage.state().connection === 'open'", timeout=60_000)
@@ -132,6 +187,13 @@ def main() -> int:
                 browsers = chromium_processes()
                 server = psutil.Process(srv.proc.pid)
                 cpu0 = {p.pid: own_cpu_seconds(p) for p in browsers}, tree_cpu_seconds(server)
+                if args.trace:
+                    cdp = page.context.new_cdp_session(page)
+                    cdp.send("Profiler.enable")
+                    cdp.send("Profiler.setSamplingInterval", {"interval": 1000})
+                    cdp.send("Profiler.start")
+                    trace_file = Path(tmp) / "trace.json"
+                    browser.start_tracing(page=page, path=str(trace_file), categories=["devtools.timeline"])
                 load0 = psutil.getloadavg()[0]
                 started = time.monotonic()
                 assert client.post(f"/api/runs/{run['id']}/start").status_code == 200
@@ -146,6 +208,10 @@ def main() -> int:
                 browser_cpu = sum(max(0.0, own_cpu_seconds(p) - cpu0[0][p.pid]) for p in browsers)
                 server_cpu = tree_cpu_seconds(server) - cpu0[1]
                 load1 = psutil.getloadavg()[0]
+                if args.trace:
+                    cpu_profile = cdp.send("Profiler.stop")["profile"]
+                    browser.stop_tracing()
+                    timeline = main_thread_time(json.loads(trace_file.read_text()))
                 client.post(f"/api/runs/{run['id']}/stop")
                 page.wait_for_timeout(500)
                 tasks = page.evaluate("window.__longtasks")
@@ -171,7 +237,7 @@ def main() -> int:
     )
     print(
         f"belief chart: {state['beliefPoints']} records drawn as {state['beliefPlotted']} points; "
-        f"{state['renders']} frames drawn"
+        f"{state['renders']} frames drawn; on screen: {[c['chart'] for c in state['charts'] if c['onScreen']]}"
     )
     print(
         f"CPU: Chromium {browser_cpu:.1f} s ({1000 * browser_cpu / horizon:.1f} ms a cycle, "
@@ -183,6 +249,17 @@ def main() -> int:
         print(f"animation frames: {summary(frames)}")
         for key in sorted(calls, key=lambda k: -sum(calls[k])):
             print(f"  {key:32s} {summary(calls[key])}")
+    if args.trace:
+        busy = sum(v for k, v in timeline.items())
+        print(f"renderer main thread: {busy:.0f} ms in timeline events over {wall:.0f} s; exclusive time by event:")
+        for name, ms in sorted(timeline.items(), key=lambda kv: -kv[1])[:14]:
+            print(f"  {name:28s} {ms:9.0f} ms {100 * ms / busy:5.1f} %")
+        own, total = profile_times(cpu_profile)
+        busy = sum(ms for name, ms in own.items() if not name.startswith("(idle)"))
+        for title, times, n in (("self", own, 25), ("total (with callees)", total, 45)):
+            print(f"V8 CPU profile: {busy:.0f} ms busy; {title} time by function:")
+            for name, ms in sorted(times.items(), key=lambda kv: -kv[1])[:n]:
+                print(f"  {name[:70]:70s} {ms:8.0f} ms {100 * ms / busy:5.1f} %")
     print(
         json.dumps(
             {

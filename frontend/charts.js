@@ -14,6 +14,8 @@
 // A chart is a list of "series": a Plotly trace plus how to get its points from a run's records.
 // A series remembers how many records it has drawn; appending draws the rest.
 
+import { algorithm } from "./consts.js";
+
 /** @typedef {import("./types/cycle").CycleRecord} CycleRecord */
 /** @typedef {import("./types/api").RunOut} RunOut */
 /** @typedef {import("./types/api").CaseInfo} CaseInfo */
@@ -62,8 +64,12 @@ const MIN_SHARE = 0.35;
  * nothing to the line, and each is an SVG node that Plotly redraws (half the cost of a chart). */
 const MARKER_LIMIT = 80;
 
-/** A trace's mode for ``n`` points. @param {Record<string, any>} trace @param {number} n */
-const modeFor = (trace, n) => (trace.mode === "lines+markers" && n > MARKER_LIMIT ? "lines" : trace.mode);
+/** A series' mode for ``n`` points: past MARKER_LIMIT its ``longMode``, a line without markers.
+ * @param {Series} series @param {number} n */
+function modeFor(series, n) {
+  if (n <= MARKER_LIMIT) return series.trace.mode;
+  return series.longMode || (series.trace.mode === "lines+markers" ? "lines" : series.trace.mode);
+}
 
 /** @param {string} algorithm */
 export function algoStyle(algorithm) {
@@ -115,7 +121,11 @@ const constrainedName = (name) => name.replace(/_(min|max|lower|upper)$/, "");
  * @property {() => number} available
  * @property {(i: number) => [number, number | null] | null} point
  * @property {boolean} [sparse]  few points (labels): never decimated
+ * @property {string} [longMode]  the trace's mode past MARKER_LIMIT points (default: no markers)
  * @property {boolean} [tail]  the last point drawn is the newest record's, off the stride
+ * @property {() => Record<string, any>} [whole]  an overlay: all its points ({x, y, ...: the
+ *   trace's arrays}) from all the records (few points, replaced when they change)
+ * @property {string} [key]  the overlay's points as drawn
  */
 
 /** A series over a run's records: y(record) (null: a gap), x(record) (default: its cycle),
@@ -123,11 +133,11 @@ const constrainedName = (name) => name.replace(/_(min|max|lower|upper)$/, "");
  * @param {RunView} run @param {Record<string, any>} trace
  * @param {(r: CycleRecord, i: number) => number | null | undefined} y
  * @param {{x?: (r: CycleRecord) => number, include?: (r: CycleRecord, i: number) => boolean,
- *   sparse?: boolean}} [opts]
+ *   sparse?: boolean, longMode?: string}} [opts]
  * @returns {Series} */
 function recordSeries(run, trace, y, opts = {}) {
   return {
-    trace, drawn: 0, sparse: opts.sparse,
+    trace, drawn: 0, sparse: opts.sparse, longMode: opts.longMode,
     available: () => run.records.length,
     point(i) {
       const r = run.records[i];
@@ -150,6 +160,14 @@ function diffSeries(run, base, trace) {
       return [r.cycle, a !== null && c !== null ? a - c : null];
     },
   };
+}
+
+/** An overlay drawn from all of a run's records at once (bands, lines): a trace, not layout shapes,
+ * so that a change is data (Plotly lays out shapes and their labels anew at every redraw).
+ * @param {RunView} run @param {Record<string, any>} trace
+ * @param {() => Record<string, any>} whole @returns {Series} */
+function overlaySeries(run, trace, whole) {
+  return { trace, drawn: 0, available: () => run.records.length, point: () => null, whole, key: "" };
 }
 
 /** A fixed line (x[i], y[i]): a reference drawn as a trace rather than a shape, so that its axis
@@ -202,6 +220,7 @@ function baseLayout(title, height, horizon) {
     xaxis: {
       title: { text: CYCLE_AXIS, standoff: 6 }, range: [0.5, horizon + 1.5], autorange: false,
       gridcolor: "#d2d2d2", zeroline: false, linecolor: "#444", ticks: "outside", mirror: true, showline: true,
+      ticklabeloverflow: "allow", // "hide past div" measures every tick label at every redraw
     },
     shapes: [],
     annotations: [],
@@ -212,7 +231,8 @@ function baseLayout(title, height, horizon) {
 function yAxis(title, domain, extra = {}) {
   return {
     title: { text: title, standoff: 4 }, domain, gridcolor: "#d2d2d2", zeroline: false, linecolor: "#444",
-    ticks: "outside", mirror: true, showline: true, automargin: true, exponentformat: "e", ...extra,
+    ticks: "outside", mirror: true, showline: true, automargin: true, exponentformat: "e", ticklabeloverflow: "allow",
+    ...extra,
   };
 }
 
@@ -263,57 +283,107 @@ function plantStates(run) {
 
 /** The plant's true state as a band above the belief stack: one thick line per state through the
  * cycles the records say the plant was in it (``true_state`` of each record, so a repair shows a
- * renewed plant), labelled where each stretch begins. Traces, not shapes: a new cycle extends them.
+ * renewed plant), and one text trace labelling each stretch where it begins (per-point text on the
+ * bands would make Plotly lay out a text node for every cycle at every redraw). Traces, not shapes:
+ * a new cycle extends them.
  * @param {RunView} run @param {Record<string, string>} colours @param {string[]} states @returns {Series[]} */
 function trueStateSeries(run, colours, states) {
-  return states.map((state) => {
+  const colourOf = (/** @type {string} */ state) => {
     const parts = state.split("->");
-    const colour = colours[parts[parts.length - 1]] || MUTED.grey;
-    const blend = parts.length > 1;
-    const inState = (/** @type {CycleRecord | undefined} */ r) => Boolean(r && running(r) && r.true_state === state);
-    // The band itself (a line through the cycles in this state) and, as a trace of its own with a
-    // point only where a stretch begins, its label: per-point text on the band would make Plotly
-    // lay out a text node for every cycle at every redraw.
-    return [recordSeries(run, {
+    return { colour: colours[parts[parts.length - 1]] || MUTED.grey, blend: parts.length > 1 };
+  };
+  const stateOf = (/** @type {CycleRecord | undefined} */ r) => (r && running(r) && r.true_state) || null;
+  const bands = states.map((state) => {
+    const { colour, blend } = colourOf(state);
+    return recordSeries(run, {
       type: "scatter", mode: "lines", name: `true state ${pretty(state)}`, showlegend: false,
       line: { color: blend ? rgba(colour, 0.45) : colour, width: 13 }, connectgaps: false,
       hovertemplate: `true state: ${pretty(state)}<extra>cycle %{x}</extra>`,
       meta: { band: state },
-    }, (r) => (inState(r) ? TRUE_STATE_Y : null)), recordSeries(run, {
-      type: "scatter", mode: "text", name: `true state ${pretty(state)} label`, showlegend: false,
-      text: pretty(state), textposition: "middle right", hoverinfo: "skip",
-      textfont: { size: 10, color: blend ? "#000000" : inkOn(colour) },
-    }, () => TRUE_STATE_Y, { include: (r, i) => inState(r) && !inState(run.records[i - 1]), sparse: true })];
-  }).flat();
+    }, (r) => (stateOf(r) === state ? TRUE_STATE_Y : null));
+  });
+  const labels = overlaySeries(run, {
+    type: "scatter", mode: "text", name: "true state labels", showlegend: false, textposition: "middle right",
+    hoverinfo: "skip", textfont: { size: 10 }, meta: { overlay: "true-state-labels" },
+  }, () => {
+    /** @type {Record<string, any[]>} */
+    const w = { x: [], y: [], text: [], "textfont.color": [] };
+    run.records.forEach((r, i) => {
+      const state = stateOf(r);
+      if (!state || state === stateOf(run.records[i - 1])) return;
+      const { colour, blend } = colourOf(state);
+      w.x.push(r.cycle);
+      w.y.push(TRUE_STATE_Y);
+      w.text.push(pretty(state));
+      w["textfont.color"].push(blend ? "#000000" : inkOn(colour));
+    });
+    const { "textfont.color": color, ...rest } = w;
+    return { ...rest, textfont: { size: 10, color } };
+  });
+  return [...bands, labels];
 }
 
-/** Dashed lines where the unit was replaced (the record's ``plant_cycle`` restarted at 1).
- * @param {RunView} run */
-function repairShapes(run) {
-  const shapes = [];
+/** The cycles at which the unit was replaced (the record's ``plant_cycle`` restarted at 1).
+ * @param {RunView} run @returns {number[]} */
+function repairCycles(run) {
+  const out = [];
   for (let i = 1; i < run.records.length; i += 1) {
     const r = run.records[i];
-    if (r.plant_cycle === 1 && run.records[i - 1].plant_cycle !== 1) {
-      shapes.push({
-        type: "line", xref: "x", yref: "paper", x0: r.cycle - 0.5, x1: r.cycle - 0.5, y0: 0, y1: 1,
-        line: { color: "#000", width: 1.6, dash: "dash" }, layer: "above", name: "unit-replaced",
-        label: { text: "unit replaced", font: { size: 10, color: "#000" }, textposition: "end", textangle: -90,
-          xanchor: "right" },
-      });
-    }
+    if (r.plant_cycle === 1 && run.records[i - 1].plant_cycle !== 1) out.push(r.cycle);
   }
-  return shapes;
+  return out;
 }
 
-/** Grey bands over the cycles the plant was shut down (from the records).
- * @param {RunView} run @param {boolean} [label] @param {string} [position] */
-function shutdownShapes(run, label = true, position = "middle center") {
-  return segments(run.records, (r) => (r.plant_state === "shutdown" ? "shutdown" : null)).map((seg) => ({
+/** The stretches of cycles the plant was shut down (from the records). @param {RunView} run */
+const shutdownStretches = (run) => segments(run.records, (r) => (r.plant_state === "shutdown" ? "shutdown" : null));
+
+const SHUTDOWN_FILL = "rgba(60,60,60,0.18)";
+
+/** The belief chart's overlays from the records, as traces over its fixed y range [0, top]: grey
+ * bands where the plant was shut down, a dashed line where the unit was replaced. Named in the
+ * legend (once there is one), no label per band or line: each label is text Plotly lays out at
+ * every redraw.
+ * @param {RunView} run @param {number} top @param {boolean} legend @returns {Series[]} */
+function overlayTraces(run, top, legend) {
+  return [overlaySeries(run, {
+    type: "scatter", mode: "lines", name: "plant shut down", fill: "toself", fillcolor: SHUTDOWN_FILL,
+    line: { width: 0, color: SHUTDOWN_FILL }, showlegend: legend, legendrank: 2000, hoverinfo: "skip",
+    meta: { overlay: "shutdown" },
+  }, () => {
+    /** @type {(number | null)[]} */
+    const x = [];
+    /** @type {(number | null)[]} */
+    const y = [];
+    for (const seg of shutdownStretches(run)) {
+      const a = seg.from - 0.5, b = seg.to + 0.5;
+      x.push(a, a, b, b, a, null);
+      y.push(0, top, top, 0, 0, null);
+    }
+    return { x, y, showlegend: legend && x.length > 0 };
+  }), overlaySeries(run, {
+    type: "scatter", mode: "lines", name: "unit replaced", line: { color: "#000", width: 1.6, dash: "dash" },
+    showlegend: legend, legendrank: 2001, hoverinfo: "skip", meta: { overlay: "unit-replaced" },
+  }, () => {
+    /** @type {(number | null)[]} */
+    const x = [];
+    /** @type {(number | null)[]} */
+    const y = [];
+    for (const c of repairCycles(run)) {
+      x.push(c - 0.5, c - 0.5, null);
+      y.push(0, top, null);
+    }
+    return { x, y, showlegend: legend && x.length > 0 };
+  })];
+}
+
+/** Grey bands over the cycles the plant was shut down, for charts with several y axes (paper
+ * coordinates): shapes without labels, the first named in the legend.
+ * @param {RunView} run */
+function shutdownShapes(run) {
+  return shutdownStretches(run).map((seg, i) => ({
     type: "rect", xref: "x", yref: "paper", x0: seg.from - 0.5, x1: seg.to + 0.5, y0: 0, y1: 1,
-    fillcolor: "rgba(60,60,60,0.18)", line: { width: 0 }, layer: "below",
-    label: label ? { text: "plant shut down", font: { size: 11, color: "#111" }, textposition: position,
-      textangle: -90 } : undefined,
-    name: "shutdown",
+    fillcolor: SHUTDOWN_FILL, line: { width: 0 }, layer: "below", name: "plant shut down",
+    showlegend: i === 0, legendgroup: "shutdown", legendrank: 2000,
   }));
 }
 
@@ -361,6 +431,8 @@ class Chart {
     this.needsReset = true;
     this.created = false;
     this.stride = 1;
+    /** @type {(() => string) | null} the title, as of the records (read at every rebuild) */
+    this.title = null;
   }
 
   /** Something to draw: new records or a reset. */
@@ -381,6 +453,12 @@ class Chart {
   _rebuild() {
     const stride = this._stride();
     const traces = this.series.map((s) => {
+      if (s.whole) {
+        const w = s.whole();
+        s.drawn = s.available();
+        s.key = JSON.stringify(w);
+        return { ...s.trace, ...w };
+      }
       /** @type {number[]} */
       const x = [];
       /** @type {(number | null)[]} */
@@ -388,12 +466,13 @@ class Chart {
       s.drawn = 0;
       s.tail = false;
       appendPoints(s, x, y, s.available(), stride);
-      return { ...s.trace, mode: modeFor(s.trace, x.length), x, y };
+      return { ...s.trace, mode: modeFor(s, x.length), x, y };
     });
     const dyn = this.dynamicShapes();
     this.shapesKey = JSON.stringify(dyn);
     const layout = structuredClone(this.layout);
     layout.shapes = [...layout.shapes, ...dyn];
+    if (this.title) layout.title.text = this.title();
     this.stride = stride;
     if (!this.created) {
       P().newPlot(this.el, traces, layout, PLOT_CONFIG);
@@ -424,8 +503,18 @@ class Chart {
       this.series.forEach((s, i) => {
         const n = s.available();
         if (n === s.drawn) return;
+        if (s.whole) {
+          const w = s.whole();
+          const key = JSON.stringify(w);
+          if (key !== s.key) {
+            s.key = key;
+            Object.assign(data[i], w);
+          }
+          s.drawn = n;
+          return;
+        }
         appendPoints(s, data[i].x, data[i].y, n, this.stride);
-        data[i].mode = modeFor(s.trace, data[i].x.length);
+        data[i].mode = modeFor(s, data[i].x.length);
       });
       const dyn = this.dynamicShapes();
       const key = JSON.stringify(dyn);
@@ -455,48 +544,67 @@ class Chart {
 
 // ---- chart builders --------------------------------------------------------------------------------
 
+/** How the page names a belief the run's policy does not identify by (the baseline's). */
+export const MONITOR_ONLY = "monitor only (not used by the baseline)";
+
+/** The run's belief is a monitor only: its records say so (``belief_monitor_only``), or the service's
+ * constants say its algorithm does not identify by the belief. @param {RunView} run */
+export function monitorOnly(run) {
+  const last = run.records[run.records.length - 1];
+  if (last && typeof last.belief_monitor_only === "boolean") return last.belief_monitor_only;
+  return !algorithm(run.run.algorithm).uses_belief;
+}
+
 const TRUE_STATE_Y = 1.16;
 const IDENTIFIED_Y = 1.05;
 
 /**
  * @param {HTMLElement} el @param {RunView} run
- * @param {{title: string, legend?: boolean, shutdownLabel?: boolean, onHover?: (cycle: number | null) => void}} opts
+ * @param {{title: () => string, legend?: boolean, onHover?: (cycle: number | null) => void}} opts
  */
-function beliefChart(el, run, { title, legend = true, shutdownLabel = true, onHover }) {
+function beliefChart(el, run, { title, legend = true, onHover }) {
   const info = run.info;
   const models = info.models;
   const colours = modelColours(models);
+  const monitor = monitorOnly(run) ? ` (${MONITOR_ONLY})` : "";
   /** @type {Series[]} */
   const series = [];
   models.forEach((m) => {
     series.push(recordSeries(run, {
       type: "scatter", mode: "lines", name: m, legendgroup: m, stackgroup: "belief",
       line: { width: 0.6, color: "#222" }, fillcolor: colours[m],
-      hovertemplate: `P(${m}) = %{y:.3f}<extra>cycle %{x}</extra>`,
+      hovertemplate: `P(${m}) = %{y:.3f}${monitor}<extra>cycle %{x}</extra>`,
     }, (r) => (r.belief ? num(r.belief[m]) ?? 0 : 0)));
   });
+  // The identified model: a marker per cycle in a short run, a thick line through the cycles it
+  // was identified in a long one (markers a few pixels apart are SVG nodes that add nothing).
   models.forEach((m, j) => {
     series.push(recordSeries(run, {
       type: "scatter", mode: "markers", name: `identified ${m}`, legendgroup: m, showlegend: false,
       marker: { symbol: SYMBOLS[j % SYMBOLS.length], size: 7, color: colours[m], line: { color: "#000", width: 1 } },
+      line: { color: colours[m], width: 6 }, connectgaps: false,
       hovertemplate: `identified: ${m}<extra>cycle %{x}</extra>`,
-    }, () => IDENTIFIED_Y, { include: (r) => r.identified === m }));
+    }, (r) => (r.identified === m ? IDENTIFIED_Y : null), { longMode: "lines" }));
   });
   // A simulated plant knows its true state (each record's true_state); an external one may not.
   const hasTruth = !run.run.advisory;
   if (hasTruth) series.push(...trueStateSeries(run, colours, plantStates(run)));
-  const layout = baseLayout(title, 300, run.run.horizon);
+  const top = hasTruth ? 1.24 : 1.09;
+  series.push(...overlayTraces(run, top, legend));
+  const layout = baseLayout(title(), 300, run.run.horizon);
+  if (layout.title.text.includes("<br>")) layout.margin.t = 50;
   layout.showlegend = legend;
   layout.legend = { orientation: "v", x: 1.01, y: 1, xanchor: "left", font: { size: 11 }, title: { text: "model" },
     tracegroupgap: 2 };
   layout.margin.r = legend ? 70 : 16;
   layout.yaxis = yAxis("belief P(model) (probability, –)", [0, 1], {
-    range: [0, hasTruth ? 1.24 : 1.09], autorange: false,
+    range: [0, top], autorange: false,
     tickvals: [0, 0.25, 0.5, 0.75, 1, IDENTIFIED_Y, ...(hasTruth ? [1.16] : [])],
     ticktext: ["0", "0.25", "0.5", "0.75", "1", "identified", ...(hasTruth ? ["true state"] : [])],
   });
-  return new Chart(el, layout, series, () => [...repairShapes(run), ...shutdownShapes(run, shutdownLabel, "middle center")],
-    onHover);
+  const chart = new Chart(el, layout, series, undefined, onHover);
+  chart.title = title;
+  return chart;
 }
 
 /** @param {HTMLElement} el @param {RunView[]} runs @param {{compare: boolean, onHover?: (c: number | null) => void}} opts */
@@ -775,12 +883,18 @@ export class Dashboard {
     root.append(beliefRow);
     this.runs.forEach((run, i) => {
       const st = algoStyle(run.run.algorithm);
-      const note = run.run.algorithm === "baseline" ? " — not used by the baseline (it identifies by the least total modifier)" : "";
-      const title = compare ? `${st.label}: belief per model${run.run.algorithm === "baseline" ? " (not used)" : ""}`
-        : `Belief per model (${st.label}, run #${run.run.id})${note}`;
-      const caption = `Stacked belief of each candidate model over SS cycles for ${st.label}, run ${run.run.id}; `
+      // The baseline's belief is a monitor: it identifies by the least total modifier.
+      const caption = `Stacked belief of each candidate model over SS cycles for ${st.label}, run ${run.run.id}`
+        + `${monitorOnly(run) ? ` (${MONITOR_ONLY}: it identifies by the least total modifier)` : ""}; `
         + "markers above the stack show the identified model; the band above shows the plant's true state.";
       const el = figure(beliefRow, "belief-chart", caption, { runId: String(run.run.id), algorithm: run.run.algorithm });
+      const title = () => {
+        const monitor = monitorOnly(run);
+        const fig = el.closest("figure");
+        if (fig) fig.dataset.monitorOnly = String(monitor);
+        if (compare) return `${st.label}: belief per model<br>${monitor ? MONITOR_ONLY : "identifies by it"}`;
+        return `Belief per model${monitor ? `, ${MONITOR_ONLY}` : ""} (${st.label}, run #${run.run.id})`;
+      };
       const chart = beliefChart(el, run, { title, legend: !compare || i === this.runs.length - 1, onHover: hover });
       this.belief.set(run.run.id, chart);
       this.charts.push(chart);

@@ -60,7 +60,9 @@ def test_true_state_band_follows_the_plant_through_repairs(ui):
         const at = {};
         for (const t of gd.data.filter(t => t.meta && t.meta.band))
             t.x.forEach((x, i) => { if (t.y[i] !== null) at[x] = t.meta.band; });
-        const shapes = gd._fullLayout.shapes.filter(s => s.name === 'unit-replaced').map(s => s.x0 + 0.5);
+        // the 'unit replaced' overlay: a dashed line (x, x, gap) at each repair, half a cycle before it
+        const line = gd.data.find(t => t.meta && t.meta.overlay === 'unit-replaced');
+        const shapes = line.x.filter((x, i) => i % 3 === 0).map(x => x + 0.5);
         return {at, shapes};
     }""")
     drawn = {int(k): v for k, v in band["at"].items()}

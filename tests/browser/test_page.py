@@ -135,6 +135,16 @@ def test_comparison_group_fills_three_belief_charts(ui):
         assert c["points"] == [50] * 9, c  # one stacked area per candidate model M11..M33, 50 cycles each
         assert c["svgTraces"] >= 9 and c["fillLength"] > 200 and c["markers"] >= 40, c
         assert "belief" in c["yTitle"] and "cycle" in c["xTitle"]
+    # The baseline's belief is a monitor (its records: belief_monitor_only), not its identification:
+    # its chart says so in the title and the hover; ECM's and JSDR's identify by theirs.
+    shown = ui.page.evaluate("""() => [...document.querySelectorAll('[data-testid="belief-chart"]')].map(f => {
+        const gd = f.querySelector('.plot');
+        return {flag: f.dataset.monitorOnly, title: gd.querySelector('.gtitle').textContent,
+                hover: gd.data.filter(t => t.stackgroup).map(t => t.hovertemplate)}; })""")
+    assert [s["flag"] for s in shown] == ["true", "false", "false"], shown
+    assert "monitor only (not used by the baseline)" in shown[0]["title"], shown[0]
+    assert all("monitor only" in h for h in shown[0]["hover"]), shown[0]
+    assert not any("monitor only" in s["title"] or "monitor only" in "".join(s["hover"]) for s in shown[1:]), shown
     # Shared-axis comparison charts, the three algorithms overlaid, with units on every axis.
     inputs = axis_titles(ui, "inputs-chart")
     assert "F1 (L/min)" in inputs
@@ -294,9 +304,17 @@ def test_subsea_shutdown_alarm_is_acknowledged_from_the_page(ui):
     names = page.evaluate("""() => document.querySelector('[data-testid="belief-chart"] .plot').data
         .filter(t => t.meta && t.meta.band).map(t => t.meta.band)""")
     assert "H" in names and "D2" in names, names
-    shapes = page.evaluate("""() => document.querySelector('[data-testid="belief-chart"] .plot')
-        ._fullLayout.shapes.map(s => s.label && s.label.text).filter(Boolean)""")
-    assert "plant shut down" in shapes, shapes
+    # The shutdown: a grey band over the cycles the records say the plant was shut down, named in
+    # the legend (a trace: a layout shape with a label would be laid out anew at every redraw).
+    band = page.evaluate("""() => { const gd = document.querySelector('[data-testid="belief-chart"] .plot');
+        const t = gd.data.find(t => t.meta && t.meta.overlay === 'shutdown');
+        const shown = [...gd.querySelectorAll('.legendtext')].map(n => n.textContent);
+        return {name: t.name, x: t.x.filter(x => x !== null), shown}; }""")
+    with httpx.Client(base_url=ui.server.url, timeout=30) as client:
+        records = client.get(f"/api/runs/{run_id}/cycles").json()
+    down = [r["cycle"] for r in records if r["plant_state"] == "shutdown"]
+    assert down and band["name"] == "plant shut down" and "plant shut down" in band["shown"], band
+    assert min(band["x"]) == down[0] - 0.5 and max(band["x"]) == down[-1] + 0.5, (band, down)
     constraints = axis_titles(ui, "constraints-chart")
     assert "P_co (MPa)" in constraints, constraints
     limit = page.evaluate("""() => document.querySelector('[data-testid="constraints-chart"] .plot')
