@@ -15,8 +15,9 @@ page watches it at 1366x768. Measured in the page:
   ``--profile`` also times, in the page, every Plotly call (per chart and call) and every animation
   frame callback, and prints where the main thread's time went.
   ``--trace`` records Chromium's timeline (devtools.timeline) and a V8 CPU profile of the page and
-  prints the renderer main thread's time by kind (script, style, layout, paint, GC) and the
-  functions with the most self time; ``--plotly-src plotly.js`` serves that (unminified, same
+  prints the renderer main thread's tasks by CPU (thread) time, which a loaded machine does not
+  inflate as it inflates their wall-clock time, its time by kind (script, style, layout, paint,
+  GC) and the functions with the most self and total time; ``--plotly-src plotly.js`` serves that (unminified, same
   version) build in place of plotly.min.js so that the functions have their names.
 
 * CPU seconds the browser's processes (renderer, GPU, browser) and the service used over the
@@ -96,8 +97,8 @@ PROFILE = """() => {
 }"""
 
 
-def main_thread_time(trace: dict) -> dict[str, float]:
-    """Exclusive time (ms) per timeline event name on the busiest renderer main thread."""
+def main_thread_events(trace: dict) -> list[dict]:
+    """The complete ('X') timeline events of the busiest renderer main thread, in order."""
     names = {
         (e["pid"], e["tid"])
         for e in trace["traceEvents"]
@@ -109,6 +110,11 @@ def main_thread_time(trace: dict) -> dict[str, float]:
             by_thread.setdefault((e["pid"], e["tid"]), []).append(e)
     events = max(by_thread.values(), key=lambda ev: sum(e["dur"] for e in ev if e["name"] == "RunTask"))
     events.sort(key=lambda e: (e["ts"], -e["dur"]))
+    return events
+
+
+def main_thread_time(events: list[dict]) -> dict[str, float]:
+    """Exclusive time (ms) per timeline event name (of ``main_thread_events``)."""
     out: dict[str, float] = {}
     stack: list[dict] = []
     for e in events:
@@ -193,7 +199,7 @@ def main() -> int:
                     cdp.send("Profiler.setSamplingInterval", {"interval": 1000})
                     cdp.send("Profiler.start")
                     trace_file = Path(tmp) / "trace.json"
-                    browser.start_tracing(page=page, path=str(trace_file), categories=["devtools.timeline"])
+                    browser.start_tracing(page=page, path=str(trace_file), categories=["devtools.timeline", "toplevel"])
                 load0 = psutil.getloadavg()[0]
                 started = time.monotonic()
                 assert client.post(f"/api/runs/{run['id']}/start").status_code == 200
@@ -211,7 +217,7 @@ def main() -> int:
                 if args.trace:
                     cpu_profile = cdp.send("Profiler.stop")["profile"]
                     browser.stop_tracing()
-                    timeline = main_thread_time(json.loads(trace_file.read_text()))
+                    events = main_thread_events(json.loads(trace_file.read_text()))
                 client.post(f"/api/runs/{run['id']}/stop")
                 page.wait_for_timeout(500)
                 tasks = page.evaluate("window.__longtasks")
@@ -250,6 +256,16 @@ def main() -> int:
         for key in sorted(calls, key=lambda k: -sum(calls[k])):
             print(f"  {key:32s} {summary(calls[key])}")
     if args.trace:
+        # A task's wall-clock duration includes the time the machine gave the other processes; its
+        # thread time (tdur, CPU) does not: on a loaded machine the second is the page's own cost.
+        tasks_cpu = sorted(e.get("tdur", 0) / 1000 for e in events if e["name"] == "RunTask") or [0.0]
+        over = [t for t in tasks_cpu if t > 50]
+        print(
+            f"main-thread tasks by CPU time (trace tdur): {len(tasks_cpu)}, over 50 ms: {len(over)}, "
+            f"p50 {tasks_cpu[len(tasks_cpu) // 2]:.1f} ms, p99 {tasks_cpu[int(0.99 * len(tasks_cpu))]:.1f} ms, "
+            f"max {tasks_cpu[-1]:.1f} ms, top {[round(t) for t in tasks_cpu[-8:]]}"
+        )
+        timeline = main_thread_time(events)
         busy = sum(v for k, v in timeline.items())
         print(f"renderer main thread: {busy:.0f} ms in timeline events over {wall:.0f} s; exclusive time by event:")
         for name, ms in sorted(timeline.items(), key=lambda kv: -kv[1])[:14]:

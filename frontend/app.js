@@ -474,7 +474,9 @@ function exportCsv() {
       /** @type {Record<string, unknown>} */
       const flat = { run: rv.id, algorithm: rv.run.algorithm, cycle: r.cycle, plant_cycle: r.plant_cycle,
         plant_state: r.plant_state, true_state: r.true_state, identified: r.identified, phi: r.phi,
-        production: r.production, economic_gap: r.economic_gap };
+        production: r.production, economic_gap: r.economic_gap,
+        // the belief columns of a run that does not identify by them (the baseline) are a monitor
+        belief_monitor_only: r.belief_monitor_only };
       for (const [group, values] of /** @type {[string, any][]} */ ([["belief", r.belief], ["u_applied", r.u_applied],
         ["u_next", r.u_next], ["margin", r.constraint_margins]])) {
         for (const [k, v] of Object.entries(values || {})) flat[`${group}:${k}`] = v;
