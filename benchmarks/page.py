@@ -97,6 +97,10 @@ PROFILE = """() => {
 }"""
 
 
+#: the names of a main-thread task in Chromium's trace ("toplevel" category)
+TASKS = ("RunTask", "ThreadControllerImpl::RunTask")
+
+
 def main_thread_events(trace: dict) -> list[dict]:
     """The complete ('X') timeline events of the busiest renderer main thread, in order."""
     names = {
@@ -108,7 +112,7 @@ def main_thread_events(trace: dict) -> list[dict]:
     for e in trace["traceEvents"]:
         if e.get("ph") == "X" and (e["pid"], e["tid"]) in names and "dur" in e:
             by_thread.setdefault((e["pid"], e["tid"]), []).append(e)
-    events = max(by_thread.values(), key=lambda ev: sum(e["dur"] for e in ev if e["name"] == "RunTask"))
+    events = max(by_thread.values(), key=lambda ev: sum(e["dur"] for e in ev if e["name"] in TASKS))
     events.sort(key=lambda e: (e["ts"], -e["dur"]))
     return events
 
@@ -258,7 +262,7 @@ def main() -> int:
     if args.trace:
         # A task's wall-clock duration includes the time the machine gave the other processes; its
         # thread time (tdur, CPU) does not: on a loaded machine the second is the page's own cost.
-        tasks_cpu = sorted(e.get("tdur", 0) / 1000 for e in events if e["name"] == "RunTask") or [0.0]
+        tasks_cpu = sorted(e.get("tdur", 0) / 1000 for e in events if e["name"] in TASKS) or [0.0]
         over = [t for t in tasks_cpu if t > 50]
         print(
             f"main-thread tasks by CPU time (trace tdur): {len(tasks_cpu)}, over 50 ms: {len(over)}, "

@@ -59,7 +59,7 @@ const PLOT_CONFIG = {
 export const DRAW_LIMIT = 400;
 /** A chart is redrawn at most every (drawing time of the charts on screen / MIN_SHARE) ms: drawing
  * takes at most this share of the main thread, and a slow machine draws less often, not later. */
-const MIN_SHARE = 0.35;
+const MIN_SHARE = 0.5;
 /** A line drawn with markers loses them past this many points: at a few pixels apart they add
  * nothing to the line, and each is an SVG node that Plotly redraws (half the cost of a chart). */
 const MARKER_LIMIT = 80;
@@ -484,6 +484,14 @@ class Chart {
       }
       this.el.on("plotly_afterplot", () => untabModebar(this.el));
       untabModebar(this.el);
+    } else if (!this.needsReset && this.el.data?.length === traces.length) {
+      // A new stride (or records replaced): the same figure with other points. Replacing the
+      // arrays Plotly holds and redrawing costs what a cycle's update costs; react diffs the
+      // whole figure first.
+      traces.forEach((t, i) => Object.assign(this.el.data[i], t));
+      this.el.layout.shapes = layout.shapes;
+      this.el.layout.title.text = layout.title.text;
+      P().redraw(this.el);
     } else {
       P().react(this.el, traces, layout, PLOT_CONFIG);
     }
