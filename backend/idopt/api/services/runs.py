@@ -37,7 +37,7 @@ from idopt.api.services.case_info import case_info
 from idopt.api.services.lifecycle import TERMINAL, RunAction, next_status
 from idopt.api.services.observations import engine_observation
 from idopt.api.services.repository import RunRepository, append_message, locked_run
-from idopt.api.services.run_locks import RunLocks
+from idopt.api.services.run_locks import RunBusy, RunLocks
 from idopt.api.services.scenarios import ScenarioNotFound, ScenarioService, ScenarioSource, scenario_problems
 from idopt.api.services.service_alarms import ServiceAlarm
 from idopt.api.services.stream import Broadcaster
@@ -294,8 +294,15 @@ class RunService:
         with self._lock:
             row = self.get(run_id)
             status = next_status(run_id, RunStatus.paused if run_id in self.held else row.status, action, row.advisory)
-            if action in (RunAction.start, RunAction.resume, RunAction.step) and run_id not in self.workers:
+            stepping = action in (RunAction.start, RunAction.resume, RunAction.step)
+            if run_id in self.workers:
+                if stepping:
+                    self._still_ours(run_id)
+            elif stepping:
                 self.locks.acquire(run_id)  # another server stepping it: RunBusy (409), nothing changed
+            elif self.locks.held_elsewhere(run_id):
+                # its stepper would go on regardless: the action belongs to the server stepping it
+                raise RunBusy(f"run {run_id} is being stepped by another server on this database; {action} it there")
             try:
                 row = self._set_status(run_id, status, clear_error=action in (RunAction.start, RunAction.resume))
             except BaseException:
@@ -332,6 +339,16 @@ class RunService:
         if worker is not None:
             worker.set_pace(pace)
         return row
+
+    def _still_ours(self, run_id: int) -> None:
+        """:class:`RunBusy` when this server's worker of the run lost the run's lock (its connection
+        died) and another server took the run: the worker, whose cycle is not the run's last any
+        more, is stopped."""
+        try:
+            self.locks.ensure(run_id)
+        except RunBusy:
+            self.workers[run_id].stop()
+            raise
 
     def _set_status(
         self, run_id: int, status: RunStatus, error: str | None = None, clear_error: bool = False
@@ -371,12 +388,18 @@ class RunService:
         A storage fault holds the run (shown paused, with the reason, an alarm on the streams) and
         the commit is retried every ``storage_retry_seconds`` until storage takes it; then the
         outage is stored as an alarm with the cycle. :class:`CommitAbandoned` if the service
-        closes or the run ends meanwhile (the cycle is recomputed, identically, on resume)."""
+        closes or the run ends meanwhile (the cycle is recomputed, identically, on resume), or if
+        this server lost the run's lock on a shared PostgreSQL database to another server."""
         outage: tuple[float, str] | None = None
+        k = cycle.record["cycle"]
         while True:
             try:
+                self.locks.ensure(run_id)
                 record = self._commit(run_id, cycle, self._outage_alarm(cycle, outage) if outage else None)
                 break
+            except RunBusy as busy:  # nothing of this server's is committed: the other server has the run
+                log.error("run %d: cycle %d not committed: %s", run_id, k, busy, extra={"run_id": run_id})
+                raise CommitAbandoned(f"run {run_id}: cycle {k} not stored: {busy}") from None
             except Exception as exc:
                 if not is_storage_fault(exc):
                     raise
@@ -401,6 +424,8 @@ class RunService:
         record = dict(cycle.record)
         with self.repo.transaction() as s:
             row = locked_run(s, run_id)
+            if row.cycles != record["cycle"] - 1:  # another server stepped it while this one's lock was lost
+                raise RunBusy(f"run {run_id} has {row.cycles} cycles: cycle {record['cycle']} was stepped elsewhere")
             if row.group_id is not None:  # the service's annotation; the engine record is left as it is
                 record["phi_vs_baseline"] = self._phi_vs_baseline(s, row, record)
             self.repo.add_cycle(s, run_id, record, cycle.state)
