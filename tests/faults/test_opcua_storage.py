@@ -83,8 +83,9 @@ class SupervisedRun:
 
         return wait_for(find, 120, what=f"the approval of cycle {k}'s change")
 
-    def approve(self, k: int) -> dict:
-        a = self.pending(k)
+    def approve(self, k: int, gate: bool = False) -> dict:
+        a = self.pending(k)  # proposed after the cycle's recommendation was published
+        self.plant.armed = gate  # the next write to the plant is then this change
         decided = self.api.post(f"/api/approvals/{a['id']}/approve", json=DECISION)
         assert decided.status_code == 200, decided.text
         return a
@@ -168,3 +169,31 @@ def test_a_full_disk_at_a_cycle_holds_the_run_and_the_plant_is_read_once(tmp_pat
         run.cycles(FAULT, 11)
         got, trail, alarms = run.finish()
     assert_as_if_storage_never_failed(got, trail, alarms, plant, FAULT, f"cycle {FAULT}")
+
+
+def test_a_full_disk_while_a_change_is_written_holds_the_run_and_the_change_is_written_once(tmp_path, running):
+    """The plant has taken an approved change when the disk fills up, before the service could
+    record the write: the run is held; when space returns the write is recorded, and the change
+    is not written again."""
+    with supervised(tmp_path, running) as (run, plant):
+        srv = plant.srv
+        run.cycles(1, FAULT - 2)
+        approval = run.approve(FAULT - 1, gate=True)
+        assert plant.entered.wait(60), "the change was not written to the plant"
+        filler = fill(tmp_path / "data")
+        plant.gate.set()  # the plant answers the write; the service cannot store that it wrote it
+        held = wait_for(lambda: (r := run.row())["status"] == "paused" and r, 60, what="the run being held")
+        assert held["error"].startswith(
+            f"storage: the write of cycle {FAULT - 1}'s change could not be stored (database or disk is full)"
+        )
+        time.sleep(2.0)  # several retries later: not written again
+        assert (srv.counter, srv.writes) == (FAULT - 1, FAULT - 1)
+        assert run.api.get(f"/api/approvals/{approval['id']}").json()["status"] == "approved"
+        filler.unlink()
+        run.written(approval)
+        wait_for(lambda: run.row()["status"] == "running", 60, what="the run going on")
+        assert srv.writes == FAULT - 1
+        plant.advance()
+        run.cycles(FAULT, 11)
+        got, trail, alarms = run.finish()
+    assert_as_if_storage_never_failed(got, trail, alarms, plant, FAULT - 1, f"the write of cycle {FAULT - 1}'s change")

@@ -19,7 +19,9 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from typing import Any
+from collections.abc import Callable
+from functools import partial
+from typing import Any, TypeVar
 
 import numpy as np
 from sqlalchemy import func, select
@@ -37,6 +39,7 @@ from idopt.plant import PlantUnavailable
 from idopt.plant.opcua import Mode, OpcUaPlant
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 #: a fault of the link -> the alarm kind it raises, its priority, and what the run does about it
 FAULT_ALARMS: dict[str, tuple[str, Priority, str]] = {
@@ -56,6 +59,8 @@ PLANT_ALARM_KINDS = frozenset(kind for kind, _, _ in FAULT_ALARMS.values())
 LINK_KINDS = frozenset({"plant_connection", "plant_configuration"})
 #: a change smaller than this (in the input's unit) is no change: nothing to approve
 NO_CHANGE = 1e-12
+#: what the run's link alarms are called when storage cannot take them
+LINK_ALARMS = "an alarm of the plant link"
 #: longest wait between checks of a pending approval (decisions and the plant wake the worker at once)
 APPROVAL_POLL = 1.0
 
@@ -270,7 +275,9 @@ class PlantLinkWorker:
                     continue
                 try:
                     plant.connect()
-                    self.links.cleared(run_id, engine.cycle + 1, LINK_KINDS)
+                    self._stored(
+                        engine.cycle, LINK_ALARMS, partial(self.links.cleared, run_id, engine.cycle + 1, LINK_KINDS)
+                    )
                     if unpublished is not None and self._publish(engine, plant, unpublished):
                         unpublished = None
                     if plant.connection.mode is Mode.supervised and engine.records and not self._settle(engine, plant):
@@ -281,7 +288,7 @@ class PlantLinkWorker:
                         continue
                     delay = backoff.next()
                     log.warning("run %d: %s (retry in %g s)", run_id, exc, delay, extra={"cycle": engine.cycle + 1})
-                    self.links.fault(run_id, engine.cycle + 1, exc)
+                    self._stored(engine.cycle, LINK_ALARMS, partial(self.links.fault, run_id, engine.cycle + 1, exc))
                     if exc.kind != "data":  # the plant's next cycle is read at once after a data fault
                         self._sleep(delay)
                     continue
@@ -290,7 +297,7 @@ class PlantLinkWorker:
                 except CommitAbandoned:  # stopped meanwhile: the plant's next cycle is read on resume
                     break
                 del engine.records[:-1]  # the database keeps them; settling needs only the last
-                self.links.cleared(run_id, record.cycle)
+                self._stored(record.cycle, LINK_ALARMS, partial(self.links.cleared, run_id, record.cycle))
                 backoff.reset()
                 unpublished = None if self._publish(engine, plant, record) else record
                 with self._cond:
@@ -300,6 +307,8 @@ class PlantLinkWorker:
                     self._end(RunStatus.finished)
                     return
             self._end(None)
+        except CommitAbandoned:  # stopped (or the service closing) while storage failed
+            self._end(None)
         except Exception as exc:
             log.exception("run %d failed at cycle %d", run_id, engine.cycle, extra={"cycle": engine.cycle})
             self._end(RunStatus.failed, f"cycle {engine.cycle}: {exc}")
@@ -307,11 +316,18 @@ class PlantLinkWorker:
             plant.close()
 
     def _end(self, status: RunStatus | None, error: str | None = None) -> None:
-        self.links.approvals.expire_open(
-            self.run_id, "the run ended" if status else "the run was stopped (or the service shut down)"
-        )
+        try:
+            self.links.approvals.expire_open(
+                self.run_id, "the run ended" if status else "the run was stopped (or the service shut down)"
+            )
+        except Exception:  # storage failing: an open approval cannot be decided without its run anyway
+            log.exception("run %d: its open approvals could not be expired", self.run_id)
         self.links.ended(self.run_id, self)
         self.host.worker_ended(self.run_id, status, error)
+
+    def _stored(self, cycle: int, what: str, write: Callable[[], T]) -> T:
+        """One of the run's writes (after its cycle ``cycle``), held while storage fails."""
+        return self.host.store(self.run_id, cycle, what, write)
 
     def _publish(self, engine: Run, plant: OpcUaPlant, record: CycleRecord) -> bool:
         """The record's recommendation on the plant's recommendation nodes; False when it could not
@@ -320,14 +336,11 @@ class PlantLinkWorker:
             plant.publish_recommendation(record.cycle, self._u(engine, record.u_next), record.identified)
         except PlantUnavailable as exc:
             if not exc.interrupted:
-                self.links.fault(
-                    self.run_id,
-                    record.cycle,
-                    PlantUnavailable(
-                        f"the recommendation of cycle {record.cycle} was not published: {exc}",
-                        "write",
-                        "recommendation",
-                    ),
+                unpublished = PlantUnavailable(
+                    f"the recommendation of cycle {record.cycle} was not published: {exc}", "write", "recommendation"
+                )
+                self._stored(
+                    record.cycle, LINK_ALARMS, partial(self.links.fault, self.run_id, record.cycle, unpublished)
                 )
             return False
         return True
@@ -340,7 +353,8 @@ class PlantLinkWorker:
         """The last cycle's recommendation: proposed, decided, and written when approved, before the
         next cycle is read. False when a pause or a stop ended the wait."""
         approvals, run_id, record = self.links.approvals, self.run_id, engine.records[-1]
-        row = approvals.latest(run_id, record.cycle)
+        k, what = record.cycle, f"the approval of cycle {record.cycle}'s change"
+        row = self._stored(k, what, partial(approvals.latest, run_id, k))
         if row is None or row.status is ApprovalStatus.failed:
             if plant.available:  # the plant moved on first: read it
                 return True
@@ -349,13 +363,17 @@ class PlantLinkWorker:
                 return True
         while row.status is ApprovalStatus.pending:
             if plant.available:
-                approvals.expire(row.id, "the plant reached its next steady state before a decision")
+                self._stored(
+                    k,
+                    what,
+                    partial(approvals.expire, row.id, "the plant reached its next steady state before a decision"),
+                )
                 return True
             if self._held():
                 return False
             with self._cond:
                 self._cond.wait(APPROVAL_POLL)
-            row = approvals.get(row.id)
+            row = self._stored(k, what, partial(approvals.get, row.id))
         if row.status is ApprovalStatus.approved:
             self._write(engine, plant, row)
         return True
@@ -367,24 +385,35 @@ class PlantLinkWorker:
         if np.all(np.abs(limited.values - current) <= NO_CHANGE):
             return None
         ins = engine.inputs
-        return self.links.approvals.propose(
-            self.run_id,
+        return self._stored(
             record.cycle,
-            named(ins, target),
-            named(ins, current),
-            named(ins, limited.values),
-            limited.limited,
+            f"the approval of cycle {record.cycle}'s change",
+            partial(
+                self.links.approvals.propose,
+                self.run_id,
+                record.cycle,
+                named(ins, target),
+                named(ins, current),
+                named(ins, limited.values),
+                limited.limited,
+            ),
         )
 
     def _write(self, engine: Run, plant: OpcUaPlant, row: ApprovalRow) -> None:
         values = self._u(engine, row.proposed)
+        what = f"the write of cycle {row.cycle}'s change"
         try:
             before = plant.write_setpoints(values)
         except PlantUnavailable as exc:
             if not exc.interrupted:
-                self.links.approvals.failed(row.id, str(exc))
+                self._stored(row.cycle, what, partial(self.links.approvals.failed, row.id, str(exc)))
             raise
-        self.links.approvals.written(row.id, named(engine.inputs, values), named(engine.inputs, before))
+        # written to the plant: only its record is retried while storage fails, never the write
+        self._stored(
+            row.cycle,
+            what,
+            partial(self.links.approvals.written, row.id, named(engine.inputs, values), named(engine.inputs, before)),
+        )
         log.info(
             "run %d: setpoints %s written (approved by %s)",
             self.run_id,

@@ -21,7 +21,7 @@ import threading
 import time
 from collections.abc import Callable
 from datetime import UTC, datetime
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from sqlalchemy import delete, select
@@ -67,6 +67,9 @@ log = logging.getLogger(__name__)
 ALGORITHMS: tuple[str, ...] = POLICY_NAMES
 #: adds rows of its own to a cycle's transaction; returns alarm changes to stream with it
 Extra = Callable[[Session, RunRow], list[Change]]
+T = TypeVar("T")
+#: a storage outage: since when (time.time()) and why
+Outage = tuple[float, str]
 
 
 def streamed(record: dict[str, Any]) -> dict[str, Any]:
@@ -390,29 +393,67 @@ class RunService:
         outage is stored as an alarm with the cycle. :class:`CommitAbandoned` if the service
         closes or the run ends meanwhile (the cycle is recomputed, identically, on resume), or if
         this server lost the run's lock on a shared PostgreSQL database to another server."""
-        outage: tuple[float, str] | None = None
         k = cycle.record["cycle"]
+
+        def commit(outage: Outage | None) -> dict[str, Any]:
+            self.locks.ensure(run_id)
+            return self._commit(run_id, cycle, self._outage_alarm(k, outage) if outage else None)
+
+        try:
+            record, _ = self._retried(run_id, k, k - 1, f"cycle {k}", commit)
+        except RunBusy as busy:  # nothing of this server's is committed: the other server has the run
+            log.error("run %d: cycle %d not committed: %s", run_id, k, busy, extra={"run_id": run_id})
+            raise CommitAbandoned(f"run {run_id}: cycle {k} not stored: {busy}") from None
+        return record
+
+    def store(self, run_id: int, cycle: int, what: str, write: Callable[[], T]) -> T:
+        """``write()``, one of the run's writes besides its cycles (an approval, an alarm of its
+        plant link), held and retried like :meth:`commit_cycle` while storage fails; the outage is
+        then stored as an alarm of ``cycle``. ``what`` names the write for the operator."""
+        result, outage = self._retried(run_id, cycle, cycle, what, lambda _: write(), release=False)
+        if outage is not None:
+            with self.repo.transaction() as s:
+                run = locked_run(s, run_id)
+                changes = self._outage_alarm(cycle, outage, what)(s, run)
+                msgs = [append_message(s, run, alarm_rules.alarm_change(a, e)) for a, e in changes]
+                stream = [alarm_rules.alarm_message(a, e) for a, e in changes]
+            for m in msgs:
+                self.broadcaster.publish(f"run:{run_id}", m)
+            for m in stream:
+                self.broadcaster.publish("alarms", m)
+            self._release(run_id, cycle, what)
+        return result
+
+    def _retried(
+        self,
+        run_id: int,
+        cycle: int,
+        committed: int,
+        what: str,
+        write: Callable[[Outage | None], T],
+        release: bool = True,
+    ) -> tuple[T, Outage | None]:
+        """``write(outage)`` until storage takes it: while it fails the run is held (see
+        :meth:`_hold`) and it is retried every ``storage_retry_seconds`` with the outage so far
+        (since when, why); :class:`CommitAbandoned` if the service closes or the run ends first."""
+        outage: Outage | None = None
         while True:
             try:
-                self.locks.ensure(run_id)
-                record = self._commit(run_id, cycle, self._outage_alarm(cycle, outage) if outage else None)
+                result = write(outage)
                 break
-            except RunBusy as busy:  # nothing of this server's is committed: the other server has the run
-                log.error("run %d: cycle %d not committed: %s", run_id, k, busy, extra={"run_id": run_id})
-                raise CommitAbandoned(f"run {run_id}: cycle {k} not stored: {busy}") from None
             except Exception as exc:
                 if not is_storage_fault(exc):
                     raise
                 reason = self.health.fault(exc)
                 if outage is None:
                     outage = (time.time(), reason)
-                    self._hold(run_id, cycle.record["cycle"], reason)
+                    self._hold(run_id, cycle, committed, reason, what)
                 if self._closing.wait(self.settings.storage_retry_seconds) or self._ended(run_id):
-                    raise CommitAbandoned(f"run {run_id}: cycle {cycle.record['cycle']} not stored") from None
-        if outage is not None:
-            self._release(run_id, cycle.record["cycle"])
+                    raise CommitAbandoned(f"run {run_id}: {what} not stored") from None
+        if outage is not None and release:
+            self._release(run_id, cycle, what)
         self.health.recovered()
-        return record
+        return result, outage
 
     def _ended(self, run_id: int) -> bool:
         try:
@@ -454,9 +495,9 @@ class RunService:
             self.broadcaster.publish("alarms", {**m, "committed_at": committed_at})
         return record
 
-    def _outage_alarm(self, cycle: CycleOutcome, outage: tuple[float, str]) -> Extra:
+    def _outage_alarm(self, k: int, outage: Outage, what: str | None = None) -> Extra:
         since, reason = outage
-        k = cycle.record["cycle"]
+        what = what or f"cycle {k}"
 
         def extra(s: Session, row: RunRow) -> list[Change]:
             held = time.time() - since
@@ -464,7 +505,7 @@ class RunService:
                 s,
                 row.id,
                 ServiceAlarm.storage_fault,
-                f"storage failed to take cycle {k} ({reason}); the run was held {held:.0f} s and went on when "
+                f"storage failed to take {what} ({reason}); the run was held {held:.0f} s and went on when "
                 f"storage returned, nothing lost",
                 k,
                 {"seconds": round(held, 1), "error": reason},
@@ -472,9 +513,10 @@ class RunService:
 
         return extra
 
-    def _hold(self, run_id: int, cycle: int, reason: str) -> None:
+    def _hold(self, run_id: int, cycle: int, committed: int, reason: str, what: str) -> None:
+        """The run, ``committed`` cycles stored, is held: ``what`` (a write of ``cycle``) could not be stored."""
         message = (
-            f"storage: cycle {cycle} could not be stored ({reason}); the run is held and goes on by "
+            f"storage: {what} could not be stored ({reason}); the run is held and goes on by "
             f"itself when storage takes writes again"
         )
         self.held[run_id] = message
@@ -485,7 +527,7 @@ class RunService:
                 "type": "status",
                 "run_id": run_id,
                 "status": "paused",
-                "cycles": cycle - 1,
+                "cycles": committed,
                 "error": message,
                 "storage_fault": True,
             },
@@ -512,9 +554,9 @@ class RunService:
         }
         self.broadcaster.publish("alarms", {"type": "alarm", "action": "activate", "alarm": alarm, "stored": False})
 
-    def _release(self, run_id: int, cycle: int) -> None:
+    def _release(self, run_id: int, cycle: int, what: str) -> None:
         self.held.pop(run_id, None)
-        log.warning("run %d: storage took cycle %d; the run goes on", run_id, cycle, extra={"run_id": run_id})
+        log.warning("run %d: storage took %s; the run goes on", run_id, what, extra={"run_id": run_id})
         row = self.get(run_id)
         self.broadcaster.publish(
             f"run:{run_id}",

@@ -16,7 +16,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 from idopt.api.logs import current_run
 from idopt.api.states import RunStatus
@@ -26,6 +26,7 @@ from idopt.errors import Conflict
 from idopt.scenario import parse_scenario
 from idopt.settings import Settings
 
+T = TypeVar("T")
 log = logging.getLogger(__name__)
 
 
@@ -102,6 +103,11 @@ class CycleHost(Protocol):
         """Commit one cycle (and broadcast it); returns the stored record. While storage fails it
         waits and retries (the run shows paused, with an alarm); :class:`CommitAbandoned` when
         the run was stopped or the service closes meanwhile."""
+        ...
+
+    def store(self, run_id: int, cycle: int, what: str, write: Callable[[], T]) -> T:
+        """``write()`` (another write of the run's), held and retried like a cycle's commit while
+        storage fails; :class:`CommitAbandoned` as for a cycle."""
         ...
 
     def worker_ended(self, run_id: int, status: RunStatus | None, error: str | None = None) -> None:
