@@ -8,13 +8,16 @@ Phase 1: one run alone, as fast as possible; its committed cycles per second ove
 Phase 2: ``--runs`` runs at once (seeds 1..N) with ``--clients`` websocket clients spread over
 them, each reading every message; the total committed cycles per second over the window, and
 ``/healthz`` timed every 50 ms from another connection. Targets (issue 18): total >= 1.6 x one
-run's, ``/healthz`` p95 < 50 ms.
+run's, ``/healthz`` p95 < 50 ms. For each window it also prints the CPU time the server and its
+pool processes used (from /proc) per second of wall clock: the cores the service got, which on
+a shared machine bounds what either phase can reach.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import statistics
 import sys
 import tempfile
@@ -39,8 +42,27 @@ async def committed(api: httpx.AsyncClient, run_ids: list[int]) -> int:
     return sum(r["cycles"] for r in rows)
 
 
-async def throughput(api: httpx.AsyncClient, run_ids: list[int], seconds: float, warm: int = 3) -> float:
-    """Committed cycles per second over ``seconds``, from when every run has ``warm`` cycles."""
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of ``pid`` and its live children (the pool), from /proc."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(entry.name) == pid or int(fields[1]) == pid:
+            total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
+async def throughput(
+    api: httpx.AsyncClient, run_ids: list[int], seconds: float, pid: int, warm: int = 3
+) -> tuple[float, float]:
+    """Committed cycles per second over ``seconds``, from when every run has ``warm`` cycles, and
+    the cores the service used meanwhile (CPU seconds per second)."""
     deadline = time.monotonic() + 600
     while True:
         rows = [(await api.get(f"/api/runs/{rid}")).json() for rid in run_ids]
@@ -49,10 +71,10 @@ async def throughput(api: httpx.AsyncClient, run_ids: list[int], seconds: float,
         if any(r["status"] == "failed" for r in rows) or time.monotonic() > deadline:
             raise RuntimeError(f"runs did not warm up: {[(r['id'], r['status'], r['error']) for r in rows]}")
         await asyncio.sleep(0.2)
-    start_cycles, started = await committed(api, run_ids), time.monotonic()
+    start_cycles, started, cpu = await committed(api, run_ids), time.monotonic(), cpu_seconds(pid)
     await asyncio.sleep(seconds)
     end_cycles, ended = await committed(api, run_ids), time.monotonic()
-    return (end_cycles - start_cycles) / (ended - started)
+    return (end_cycles - start_cycles) / (ended - started), (cpu_seconds(pid) - cpu) / (ended - started)
 
 
 async def create(api: httpx.AsyncClient, args, seed: int) -> int:
@@ -99,7 +121,7 @@ async def main_async(args) -> None:
                 ).raise_for_status()
                 alone = await create(api, args, 1)
                 await api.post(f"/api/runs/{alone}/start")
-                one = await throughput(api, [alone], args.seconds)
+                one, one_cores = await throughput(api, [alone], args.seconds, server.proc.pid)
                 await api.post(f"/api/runs/{alone}/stop")
 
                 run_ids = [await create(api, args, seed) for seed in range(1, args.runs + 1)]
@@ -116,7 +138,7 @@ async def main_async(args) -> None:
                 latencies: list[float] = []
                 prober = asyncio.create_task(probe(server.url, stop, latencies))
                 await asyncio.sleep(0.5)
-                total = await throughput(api, run_ids, args.seconds)
+                total, total_cores = await throughput(api, run_ids, args.seconds, server.proc.pid)
                 stop.set()
                 await asyncio.gather(prober, *watchers)
                 for rid in run_ids:
@@ -125,10 +147,10 @@ async def main_async(args) -> None:
             server.stop()
     lat = np.array(latencies) * 1000
     print(f"workers: {args.workers}; scenario {args.scenario}, {args.algorithm}; window {args.seconds:g} s")
-    print(f"one run alone:                 {one:.1f} cycles/s")
+    print(f"one run alone:                 {one:.1f} cycles/s (the service used {one_cores:.2f} cores)")
     print(
         f"{args.runs} runs + {args.clients} websockets:   {total:.1f} cycles/s in total "
-        f"({total / one:.2f}x one run's; target >= 1.6x)"
+        f"({total / one:.2f}x one run's; target >= 1.6x; the service used {total_cores:.2f} cores)"
     )
     print(
         f"/healthz meanwhile ({len(lat)} requests): p50 {np.percentile(lat, 50):.1f} ms, "
