@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from idopt._lazy import casadi as ca
+from idopt.arrays import FloatArray
 from idopt.cases import CaseStudy
 from idopt.controller.nlp import NlpResult, ParametricNlp
 from idopt.model import SteadyStateModel
@@ -21,14 +22,18 @@ from idopt.model.shared import Registry
 PLANT_OPTIMA: Registry = Registry(capacity=8192)
 
 
-def modified_outputs(h: np.ndarray, x: ca.SX, u: ca.SX, u_k: ca.SX, eps: ca.SX, lam: ca.SX, sign: float = 1.0) -> ca.SX:
+def modified_outputs(h: FloatArray, x: ca.SX, u: ca.SX, u_k: ca.SX, eps: ca.SX, lam: ca.SX, sign: float = 1.0) -> ca.SX:
     """y_ad = H x + sign (eps + lam (u - u_k)); ``sign = -1`` is the as-coded CSTR JSDR error."""
     return ca.mtimes(ca.DM(h), x) + sign * (eps + ca.mtimes(lam, u - u_k))
 
 
-def constraint_rows(case: CaseStudy, u: ca.SX, y_ad: ca.SX, with_output_bounds: bool):
+def constraint_rows(
+    case: CaseStudy, u: ca.SX, y_ad: ca.SX, with_output_bounds: bool
+) -> tuple[list[ca.SX], list[float], list[float]]:
     """Constraint expressions and bounds on the modified outputs of one model."""
-    rows, lower, upper = [], [], []
+    rows: list[ca.SX] = []
+    lower: list[float] = []
+    upper: list[float] = []
     cons = case.constraints()
     if cons:
         rows.append(case.constraint_values(u, y_ad))
@@ -44,8 +49,8 @@ def constraint_rows(case: CaseStudy, u: ca.SX, y_ad: ca.SX, with_output_bounds: 
 
 @dataclass(frozen=True)
 class EconomicSolution:
-    u: np.ndarray
-    x: np.ndarray
+    u: FloatArray
+    x: FloatArray
     phi: float
     result: NlpResult
 
@@ -78,12 +83,12 @@ class EconomicProblem:
 
     def solve(
         self,
-        u_k: np.ndarray,
-        theta: np.ndarray,
-        eps: np.ndarray,
-        lam: np.ndarray,
-        x_start: np.ndarray,
-        u_start: np.ndarray | None = None,
+        u_k: FloatArray,
+        theta: FloatArray,
+        eps: FloatArray,
+        lam: FloatArray,
+        x_start: FloatArray,
+        u_start: FloatArray | None = None,
     ) -> EconomicSolution:
         """Solve from (x_start, u_start or u_k).  eps: (n_y,), lam: (n_y, n_u)."""
         p = np.concatenate([eps, np.asarray(lam).ravel(order="F"), u_k, theta])
@@ -105,7 +110,7 @@ class PlantOptimum:
         self.problem = EconomicProblem(case, self.model, output_bounds=False)
         self._cache: dict[tuple, EconomicSolution | None] = {}
 
-    def solve(self, plant_theta: np.ndarray) -> EconomicSolution | None:
+    def solve(self, plant_theta: FloatArray) -> EconomicSolution | None:
         """The best of several starts (the plant map can have local optima, spec subsea.md 15);
         the last failed solution if none succeeds, None if no start has a steady state."""
         key = tuple(np.asarray(plant_theta, dtype=float).tolist())
@@ -127,7 +132,7 @@ class PlantOptimum:
                 PLANT_OPTIMA.put(shared, self._cache[key])
         return self._cache[key]
 
-    def _best(self, plant_theta: np.ndarray, starts) -> EconomicSolution | None:
+    def _best(self, plant_theta: FloatArray, starts: list[tuple[FloatArray, FloatArray]]) -> EconomicSolution | None:
         n_y, n_u = self.problem.n_y, self.problem.n_u
         best = failed = None
         for u0, guess in starts:

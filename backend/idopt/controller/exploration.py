@@ -33,25 +33,28 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import logsumexp
 
+from idopt.arrays import FloatArray
+
 #: models with a belief below this are left out of the figures (their weight is below rounding)
 NEGLIGIBLE_BELIEF = 1e-9
 
 
-def entropy(rho: np.ndarray) -> float:
+def entropy(rho: FloatArray) -> float:
     """H(rho) in nats, rho shape (M,); 0 log 0 = 0."""
     p = np.asarray(rho, dtype=float)
     p = p[p > 0]
     return float(-np.sum(p * np.log(p)))
 
 
-def pairwise_kl(z: np.ndarray) -> np.ndarray:
+def pairwise_kl(z: FloatArray) -> FloatArray:
     """KL(N_m || N_n) = 1/2 |z_m - z_n|^2 of whitened predictions z, shape (M, d) -> (M, M)."""
     z = np.asarray(z, dtype=float)
     diff = z[:, None, :] - z[None, :, :]
-    return 0.5 * np.sum(diff * diff, axis=-1)
+    kl: FloatArray = 0.5 * np.sum(diff * diff, axis=-1)
+    return kl
 
 
-def js_variational(rho: np.ndarray, kl: np.ndarray) -> float:
+def js_variational(rho: FloatArray, kl: FloatArray) -> float:
     """The belief-weighted Jensen-Shannon divergence of Eq. (13) with the Gaussian-to-mixture KL
     replaced by its variational approximation (Hershey & Olsen 2007, Eq. 2), as in the joint NLP:
 
@@ -86,7 +89,7 @@ class Price:
     price: float
 
 
-def regret(rho: np.ndarray, costs: np.ndarray, chosen: int) -> float:
+def regret(rho: FloatArray, costs: FloatArray, chosen: int) -> float:
     """Expected regret of candidate ``chosen`` under the belief.
 
     Args:
@@ -110,7 +113,7 @@ def regret(rho: np.ndarray, costs: np.ndarray, chosen: int) -> float:
 
 
 def price_of_information(
-    rho: np.ndarray, costs: np.ndarray, chosen: int, horizon: float, identification_value: float = 0.0
+    rho: FloatArray, costs: FloatArray, chosen: int, horizon: float, identification_value: float = 0.0
 ) -> Price:
     """lambda = T U(rho) / H(rho) (see the module docstring).
 
@@ -176,18 +179,17 @@ def choose(exploit: Terms, explore: Terms, price: float, min_gain: float) -> Cho
 
 
 def paper_values(
-    alphas: np.ndarray, expected_costs: np.ndarray, divergences: np.ndarray, cost_scale: float, divergence_weight: float
-) -> np.ndarray:
+    alphas: FloatArray, expected_costs: FloatArray, divergences: FloatArray, cost_scale: float, divergence_weight: float
+) -> FloatArray:
     """V(alpha) = alpha E[phi] / s - w (1 - alpha) D of each (alpha, its optimum's E[phi] and D):
     the optimal values the paper's rule (Eq. 16, ``min_value``) compares. Shapes (K,)."""
-    a = np.asarray(alphas, dtype=float)
-    return a * np.asarray(expected_costs, dtype=float) / cost_scale - divergence_weight * (1 - a) * np.asarray(
-        divergences, dtype=float
-    )
+    a = np.asarray(alphas, dtype=np.float64)
+    costs = np.asarray(expected_costs, dtype=np.float64)
+    return a * costs / cost_scale - divergence_weight * (1 - a) * np.asarray(divergences, dtype=np.float64)
 
 
 def paper_choice(
-    alphas: np.ndarray, expected_costs: np.ndarray, divergences: np.ndarray, cost_scale: float, divergence_weight: float
+    alphas: FloatArray, expected_costs: FloatArray, divergences: FloatArray, cost_scale: float, divergence_weight: float
 ) -> int:
     """Index of the alpha with the least V(alpha) (:func:`paper_values`): the paper's rule. It compares
     the level of E[phi] with nats, so adding a constant to phi moves its choice."""
@@ -206,7 +208,7 @@ class MeasurementInformation:
 
     entropy_prior: float
     js: float
-    kl: np.ndarray
+    kl: FloatArray
 
     @property
     def saturation(self) -> float:
@@ -214,7 +216,7 @@ class MeasurementInformation:
         return self.js / self.entropy_prior if self.entropy_prior > 0 else math.nan
 
 
-def measurement_information(rho_prior: np.ndarray, z: np.ndarray) -> MeasurementInformation:
+def measurement_information(rho_prior: FloatArray, z: FloatArray) -> MeasurementInformation:
     """JS and pairwise KL of whitened predictions z (M, d) under the prior belief (M,)."""
     kl = pairwise_kl(z)
     return MeasurementInformation(entropy_prior=entropy(rho_prior), js=js_variational(rho_prior, kl), kl=kl)

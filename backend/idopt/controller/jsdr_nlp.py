@@ -34,6 +34,7 @@ from typing import Literal, Protocol
 import numpy as np
 
 from idopt._lazy import casadi as ca
+from idopt.arrays import FloatArray
 from idopt.cases import CaseStudy
 from idopt.controller.economic import constraint_rows, modified_outputs
 from idopt.controller.nlp import NlpResult, ParametricNlp
@@ -58,7 +59,7 @@ class JsdrInputs(StrEnum):
 @dataclass(frozen=True)
 class JsdrSolution:
     alpha: float
-    u: np.ndarray
+    u: FloatArray
     value: float
     result: NlpResult
 
@@ -96,7 +97,7 @@ class JsdrProblem:
         self,
         case: CaseStudy,
         models: list[SteadyStateModel],
-        cholesky: np.ndarray,
+        cholesky: FloatArray,
         settings: JsdrOptions,
         cost_scale: float,
         rebuild: bool = False,
@@ -187,14 +188,14 @@ class JsdrProblem:
     def solve(
         self,
         alpha: float,
-        rho: np.ndarray,
-        u_k: np.ndarray,
-        thetas: np.ndarray,
-        eps: np.ndarray,
-        lam: np.ndarray,
+        rho: FloatArray,
+        u_k: FloatArray,
+        thetas: FloatArray,
+        eps: FloatArray,
+        lam: FloatArray,
         start: list[SteadyState],
-        x_start: np.ndarray | None = None,
-        u_bounds: tuple[np.ndarray, np.ndarray] | None = None,
+        x_start: FloatArray | None = None,
+        u_bounds: tuple[FloatArray, FloatArray] | None = None,
     ) -> JsdrSolution:
         """Solve at one alpha from u_k and the models' steady states at u_k.
 

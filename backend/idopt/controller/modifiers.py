@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from idopt.arrays import FloatArray
+
 
 class Modifiers:
     """Modifiers of every candidate model, updated each cycle whichever model is used.
@@ -19,7 +21,7 @@ class Modifiers:
         self.lam = np.zeros((n_models, n_y, n_u))
 
     def update(
-        self, y_plant: np.ndarray, dydu_plant: np.ndarray, y_models: np.ndarray, dydu_models: np.ndarray
+        self, y_plant: FloatArray, dydu_plant: FloatArray, y_models: FloatArray, dydu_models: FloatArray
     ) -> None:
         """First-order filter towards the raw mismatch.
 

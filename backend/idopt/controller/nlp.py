@@ -13,8 +13,10 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from idopt._lazy import casadi as ca
+from idopt.arrays import FloatArray
 from idopt.model import SYMBOLIC_LOCK, compiled, numerics
 from idopt.model.shared import Pool, Registry, content_key
 
@@ -70,7 +72,7 @@ class NlpResult:
         timings: where the time went (None when the solver raised).
     """
 
-    w: np.ndarray
+    w: FloatArray
     value: float
     success: bool
     status: str
@@ -150,10 +152,10 @@ class ParametricNlp:
         p: ca.SX,
         f: ca.SX,
         g: ca.SX,
-        lbw,
-        ubw,
-        lbg,
-        ubg,
+        lbw: ArrayLike,
+        ubw: ArrayLike,
+        lbg: ArrayLike,
+        ubg: ArrayLike,
         rebuild: bool = False,
         fast_start: bool = True,
     ):
@@ -187,7 +189,7 @@ class ParametricNlp:
     def compiled(self) -> bool:
         return self._solver is not None and self._solver.compiled
 
-    def solve(self, w0: np.ndarray, p: np.ndarray, bounds: dict[str, np.ndarray] | None = None) -> NlpResult:
+    def solve(self, w0: FloatArray, p: FloatArray, bounds: dict[str, FloatArray] | None = None) -> NlpResult:
         """Solve from w0 at parameters p; ``bounds`` replaces some of lbx, ubx, lbg, ubg for this solve."""
         limits = self.bounds if bounds is None else {**self.bounds, **bounds}
         if self.rebuild:
@@ -202,7 +204,7 @@ class ParametricNlp:
             return self._solve_with(solver, w0, p, is_compiled, limits)
 
     def _solve_with(
-        self, solver: ca.Function, w0: np.ndarray, p: np.ndarray, is_compiled: bool, limits: dict[str, np.ndarray]
+        self, solver: ca.Function, w0: FloatArray, p: FloatArray, is_compiled: bool, limits: dict[str, FloatArray]
     ) -> NlpResult:
         start = time.perf_counter()
         try:

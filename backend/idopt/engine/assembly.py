@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from idopt.arrays import FloatArray
 from idopt.cases import CaseStudy, ModelParameterEstimator, get_case_class
 from idopt.controller.economic import PlantOptimum
 from idopt.controller.modifiers import Modifiers
@@ -21,7 +22,7 @@ from idopt.estimator.likelihood import (
 )
 from idopt.model import SYMBOLIC_LOCK, SteadyStateModel
 from idopt.plant import ExternalPlant, Plant, RecordedCycle, RecordedPlant
-from idopt.scenario.schema import AlgorithmName, TransitionKind
+from idopt.scenario.schema import AlgorithmName, Scenario, TransitionKind, TransitionSettings
 from idopt.simulator.noise import STREAM_COVARIANCE, RecordedNoise, SeededNoise
 from idopt.simulator.plant import SimulatedPlant
 
@@ -30,14 +31,20 @@ class RunError(InvalidInput):
     """A run that cannot be set up from its scenario and options."""
 
 
-def transition_matrix(settings, n: int) -> np.ndarray | None:
+def transition_matrix(settings: TransitionSettings | None, n: int) -> FloatArray | None:
     """The belief's Markov matrix T (n, n), T[i, j] = P(j at k | i at k-1), or None."""
     if settings is None:
         return None
     if settings.kind is TransitionKind.matrix:
-        return np.asarray(settings.matrix, dtype=float)
+        if settings.matrix is None:
+            raise RunError("belief.transition: kind 'matrix' needs 'matrix'")
+        return np.asarray(settings.matrix, dtype=np.float64)
     p = settings.probability
+    if p is None:
+        raise RunError(f"belief.transition: kind '{settings.kind}' needs 'probability'")
     if settings.kind is TransitionKind.sticky:
+        if n == 1:  # no other model to move to
+            return np.ones((1, 1))
         t = np.full((n, n), p / (n - 1))
         np.fill_diagonal(t, 1 - p)
         return t
@@ -46,9 +53,10 @@ def transition_matrix(settings, n: int) -> np.ndarray | None:
     return t
 
 
-def estimate_covariance(case: CaseStudy, scenario, u0: np.ndarray, step: np.ndarray, seed: int) -> np.ndarray:
-    """Sigma from N independent plant observations at u0 (each: centre and probes), own noise stream."""
-    n = scenario.covariance.estimate.observations
+def estimate_covariance(
+    case: CaseStudy, scenario: Scenario, n: int, u0: FloatArray, step: FloatArray, seed: int
+) -> FloatArray:
+    """Sigma from ``n`` independent plant observations at u0 (each: centre and probes), own noise stream."""
     plant = SimulatedPlant(
         case, SeededNoise(seed, STREAM_COVARIANCE), scenario.noise.sigma, step, u0, relative=scenario.noise.relative
     )
@@ -57,7 +65,7 @@ def estimate_covariance(case: CaseStudy, scenario, u0: np.ndarray, step: np.ndar
     return sample_covariance(np.array(samples))
 
 
-def exact_covariance(case: CaseStudy, scenario, u0: np.ndarray, step: np.ndarray) -> np.ndarray:
+def exact_covariance(case: CaseStudy, scenario: Scenario, u0: FloatArray, step: FloatArray) -> FloatArray:
     """The noise model's Sigma of f = (y, dy/du) at u0, shape (n_y (1 + n_u),) squared.
 
     Every output of every evaluation (centre, u0 +- h e_j) gets its own draw, so Sigma is
@@ -72,7 +80,7 @@ def exact_covariance(case: CaseStudy, scenario, u0: np.ndarray, step: np.ndarray
         raise RunError(f"covariance.exact: plant steady state not found at u0 = {u0}")
     sigma, relative = scenario.noise.sigma, scenario.noise.relative
 
-    def sd(y: np.ndarray) -> np.ndarray:
+    def sd(y: FloatArray) -> FloatArray:
         return sigma * np.abs(y) if relative else np.full_like(y, sigma)
 
     variances = [sd(centre.y) ** 2]
@@ -95,8 +103,8 @@ class RunParts:
 
     case: CaseStudy
     models: list[SteadyStateModel]
-    u0: np.ndarray  # initial input, shape (n_u,)
-    step: np.ndarray  # finite-difference probe step per input, shape (n_u,)
+    u0: FloatArray  # initial input, shape (n_u,)
+    step: FloatArray  # finite-difference probe step per input, shape (n_u,)
     horizon: int
     plant: Plant
     noise_source: str | None
@@ -108,12 +116,12 @@ class RunParts:
     optimum: PlantOptimum | None
 
 
-def initial_input(case: CaseStudy, sc) -> np.ndarray:
+def initial_input(case: CaseStudy, sc: Scenario) -> FloatArray:
     """u0 of the scenario, shape (n_u,), in the case's input order."""
     return np.array([sc.initial_input[n] for n in case.input_names], dtype=float)
 
 
-def probe_steps(case: CaseStudy, sc) -> np.ndarray:
+def probe_steps(case: CaseStudy, sc: Scenario) -> FloatArray:
     """The finite-difference probe step h of each input, shape (n_u,)."""
     return np.array(
         [sc.probe_step[n] if isinstance(sc.probe_step, dict) else sc.probe_step for n in case.input_names], dtype=float
@@ -121,7 +129,7 @@ def probe_steps(case: CaseStudy, sc) -> np.ndarray:
 
 
 def simulated_plant(
-    scenario, seed: int | None = None, noise_file: str | None = None, horizon: int | None = None
+    scenario: Scenario, seed: int | None = None, noise_file: str | None = None, horizon: int | None = None
 ) -> tuple[SimulatedPlant, str | None]:
     """The scenario's simulated plant, exactly as a run of it steps it (its noise and schedules),
     for serving it elsewhere (``idopt plant-server``); and the recorded-noise file it reads."""
@@ -143,7 +151,17 @@ def simulated_plant(
     return plant, noise_source
 
 
-def _plant(case: CaseStudy, sc, u0, step, seed, horizon, noise_file, observations, external):
+def _plant(
+    case: CaseStudy,
+    sc: Scenario,
+    u0: FloatArray,
+    step: FloatArray,
+    seed: int,
+    horizon: int,
+    noise_file: str | None,
+    observations: list[RecordedCycle] | None,
+    external: bool,
+) -> tuple[Plant, str | None]:
     """The plant and the recorded-noise file it reads (None for seeded noise or no simulation)."""
     if observations is not None:
         return RecordedPlant(observations), None
@@ -160,7 +178,7 @@ def _plant(case: CaseStudy, sc, u0, step, seed, horizon, noise_file, observation
 
 
 def assemble(
-    scenario,
+    scenario: Scenario,
     algorithm: AlgorithmName,
     seed: int,
     noise_file: str | None = None,
@@ -198,10 +216,12 @@ def assemble(
             cov = exact_covariance(case, sc, u0, step)
         elif sc.covariance.file is not None:
             cov = load_covariance(sc.covariance.file, observation_order(outputs, inputs))
+        elif sc.covariance.estimate is None:
+            raise RunError("covariance: give exactly one of 'file', 'estimate' or 'exact: true'")
         elif not plant.simulated:
             raise RunError("covariance.estimate needs a simulated plant; give covariance.file for a replay")
         else:
-            cov = estimate_covariance(case, sc, u0, step, seed)
+            cov = estimate_covariance(case, sc, sc.covariance.estimate.observations, u0, step, seed)
         observation_model = GaussianObservationModel(cov)
 
         names = [m.name for m in models]

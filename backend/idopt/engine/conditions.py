@@ -12,11 +12,13 @@ from __future__ import annotations
 import numpy as np
 
 from idopt._lazy import casadi as ca
+from idopt.arrays import FloatArray
 from idopt.cases import CaseStudy
 from idopt.controller.policies import POLICIES
 from idopt.engine.alarms import AlarmKind, AlarmRules, Condition, Delays, Priority
 from idopt.estimator import GaussianObservationModel
 from idopt.model import SYMBOLIC_LOCK
+from idopt.scenario.schema import AlarmSettings, ShutdownSettings
 
 
 def identifies_by_belief(algorithm: str) -> bool:
@@ -41,7 +43,12 @@ class AlarmConditions:
     """
 
     def __init__(
-        self, case: CaseStudy, observation_model: GaussianObservationModel, settings, shutdown, uses_belief: bool = True
+        self,
+        case: CaseStudy,
+        observation_model: GaussianObservationModel,
+        settings: AlarmSettings,
+        shutdown: ShutdownSettings | None,
+        uses_belief: bool = True,
     ):
         self.case = case
         self.uses_belief = uses_belief
@@ -78,9 +85,9 @@ class AlarmConditions:
         identified: str | None,
         input_held: bool = True,
         belief: dict[str, float] | None,
-        mahalanobis2: np.ndarray | None,
-        u: np.ndarray | None,
-        y: np.ndarray | None,
+        mahalanobis2: FloatArray | None,
+        u: FloatArray | None,
+        y: FloatArray | None,
         margins: dict[str, float],
         total_modifier: dict[str, float] | None = None,
         active: frozenset[tuple[str, str]] = frozenset(),
@@ -110,11 +117,13 @@ class AlarmConditions:
                 )
             )
         if shut_down_at is not None:
+            rule = self.shutdown  # a shutdown comes from the rule; a restored state may outlive it
+            why = f": {rule.model} identified {rule.consecutive} cycles in a row" if rule is not None else ""
             out.append(
                 Condition(
                     AlarmKind.shutdown,
                     Priority.critical,
-                    f"plant shut down: {self.shutdown.model} identified {self.shutdown.consecutive} cycles in a row",
+                    f"plant shut down{why}",
                     {"shutdown_cycle": shut_down_at},
                 )
             )

@@ -6,6 +6,8 @@ import logging
 from dataclasses import asdict, dataclass
 from enum import StrEnum
 
+from idopt.scenario.schema import MaintenanceSettings, ShutdownSettings
+
 log = logging.getLogger(__name__)
 
 
@@ -38,7 +40,9 @@ class Operation:
         can_repair: the engine controls the plant (a simulated one); an advised plant is never repaired.
     """
 
-    def __init__(self, shutdown, maintenance, horizon: int, can_repair: bool):
+    def __init__(
+        self, shutdown: ShutdownSettings | None, maintenance: MaintenanceSettings, horizon: int, can_repair: bool
+    ):
         self.shutdown_rule = shutdown
         self.maintenance = maintenance
         self.horizon = horizon

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from idopt.arrays import FloatArray
 from idopt.cases import CaseStudy
 from idopt.controller.economic import PlantOptimum
 from idopt.controller.policies import Decision
@@ -20,7 +22,7 @@ from idopt.engine.record import (
 from idopt.plant import Reading
 
 
-def named(names: list[str], values) -> dict[str, float]:
+def named(names: list[str], values: ArrayLike) -> dict[str, float]:
     """``{name: value}`` of a vector in the order of ``names``."""
     return {n: float(v) for n, v in zip(names, np.ravel(values), strict=True)}
 
@@ -56,8 +58,8 @@ class Recorder:
         belief: dict[str, float],
         belief_skipped: bool,
         decision: Decision,
-        u_next: np.ndarray,
-        mahalanobis2: np.ndarray,
+        u_next: FloatArray,
+        mahalanobis2: FloatArray,
         alarms: list[dict],
         information: InformationRecord | None = None,
     ) -> CycleRecord:
@@ -104,7 +106,7 @@ class Recorder:
             **fields,
         )
 
-    def _optimum(self, plant_cycle: int, disturbance: np.ndarray) -> OptimumRecord | None:
+    def _optimum(self, plant_cycle: int, disturbance: FloatArray) -> OptimumRecord | None:
         """The true plant optimum at the plant's age and the cycle's disturbance (None if unsolved)."""
         if self.optimum is None:
             return None
@@ -114,7 +116,7 @@ class Recorder:
         y = self.optimum.model.output_matrix @ np.asarray(opt.x).ravel()
         return OptimumRecord(u=named(self.inputs, opt.u), phi=opt.phi, production=self.case.production(opt.u, y))
 
-    def _band(self, decision: Decision, u_k: np.ndarray) -> InputBand | None:
+    def _band(self, decision: Decision, u_k: FloatArray) -> InputBand | None:
         """The policy's range of targets at the inputs the filter makes of them."""
         if decision.target_band is None:
             return None
@@ -125,7 +127,7 @@ class Recorder:
         self,
         cycle: int,
         plant_cycle: int,
-        u: np.ndarray,
+        u: FloatArray,
         belief: dict[str, float],
         identified: str,
         message: str,

@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 
 import numpy as np
 
+from idopt.arrays import FloatArray
 from idopt.controller.exploration import MeasurementInformation, entropy, measurement_information
 from idopt.controller.policies import CycleContext, Decision, NlpStart, Policy
 from idopt.engine.alarms import AlarmTracker
@@ -29,7 +31,7 @@ from idopt.engine.summary import summarize
 from idopt.errors import SolverFailure
 from idopt.model import numerics
 from idopt.plant import ExternalPlant, Observation, Plant, PlantFailure, PlantUnavailable, Reading, RecordedCycle
-from idopt.scenario.schema import AlgorithmName
+from idopt.scenario.schema import AlgorithmName, Scenario
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +54,7 @@ class Run:
 
     def __init__(
         self,
-        scenario,
+        scenario: Scenario,
         algorithm: str | None = None,
         seed: int | None = None,
         noise_file: str | None = None,
@@ -137,7 +139,7 @@ class Run:
         log.debug("cycle %d done", k, extra={"cycle": k})
         return record
 
-    def withhold(self, u: np.ndarray, reason: str) -> CycleRecord:
+    def withhold(self, u: FloatArray, reason: str) -> CycleRecord:
         """Cycle ``self.cycle + 1`` without its observation (one an engineer retracted): nothing is
         learnt, so the belief and the modifiers are held, and the advice is to hold ``u`` (the
         input the plant applied, shape (n_u,)). The record says why (``solver.status``
@@ -275,9 +277,9 @@ class Run:
         solver_status: str | None,
         identified: str | None = None,
         belief: dict | None = None,
-        mahalanobis2: np.ndarray | None = None,
-        u: np.ndarray | None = None,
-        y: np.ndarray | None = None,
+        mahalanobis2: FloatArray | None = None,
+        u: FloatArray | None = None,
+        y: FloatArray | None = None,
         margins: dict | None = None,
         held: bool = True,
         total_modifier: dict | None = None,
@@ -297,7 +299,7 @@ class Run:
         )
         return self.alarms.evaluate(self.cycle, conditions)
 
-    def _upcoming_disturbance(self, k: int) -> np.ndarray:
+    def _upcoming_disturbance(self, k: int) -> FloatArray:
         known = self.plant.known_disturbance(k + 1)
         return self.case.disturbance_at(k + 1) if known is None else known
 
@@ -312,7 +314,7 @@ class Run:
             return 1.0
         return self.scenario.filters.k_u
 
-    def _decision_thetas(self, k: int, theta: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+    def _decision_thetas(self, k: int, theta: FloatArray, thetas: FloatArray) -> FloatArray:
         """Model parameters for computing u_{k+1}: with ``feedforward_disturbance`` the known
         disturbance of cycle k+1 replaces that of cycle k (the modifiers stay those of cycle k)."""
         if not self.scenario.feedforward_disturbance or not self.case.disturbances:
@@ -331,7 +333,7 @@ class Run:
         """The engine state after the last cycle, JSON-ready; :meth:`restore` continues from it
         exactly (the noise and the random alphas are per-cycle streams, so no generator state)."""
 
-        def finite(a) -> list:
+        def finite(a: FloatArray) -> list[float | None]:
             return [None if not np.isfinite(v) else float(v) for v in np.ravel(a)]
 
         return {
@@ -364,7 +366,7 @@ class Run:
         self.records = list(records)
 
     # --- whole runs ---------------------------------------------------------------------------
-    def run(self, progress=None) -> RunResult:
+    def run(self, progress: Callable[[CycleRecord], object] | None = None) -> RunResult:
         """Step to the end; ``progress(record)`` is called after every cycle."""
         while not self.finished:
             rec = self.step()

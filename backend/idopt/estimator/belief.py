@@ -11,15 +11,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from idopt.arrays import FloatArray
 
-def logsumexp(a: np.ndarray, axis: int | None = None) -> np.ndarray:
+
+def logsumexp(a: FloatArray, axis: int | None = None) -> FloatArray:
     """SciPy's, imported on first use (SciPy takes a second to import; ``idopt validate`` never needs it)."""
     from scipy.special import logsumexp as scipy_logsumexp
 
-    return scipy_logsumexp(a, axis=axis)
+    return np.asarray(scipy_logsumexp(a, axis=axis), dtype=np.float64)
 
 
-def normalize_log(log_p: np.ndarray) -> np.ndarray:
+def normalize_log(log_p: FloatArray) -> FloatArray:
     """Log-probabilities that sum to one in probability; all -inf becomes uniform."""
     log_p = np.asarray(log_p, dtype=float)
     log_p = np.where(np.isnan(log_p), -np.inf, log_p)
@@ -30,7 +32,7 @@ def normalize_log(log_p: np.ndarray) -> np.ndarray:
     return shifted - logsumexp(shifted)
 
 
-def update(log_prior: np.ndarray, log_likelihood: np.ndarray) -> np.ndarray:
+def update(log_prior: FloatArray, log_likelihood: FloatArray) -> FloatArray:
     """Bayes' rule in log space: log rho_k = log p(f_k | m) + log rho_{k-1} - log normalizer.
 
     Args:
@@ -47,14 +49,15 @@ def update(log_prior: np.ndarray, log_likelihood: np.ndarray) -> np.ndarray:
     return normalize_log(joint)
 
 
-def apply_floor(log_p: np.ndarray, floor: float) -> np.ndarray:
+def apply_floor(log_p: FloatArray, floor: float) -> FloatArray:
     """Raise every probability below ``floor`` to it, then renormalize (a forgetting device)."""
     p = np.exp(normalize_log(log_p))
     p = np.maximum(p, floor)
-    return np.log(p / p.sum())
+    log_floored: FloatArray = np.log(p / p.sum())
+    return log_floored
 
 
-def predict(log_p: np.ndarray, transition: np.ndarray) -> np.ndarray:
+def predict(log_p: FloatArray, transition: FloatArray) -> FloatArray:
     """Markov prediction rho^- = T^T rho, with T[i, j] = P(model j at k | model i at k-1)."""
     log_t = np.log(
         np.asarray(transition, dtype=float), where=transition > 0, out=np.full(np.shape(transition), -np.inf)
@@ -85,9 +88,9 @@ class Belief:
     def __init__(
         self,
         names: list[str],
-        prior: np.ndarray,
+        prior: FloatArray,
         floor: float | None = None,
-        transition: np.ndarray | None = None,
+        transition: FloatArray | None = None,
         skip: SkipRule | None = None,
     ):
         self.names = list(names)
@@ -99,20 +102,20 @@ class Belief:
         self.last_skipped = False
 
     @property
-    def probabilities(self) -> np.ndarray:
+    def probabilities(self) -> FloatArray:
         return np.exp(self.log_p)
 
     def as_dict(self) -> dict[str, float]:
         return dict(zip(self.names, self.probabilities.tolist(), strict=True))
 
-    def predicted(self) -> np.ndarray:
+    def predicted(self) -> FloatArray:
         """The belief the next update scores against: rho after the Markov prediction (if any), shape (M,)."""
         return np.exp(self.log_p if self.transition is None else predict(self.log_p, self.transition))
 
     def reset(self) -> None:
         self.log_p = normalize_log(np.log(self.prior))
 
-    def step(self, log_likelihood: np.ndarray, log_density_scaled: np.ndarray | None = None) -> None:
+    def step(self, log_likelihood: FloatArray, log_density_scaled: FloatArray | None = None) -> None:
         """Predict with the transition (if any), then update with the cycle's log-likelihoods.
 
         ``log_density_scaled`` are the log densities that the skip rule tests (as coded).

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from idopt.arrays import FloatArray
 from idopt.errors import BadScenario
 
 
@@ -21,7 +22,7 @@ class GaussianObservationModel:
         covariance: Sigma, shape (d, d), symmetric positive definite.
     """
 
-    def __init__(self, covariance: np.ndarray):
+    def __init__(self, covariance: FloatArray):
         cov = np.asarray(covariance, dtype=float)
         if cov.ndim != 2 or cov.shape[0] != cov.shape[1] or not np.all(np.isfinite(cov)):
             raise CovarianceError(f"covariance must be a finite square matrix, got shape {cov.shape}")
@@ -32,28 +33,30 @@ class GaussianObservationModel:
         except np.linalg.LinAlgError:
             raise CovarianceError("covariance must be positive definite") from None
         self.covariance = cov
-        self.dim = cov.shape[0]
+        self.dim = int(cov.shape[0])
         self.log_det = 2.0 * float(np.sum(np.log(np.diag(self.cholesky))))
 
-    def whiten(self, r: np.ndarray) -> np.ndarray:
+    def whiten(self, r: FloatArray) -> FloatArray:
         """L^-1 r for residuals of shape (..., d)."""
         r = np.asarray(r, dtype=float)
         flat = r.reshape(-1, self.dim).T
         from scipy.linalg import solve_triangular  # on first use: SciPy takes a second to import
 
-        return solve_triangular(self.cholesky, flat, lower=True).T.reshape(r.shape)
+        whitened = np.asarray(solve_triangular(self.cholesky, flat, lower=True), dtype=np.float64)
+        return whitened.T.reshape(r.shape)
 
-    def mahalanobis2(self, residuals: np.ndarray) -> np.ndarray:
+    def mahalanobis2(self, residuals: FloatArray) -> FloatArray:
         """r^T Sigma^-1 r per row, residuals shape (M, d) -> (M,)."""
         w = self.whiten(residuals)
-        return np.sum(w * w, axis=-1)
+        squared: FloatArray = np.sum(w * w, axis=-1)
+        return squared
 
-    def log_density(self, residuals: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    def log_density(self, residuals: FloatArray, scale: float = 1.0) -> FloatArray:
         """log N(sqrt(scale) r; 0, scale Sigma) per row, shape (M,). ``scale`` only shifts it."""
         return (
             -0.5 * self.mahalanobis2(residuals)
-            - 0.5 * self.dim * np.log(2 * np.pi)
-            - 0.5 * (self.log_det + self.dim * np.log(scale))
+            - 0.5 * self.dim * float(np.log(2 * np.pi))
+            - 0.5 * (self.log_det + self.dim * float(np.log(scale)))
         )
 
     def outlier_threshold(self, p_value: float) -> float:
@@ -63,7 +66,7 @@ class GaussianObservationModel:
         return float(stats.chi2.isf(p_value, self.dim))
 
 
-def load_covariance(path: str | Path, order: list[str]) -> np.ndarray:
+def load_covariance(path: str | Path, order: list[str]) -> FloatArray:
     """Read a covariance file like ``reference/covariance_*.json``; its ``order`` must match."""
     path = Path(path)
     try:
@@ -80,7 +83,7 @@ def observation_order(output_names: list[str], input_names: list[str]) -> list[s
     return list(output_names) + [f"d{o}/d{i}" for i in input_names for o in output_names]
 
 
-def sample_covariance(samples: np.ndarray) -> np.ndarray:
+def sample_covariance(samples: FloatArray) -> FloatArray:
     """Unbiased sample covariance of observations, shape (N, d) -> (d, d)."""
     samples = np.asarray(samples, dtype=float)
     if samples.shape[0] <= samples.shape[1]:

@@ -11,6 +11,7 @@ from typing import Any, Protocol
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from idopt.arrays import FloatArray
 from idopt.cases import CaseStudy
 from idopt.controller.modifiers import Modifiers
 from idopt.controller.nlp import NlpResult
@@ -55,25 +56,25 @@ class CycleContext:
 
     cycle: int
     observation: Observation
-    thetas: np.ndarray  # (M, n_theta) per-model parameters of this cycle
+    thetas: FloatArray  # (M, n_theta) per-model parameters of this cycle
     predictions: list[SteadyState]  # each model's steady state at u_k
     modifiers: Modifiers
     belief: Belief
     #: the state x each model's NLP starts from, (M, n_x); None: the model's own steady state at u_k.
     #: The as-coded start (scenario field ``nlp_start: plant_state``) is the noise-free plant state.
-    start_states: np.ndarray | None = None
+    start_states: FloatArray | None = None
     #: the input filter gain the engine will apply to the target: u_{k+1} = u_k + gain (u* - u_k)
     input_gain: float = 1.0
 
     @property
-    def u_k(self) -> np.ndarray:
+    def u_k(self) -> FloatArray:
         return self.observation.u
 
-    def start_state(self, i: int) -> np.ndarray:
+    def start_state(self, i: int) -> FloatArray:
         """The state model i's NLPs and steady-state solves start from, shape (n_x,)."""
         return self.predictions[i].x if self.start_states is None else self.start_states[i]
 
-    def raw_residuals(self) -> tuple[np.ndarray, np.ndarray]:
+    def raw_residuals(self) -> tuple[FloatArray, FloatArray]:
         """y_p - y_m (M, n_y) and dy_p/du - dy_m/du (M, n_y, n_u) at u_k, unfiltered."""
         y = np.array([p.y for p in self.predictions])
         g = np.array([p.dydu for p in self.predictions])
@@ -97,12 +98,12 @@ class Decision:
         stop: the run must stop (``on_solver_failure: stop``, or JSDR under ``apply_returned``).
     """
 
-    u_target: np.ndarray | None
+    u_target: FloatArray | None
     identified: str
     status: str = "ok"
     seconds: float = 0.0
     details: Record | None = None
-    target_band: tuple[np.ndarray, np.ndarray] | None = None
+    target_band: tuple[FloatArray, FloatArray] | None = None
     input_gain: float | None = None
     stop: bool = False
 

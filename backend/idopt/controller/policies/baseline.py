@@ -8,6 +8,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from idopt.arrays import FloatArray
 from idopt.controller.policies.base import (
     Build,
     CycleContext,
@@ -55,10 +56,10 @@ class Baseline:
         self.steps = MaSteps(build.case, build.models, build.rebuild)
         self.on_failure = build.on_failure
 
-    def total_modifiers(self, ctx: CycleContext) -> np.ndarray:
+    def total_modifiers(self, ctx: CycleContext) -> FloatArray:
         r_y, r_g = ctx.raw_residuals()
-        n_y = np.sqrt(np.sum(r_y**2, axis=1))
-        n_g = np.sqrt(np.sum(r_g**2, axis=(1, 2)))
+        n_y: FloatArray = np.sqrt(np.sum(r_y**2, axis=1))
+        n_g: FloatArray = np.sqrt(np.sum(r_g**2, axis=(1, 2)))
         if self.total_modifier is TotalModifier.squared:
             return n_y**2 + n_g**2
         return n_y + n_g

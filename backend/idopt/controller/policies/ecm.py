@@ -9,6 +9,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from idopt.arrays import BoolArray, FloatArray
 from idopt.controller.economic import EconomicSolution
 from idopt.controller.policies.base import (
     Build,
@@ -45,8 +46,8 @@ class EcmEvaluation:
     """
 
     solutions: list[EconomicSolution]
-    values: np.ndarray
-    costs: np.ndarray
+    values: FloatArray
+    costs: FloatArray
     chosen: int | None
 
 
@@ -61,7 +62,7 @@ class Ecm:
         self.steps = MaSteps(build.case, build.models, build.rebuild)
         self.on_failure = build.on_failure
 
-    def model_costs(self, ctx: CycleContext, u: np.ndarray, also: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+    def model_costs(self, ctx: CycleContext, u: FloatArray, also: BoolArray | None = None) -> tuple[float, FloatArray]:
         """V(u) = sum_m rho_m phi(u, y_ad,m(u)), and each model's phi(u, y_ad,m(u)), shape (M,).
 
         A model of zero belief is not solved (its cost is NaN) unless ``also`` (bool, (M,)) asks
@@ -86,11 +87,11 @@ class Ecm:
                 total += rho[j] * costs[j]
         return total, costs
 
-    def expected_cost(self, ctx: CycleContext, u: np.ndarray) -> float:
+    def expected_cost(self, ctx: CycleContext, u: FloatArray) -> float:
         """V(u) = sum_m rho_m phi(u, y_ad,m(u)), each model's modified prediction at u."""
         return self.model_costs(ctx, u)[0]
 
-    def evaluate(self, ctx: CycleContext, also: np.ndarray | None = None) -> EcmEvaluation:
+    def evaluate(self, ctx: CycleContext, also: BoolArray | None = None) -> EcmEvaluation:
         """Every model's MA optimum and the cost of each under every model (of nonzero belief, and
         those ``also`` names, bool (M,))."""
         sols = [self.steps.solve(ctx, i) for i in range(len(self.models))]

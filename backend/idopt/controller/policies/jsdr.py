@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from idopt.arrays import FloatArray
 from idopt.controller import exploration
 from idopt.controller.jsdr_nlp import Divergence, JsdrInputs, JsdrProblem, JsdrSolution
 from idopt.controller.policies.base import Build, CycleContext, Decision, OnFailure, PolicySpec, Settings
@@ -46,7 +47,7 @@ class InputFilter(StrEnum):
     skip_exploring = "skip_exploring"
 
 
-def read_alpha_draws(path: str) -> np.ndarray:
+def read_alpha_draws(path: str) -> FloatArray:
     """Uniform draws of the random alpha strata from a JSON file ``{"draws": [[U_1, ..., U_n], ...]}``
     (row k-1 holds cycle k's n draws, each in [0, 1]); shape (cycles, n). Raises ValueError."""
     try:
@@ -106,7 +107,7 @@ class AlphaSettings(Settings):
 
     @field_validator("draws", mode="after")
     @classmethod
-    def _draws_file(cls, value, info: ValidationInfo):
+    def _draws_file(cls, value: str | None, info: ValidationInfo) -> str | None:
         path = resolve_data_file(value, info)
         if path is not None:
             n = read_alpha_draws(path).shape[1]
@@ -270,7 +271,7 @@ class Jsdr:
             candidates += [(i + draws[i]) / n for i in range(n)]
         return candidates, list(self.alpha.band_only)
 
-    def _solve(self, ctx: CycleContext, alpha: float, rho: np.ndarray | None = None) -> JsdrSolution:
+    def _solve(self, ctx: CycleContext, alpha: float, rho: FloatArray | None = None) -> JsdrSolution:
         """The joint NLP at one alpha (at the belief ``rho``, default the cycle's posterior)."""
         mods = ctx.modifiers
         rho = ctx.belief.probabilities if rho is None else rho
@@ -286,7 +287,7 @@ class Jsdr:
         """Whether an NLP optimum is applied as it is (not through the engine's filter)."""
         return self.filter is InputFilter.decision or (exploring and self.filter is InputFilter.skip_exploring)
 
-    def _applied(self, ctx: CycleContext, target: np.ndarray, whole: bool) -> np.ndarray:
+    def _applied(self, ctx: CycleContext, target: FloatArray, whole: bool) -> FloatArray:
         """The input the plant will see for a target."""
         return target if whole else ctx.u_k + ctx.input_gain * (target - ctx.u_k)
 
@@ -393,7 +394,7 @@ class Jsdr:
             target_band=band,
         )
 
-    def terms(self, ctx: CycleContext, u: np.ndarray, rho: np.ndarray) -> exploration.Terms:
+    def terms(self, ctx: CycleContext, u: FloatArray, rho: FloatArray) -> exploration.Terms:
         """E_rho[phi] (each model's modified prediction) and the JS of the predictions at input u,
         over the models of non-negligible belief; infinite cost if a model has no steady state there."""
         keep = [j for j in range(len(self.models)) if rho[j] >= exploration.NEGLIGIBLE_BELIEF]
@@ -409,7 +410,7 @@ class Jsdr:
         kl = exploration.pairwise_kl(self.observation_model.whiten(np.array(z)))
         return exploration.Terms(float(p @ np.array(costs)), exploration.js_variational(p, kl))
 
-    def _departure(self, u: np.ndarray, v: np.ndarray) -> float:
+    def _departure(self, u: FloatArray, v: FloatArray) -> float:
         return float(np.max(np.abs(np.asarray(u) - np.asarray(v)) / self.u_range))
 
     def _against_ecm(self, ctx: CycleContext, ev: EcmEvaluation, decision: Decision) -> Decision:
@@ -450,7 +451,7 @@ def _alpha_solve(s: JsdrSolution, candidate: bool) -> AlphaSolve:
     )
 
 
-def named(names: list[str], values: np.ndarray) -> dict[str, float]:
+def named(names: list[str], values: FloatArray) -> dict[str, float]:
     return {n: float(v) for n, v in zip(names, np.ravel(values), strict=True)}
 
 
