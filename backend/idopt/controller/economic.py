@@ -19,7 +19,7 @@ from idopt.model.shared import Registry
 
 #: plant optima shared by the runs of a process (fast profile): every run of a study meets the
 #: same plant parameters, and the optimum is a pure function of them
-PLANT_OPTIMA: Registry = Registry(capacity=8192)
+PLANT_OPTIMA: Registry[EconomicSolution | None] = Registry(capacity=8192)
 
 
 def modified_outputs(h: FloatArray, x: ca.SX, u: ca.SX, u_k: ca.SX, eps: ca.SX, lam: ca.SX, sign: float = 1.0) -> ca.SX:
@@ -108,7 +108,7 @@ class PlantOptimum:
         self.case = case
         self.model = case.plant_model()
         self.problem = EconomicProblem(case, self.model, output_bounds=False)
-        self._cache: dict[tuple, EconomicSolution | None] = {}
+        self._cache: dict[tuple[float, ...], EconomicSolution | None] = {}
 
     def solve(self, plant_theta: FloatArray) -> EconomicSolution | None:
         """The best of several starts (the plant map can have local optima, spec subsea.md 15);

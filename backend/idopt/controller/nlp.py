@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -49,7 +50,7 @@ class SolveTimings:
         return max(self.total - sum(self.evaluations.values()), 0.0)
 
     @classmethod
-    def from_stats(cls, stats: dict, seconds: float, is_compiled: bool) -> SolveTimings:
+    def from_stats(cls, stats: dict[str, Any], seconds: float, is_compiled: bool) -> SolveTimings:
         return cls(
             total=float(stats.get("t_wall_total", seconds)),
             evaluations={k: float(stats.get(f"t_wall_nlp_{k}", 0.0)) for k in EVALUATIONS},
@@ -85,7 +86,9 @@ class SharedSolver:
     """The IPOPT solvers of one problem: a pool of instances, interpreted until a compiled
     library of the problem's functions is ready, then built from that library."""
 
-    def __init__(self, name: str, problem: dict, options: dict, key: str, settings: numerics.Numerics):
+    def __init__(
+        self, name: str, problem: dict[str, ca.SX], options: dict[str, Any], key: str, settings: numerics.Numerics
+    ):
         self.name, self._problem, self._options, self.key = name, problem, options, key
         self.pool: Pool[ca.Function] = Pool(self._interpreted)
         self.compiled = False

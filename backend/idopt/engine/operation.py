@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 from dataclasses import asdict, dataclass
 from enum import StrEnum
+from typing import Any
 
 from idopt.scenario.schema import MaintenanceSettings, ShutdownSettings
 
@@ -92,10 +93,10 @@ class Operation:
         log.info("cycle %d: maintenance, unit replaced", cycle, extra={"cycle": cycle})
         self.state = OperationState(repaired_at=cycle, repairs=self.state.repairs + 1)
 
-    def to_state(self) -> dict:
+    def to_state(self) -> dict[str, Any]:
         return {**asdict(self.state), "shutdown_cycles": list(self.shutdown_cycles)}
 
-    def restore(self, state: dict) -> None:
+    def restore(self, state: dict[str, Any]) -> None:
         state = dict(state)
         self.shutdown_cycles = list(state.pop("shutdown_cycles", []))
         self.state = OperationState(**state)

@@ -29,12 +29,12 @@ def sanitize(value: Any, drop_timings: bool = False) -> Any:
     return drop(value)
 
 
-def dumps(result: RunResult | dict, drop_timings: bool = False) -> str:
+def dumps(result: RunResult | dict[str, Any], drop_timings: bool = False) -> str:
     data = result.to_json() if isinstance(result, RunResult) else result
     return json.dumps(sanitize(data, drop_timings), indent=1, allow_nan=False) + "\n"
 
 
-def write_result(path: str | Path, result: RunResult | dict, drop_timings: bool = False) -> None:
+def write_result(path: str | Path, result: RunResult | dict[str, Any], drop_timings: bool = False) -> None:
     Path(path).write_text(dumps(result, drop_timings))
 
 

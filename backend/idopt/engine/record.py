@@ -230,7 +230,7 @@ class RunResult(Record):
     shutdown_model: str | None = None
     summary: RunSummary
     observations: str | None = Field(default=None, description="replay: the observations file")
-    numerics: dict | None = Field(
+    numerics: dict[str, Any] | None = Field(
         default=None,
         description="how the NLPs were solved: the numerics profile and its IPOPT options (idopt.model.numerics)",
     )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -60,12 +62,12 @@ class Recorder:
         decision: Decision,
         u_next: FloatArray,
         mahalanobis2: FloatArray,
-        alarms: list[dict],
+        alarms: list[dict[str, Any]],
         information: InformationRecord | None = None,
     ) -> CycleRecord:
         case, ins, outs = self.case, self.inputs, self.outputs
         obs, truth = reading.observation, reading.truth
-        fields: dict = {}
+        fields: dict[str, Any] = {}
         if truth is not None:
             fields["truth"] = TruthRecord(
                 state=truth.label,
@@ -131,7 +133,7 @@ class Recorder:
         belief: dict[str, float],
         identified: str,
         message: str,
-        alarms: list[dict],
+        alarms: list[dict[str, Any]],
     ) -> CycleRecord:
         u_named = named(self.inputs, u)
         return CycleRecord(
@@ -147,11 +149,11 @@ class Recorder:
             alarms=[AlarmEvent(**a) for a in alarms],
         )
 
-    def shut_down(self, cycle: int, plant_cycle: int, alarms: list[dict]) -> CycleRecord:
+    def shut_down(self, cycle: int, plant_cycle: int, alarms: list[dict[str, Any]]) -> CycleRecord:
         """A cycle of a shut-down plant. With a simulated plant it records the optimum it forgoes: the economic
         gap is 0 - phi* (a stopped plant produces nothing, so its cost is 0)."""
         zero = named(self.inputs, np.zeros(len(self.inputs)))
-        fields: dict = {}
+        fields: dict[str, Any] = {}
         optimum = self._optimum(plant_cycle, self.case.disturbance_at(cycle))
         if optimum is not None:
             fields.update(optimum=optimum, economic_gap=0.0 - optimum.phi)

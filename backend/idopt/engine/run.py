@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -276,14 +277,14 @@ class Run:
         self,
         solver_status: str | None,
         identified: str | None = None,
-        belief: dict | None = None,
+        belief: dict[str, float] | None = None,
         mahalanobis2: FloatArray | None = None,
         u: FloatArray | None = None,
         y: FloatArray | None = None,
-        margins: dict | None = None,
+        margins: dict[str, float] | None = None,
         held: bool = True,
-        total_modifier: dict | None = None,
-    ) -> list[dict]:
+        total_modifier: dict[str, float] | None = None,
+    ) -> list[dict[str, Any]]:
         conditions = self.conditions.evaluate(
             solver_status=solver_status,
             input_held=held,
@@ -329,7 +330,7 @@ class Run:
         self.u = self.u0.copy()
 
     # --- persistence ----------------------------------------------------------------------------
-    def state(self) -> dict:
+    def state(self) -> dict[str, Any]:
         """The engine state after the last cycle, JSON-ready; :meth:`restore` continues from it
         exactly (the noise and the random alphas are per-cycle streams, so no generator state)."""
 
@@ -350,7 +351,7 @@ class Run:
             "operation": self.operation.to_state(),
         }
 
-    def restore(self, state: dict, records: list[CycleRecord]) -> None:
+    def restore(self, state: dict[str, Any], records: list[CycleRecord]) -> None:
         """Continue after the cycle of ``state``; ``records`` are the cycle records so far."""
         self.cycle = int(state["cycle"])
         self.finished = bool(state["finished"])

@@ -26,7 +26,7 @@ def phases(records: list[CycleRecord]) -> list[tuple[str, int, int, list[str | N
     return out
 
 
-def held_from(identified: list, target: str, start: int) -> int | None:
+def held_from(identified: list[str | None], target: str, start: int) -> int | None:
     """First cycle from which ``target`` is identified at every cycle to the end of the list."""
     if not identified or identified[-1] != target:
         return None
@@ -36,7 +36,7 @@ def held_from(identified: list, target: str, start: int) -> int | None:
     return start + i
 
 
-def first_cycle(identified: list, target: str, start: int) -> int | None:
+def first_cycle(identified: list[str | None], target: str, start: int) -> int | None:
     return next((start + i for i, m in enumerate(identified) if m == target), None)
 
 

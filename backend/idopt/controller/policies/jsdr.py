@@ -423,7 +423,7 @@ class Jsdr:
         names = self.case.input_names
         u_ecm = ev.solutions[ev.chosen].u
         ecm_next = ctx.u_k + ctx.input_gain * (u_ecm - ctx.u_k)
-        update: dict = {"ecm_target": named(names, u_ecm), "ecm_u_next": named(names, ecm_next)}
+        update: dict[str, object] = {"ecm_target": named(names, u_ecm), "ecm_u_next": named(names, ecm_next)}
         if decision.u_target is not None:
             if self.alpha.rule is AlphaRule.value_of_information:  # ECM's own target is filtered
                 exploring = bool(details.value_of_information and details.value_of_information.explore)
