@@ -11,10 +11,13 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from idopt._lazy import casadi as ca
+from idopt.arrays import FloatArray
 from idopt.model import SYMBOLIC_LOCK, compiled, numerics
 from idopt.model.shared import Pool, Registry, content_key
 
@@ -47,7 +50,7 @@ class SolveTimings:
         return max(self.total - sum(self.evaluations.values()), 0.0)
 
     @classmethod
-    def from_stats(cls, stats: dict, seconds: float, is_compiled: bool) -> SolveTimings:
+    def from_stats(cls, stats: dict[str, Any], seconds: float, is_compiled: bool) -> SolveTimings:
         return cls(
             total=float(stats.get("t_wall_total", seconds)),
             evaluations={k: float(stats.get(f"t_wall_nlp_{k}", 0.0)) for k in EVALUATIONS},
@@ -70,7 +73,7 @@ class NlpResult:
         timings: where the time went (None when the solver raised).
     """
 
-    w: np.ndarray
+    w: FloatArray
     value: float
     success: bool
     status: str
@@ -83,7 +86,9 @@ class SharedSolver:
     """The IPOPT solvers of one problem: a pool of instances, interpreted until a compiled
     library of the problem's functions is ready, then built from that library."""
 
-    def __init__(self, name: str, problem: dict, options: dict, key: str, settings: numerics.Numerics):
+    def __init__(
+        self, name: str, problem: dict[str, ca.SX], options: dict[str, Any], key: str, settings: numerics.Numerics
+    ):
         self.name, self._problem, self._options, self.key = name, problem, options, key
         self.pool: Pool[ca.Function] = Pool(self._interpreted)
         self.compiled = False
@@ -150,10 +155,10 @@ class ParametricNlp:
         p: ca.SX,
         f: ca.SX,
         g: ca.SX,
-        lbw,
-        ubw,
-        lbg,
-        ubg,
+        lbw: ArrayLike,
+        ubw: ArrayLike,
+        lbg: ArrayLike,
+        ubg: ArrayLike,
         rebuild: bool = False,
         fast_start: bool = True,
     ):
@@ -187,7 +192,7 @@ class ParametricNlp:
     def compiled(self) -> bool:
         return self._solver is not None and self._solver.compiled
 
-    def solve(self, w0: np.ndarray, p: np.ndarray, bounds: dict[str, np.ndarray] | None = None) -> NlpResult:
+    def solve(self, w0: FloatArray, p: FloatArray, bounds: dict[str, FloatArray] | None = None) -> NlpResult:
         """Solve from w0 at parameters p; ``bounds`` replaces some of lbx, ubx, lbg, ubg for this solve."""
         limits = self.bounds if bounds is None else {**self.bounds, **bounds}
         if self.rebuild:
@@ -202,7 +207,7 @@ class ParametricNlp:
             return self._solve_with(solver, w0, p, is_compiled, limits)
 
     def _solve_with(
-        self, solver: ca.Function, w0: np.ndarray, p: np.ndarray, is_compiled: bool, limits: dict[str, np.ndarray]
+        self, solver: ca.Function, w0: FloatArray, p: FloatArray, is_compiled: bool, limits: dict[str, FloatArray]
     ) -> NlpResult:
         start = time.perf_counter()
         try:
