@@ -243,3 +243,32 @@ def test_a_stepping_server_takes_its_lost_lock_again_before_its_next_commit(tmp_
         assert got == list(range(1, len(got) + 1))
     finally:
         other.close()
+
+
+def test_a_run_paused_elsewhere_while_its_lock_was_lost_is_not_stepped_on(tmp_path, postgres_url, observer):
+    """Server A's lock's connection dies between two cycles and B pauses the run (nobody holds its
+    lock then): A's next cycle is not committed and its worker gives the run up; B can resume it."""
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    app_a = create_app(make_settings(tmp_path / "a", database_url=postgres_url, workers="thread"))
+    with (
+        LocalClient(app_a) as a,
+        LocalClient(create_app(make_settings(tmp_path / "b", database_url=postgres_url, workers="thread"))) as b,
+    ):
+        upload(a, CSTR_LONG)
+        # one cycle every 10 s: the pause lands between two of A's commits
+        run_id = a.post("/api/runs", json={"scenario": "cstr_locks", "algorithm": "baseline", "pace": 0.1}).json()["id"]
+        assert a.post(f"/api/runs/{run_id}/start").status_code == 200
+        cycles = wait_for(lambda: run_of(a, run_id)["cycles"], what="A's first cycle")
+        (pid,) = holders(observer, run_id)
+        kill_connection(observer, pid)
+        wait_for(lambda: holders(observer, run_id) == [], 30, what="A's lock to go with its connection")
+        assert b.post(f"/api/runs/{run_id}/pause").status_code == 200  # nobody holds it: B's word stands
+        wait_for(lambda: run_id not in app_a.state.runs.workers, 60, what="A's worker to give the run up")
+        assert run_of(b, run_id)["status"] == "paused" and run_of(b, run_id)["cycles"] == cycles
+        assert holders(observer, run_id) == []
+        assert b.post(f"/api/runs/{run_id}/resume").status_code == 200
+        refused(a.post(f"/api/runs/{run_id}/pause"), run_id)
+        assert b.post(f"/api/runs/{run_id}/stop").status_code == 200
+        got = [c["cycle"] for c in b.get(f"/api/runs/{run_id}/cycles").json()]
+    assert got == list(range(1, len(got) + 1)) and len(got) >= cycles

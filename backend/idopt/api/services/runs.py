@@ -396,7 +396,9 @@ class RunService:
         k = cycle.record["cycle"]
 
         def commit(outage: Outage | None) -> dict[str, Any]:
-            self.locks.ensure(run_id)
+            if self.locks.ensure(run_id) and self.get(run_id).status is not RunStatus.running:
+                # lost meanwhile, and another server paused or stopped the run: its word stands
+                raise RunBusy(f"run {run_id} was {self.get(run_id).status} by another server while its lock was lost")
             return self._commit(run_id, cycle, self._outage_alarm(k, outage) if outage else None)
 
         try:
