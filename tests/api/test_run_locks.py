@@ -173,18 +173,19 @@ def test_two_services_on_one_database_cannot_both_step_a_run(tmp_path, postgres_
     app_a = create_app(settings_a)
     with LocalClient(app_a) as a:
         upload(a, CSTR_LONG)
-        run_id = a.post("/api/runs", json={"scenario": "cstr_locks", "algorithm": "baseline", "pace": 1}).json()["id"]
+        # a cycle every 20 s: after its first, A's worker waits (nothing in flight) while B tries
+        run_id = a.post("/api/runs", json={"scenario": "cstr_locks", "algorithm": "baseline", "pace": 0.05}).json()[
+            "id"
+        ]
         assert a.post(f"/api/runs/{run_id}/start").status_code == 200
-        wait_for(lambda: run_of(a, run_id)["cycles"] >= 1, what="server A's first cycle")
+        cycles = wait_for(lambda: run_of(a, run_id)["cycles"], what="server A's first cycle")
         with LocalClient(create_app(settings_b)) as b:
             # A steps it: B can neither pause nor stop it (A's worker would go on regardless)
             for action in ("pause", "stop"):
                 refused(b.post(f"/api/runs/{run_id}/{action}"), run_id)
             assert run_of(b, run_id)["status"] == "running"
             assert a.post(f"/api/runs/{run_id}/pause").status_code == 200
-            wait_for(lambda: run_of(a, run_id)["status"] == "paused", what="the pause")
             # paused on A, which keeps the run (its worker, the lock): B cannot take it
-            cycles = run_of(b, run_id)["cycles"]
             for action in ("resume", "start", "step", "stop"):
                 refused(b.post(f"/api/runs/{run_id}/{action}"), run_id)
             assert run_of(b, run_id)["status"] == "paused" and run_of(b, run_id)["cycles"] == cycles
@@ -192,24 +193,22 @@ def test_two_services_on_one_database_cannot_both_step_a_run(tmp_path, postgres_
             # A's lock's connection dies: the run is free, B takes it and steps it
             kill_connection(observer, pid_a)
             wait_for(lambda: holders(observer, run_id) == [], 30, what="A's lock to go with its connection")
-            assert b.post(f"/api/runs/{run_id}/resume").status_code == 200
-            wait_for(lambda: run_of(b, run_id)["cycles"] >= cycles + 2, what="B stepping the run")
+            for n in (1, 2):
+                assert b.post(f"/api/runs/{run_id}/step").status_code == 200
+                wait_for(lambda n=n: run_of(b, run_id)["cycles"] == cycles + n, what=f"B's step {n}")
             assert holders(observer, run_id) not in ([], [pid_a])
-            # A cannot take it back, and its own paused worker cannot step it
+            # A's worker, which would step on from its own last cycle, is refused and stopped
             for action in ("resume", "step"):
-                assert a.post(f"/api/runs/{run_id}/{action}").status_code == 409
-            assert b.post(f"/api/runs/{run_id}/pause").status_code == 200
-            wait_for(lambda: run_of(b, run_id)["status"] == "paused", what="B's pause")
-            # A's worker, which would step from its own last cycle, is refused and stopped
-            refused(a.post(f"/api/runs/{run_id}/step"), run_id)
+                refused(a.post(f"/api/runs/{run_id}/{action}"), run_id)
             wait_for(lambda: run_id not in app_a.state.runs.workers, 30, what="A's stale worker to end")
+            assert run_of(a, run_id)["cycles"] == cycles + 2
             before = a.get(f"/api/runs/{run_id}/cycles").json()
         # B shut down: its lock is released and A can step the run on from B's last cycle
         assert holders(observer, run_id) == []
         assert a.post(f"/api/runs/{run_id}/step").status_code == 200
-        wait_for(lambda: run_of(a, run_id)["cycles"] == len(before) + 1, what="A's step after B ended")
+        wait_for(lambda: run_of(a, run_id)["cycles"] == cycles + 3, what="A's step after B ended")
         after = a.get(f"/api/runs/{run_id}/cycles").json()
-    assert [c["cycle"] for c in after] == list(range(1, len(before) + 2))  # nothing twice, nothing lost
+    assert [c["cycle"] for c in after] == list(range(1, cycles + 4))  # nothing twice, nothing lost
     assert after[: len(before)] == before
 
 
