@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from idopt.study import pareto
+from idopt.study import pareto, statistics
 from idopt.study.report import write_outputs
 
 SEEDS = [1, 2, 3, 4]
@@ -78,14 +78,24 @@ def test_the_median_counts_never_reached_runs_as_later_than_any():
     assert math.isnan(pareto.median_not_reached([]))
 
 
-def test_paired_differences_are_taken_per_seed_where_both_are_defined():
+def test_paired_against_ecm_is_the_studies_paired_comparison():
+    """One definition of a paired comparison: each entry is statistics.compare (BCa interval,
+    Wilcoxon p) over the seeds where both groups are defined."""
     a = [row("ecm", s, 1.0 * s, 0.5, time=s) for s in SEEDS]
-    b = [row("jsdr", s, 1.0 * s + (1 if s % 2 else -1), 0.5, time=None if s == 4 else s) for s in SEEDS]
-    gap = pareto.paired(a, b, "mean_economic_gap")
-    assert gap["n"] == 4 and gap["mean_diff"] == 0.0 and (gap["higher"], gap["lower"], gap["ties"]) == (2, 2, 0)
-    assert gap["low"] < 0 < gap["high"]
-    t = pareto.paired(a, b, "time_to_identify_M1")
-    assert t["n"] == 3 and t["of"] == 4 and t["ties"] == 3 and t["low"] == t["high"] == 0.0
+    b = [row("jsdr", s, 1.0 * s + (1 if s % 2 else -1), 0.5, time=None if s == 4 else s, sweep=0.5) for s in SEEDS]
+    entries = {e["metric"]: e for e in pareto.paired_against_reference(a + b)}
+    gap = entries["mean_economic_gap"]
+    assert gap == {
+        "group": "jsdr jsdr.alpha=0.5",
+        "label": "alpha=0.5",
+        "metric": "mean_economic_gap",
+        **statistics.compare(a, b, "mean_economic_gap").as_dict(),
+    }
+    assert gap["n"] == 4 and gap["mean_diff"] == 0.0 and (gap["b_higher"], gap["b_lower"], gap["ties"]) == (2, 2, 0)
+    assert gap["boot_low"] < 0 < gap["boot_high"] and gap["p_wilcoxon"] > 0.5
+    t = entries["time_to_identify_M1"]
+    assert t["n"] == 3 and t["of"] == 4 and t["ties"] == 3 and t["boot_low"] == t["boot_high"] == 0.0
+    assert t["p_wilcoxon"] == 1.0  # every difference zero
 
 
 def test_paired_against_ecm_covers_every_other_group():
@@ -93,12 +103,13 @@ def test_paired_against_ecm_covers_every_other_group():
     labels = {e["label"] for e in entries}
     assert labels == {"alpha=0.05", "alpha=0.95", "value_of_information (horizon=20)"}
     explore = next(e for e in entries if e["label"] == "alpha=0.05" and e["metric"] == "mean_economic_gap")
-    assert explore["mean_diff"] == pytest.approx(0.2) and explore["higher"] == 4
+    assert explore["mean_diff"] == pytest.approx(0.2) and explore["b_higher"] == 4
     same = next(e for e in entries if e["label"] == "alpha=0.95" and e["metric"] == "fraction_correct")
     assert same["ties"] == 4 and same["mean_diff"] == 0.0
     assert pareto.paired_against_reference([r for r in study_rows() if r["algorithm"] != "ecm"]) == []
     table = pareto.paired_markdown(entries)
-    assert table.count("\n") == len(entries) + 2 and "| alpha=0.05 | mean_economic_gap | 0.2 |" in table
+    assert table.count("\n") == len(entries) + 2 and "| alpha=0.05 | mean_economic_gap | 0.2 | [0.2, 0.2] |" in table
+    assert "| Wilcoxon p |" in table.splitlines()[0] and "| 4 / 0 / 0 (n=4) |" in table
 
 
 def test_the_front_keeps_only_the_non_dominated_points():

@@ -1,5 +1,6 @@
 """Trade-off between identification and economics across a study's groups: the Pareto chart, the
-saturation of the divergence per cycle, and paired differences against ECM over the same seeds.
+saturation of the divergence per cycle, and paired differences against ECM over the same seeds
+(:func:`idopt.study.statistics.compare`, the one paired comparison of every study table).
 
 A fixed-alpha sweep (``--sweep jsdr.alpha=0,0.05,...,0.95``) traces the curve; ECM, the baseline
 and any alpha rule (``--sweep`` values that are mappings, e.g. ``{rule: value_of_information}``)
@@ -17,6 +18,8 @@ import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 from scipy import stats
+
+from idopt.study.statistics import compare, fmt_interval, fmt_p
 
 #: (metric, True if larger is better) on the identification axis of the Pareto chart
 IDENTIFICATION = ("fraction_correct", True)
@@ -83,26 +86,6 @@ def mean_t(values: np.ndarray) -> tuple[float, float]:
     return float(v.mean()), float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
 
 
-def paired(rows_a: list[dict], rows_b: list[dict], metric: str) -> dict:
-    """b - a per seed where both are defined: mean, 95 % t interval, seeds, and how many seeds
-    have b above, below and equal to a. (A small stand-in until ``idopt.study.statistics``.)"""
-    va = {r["seed"]: r["metrics"].get(metric) for r in rows_a}
-    vb = {r["seed"]: r["metrics"].get(metric) for r in rows_b}
-    d = np.array([vb[s] - va[s] for s in va if s in vb and _finite(va[s]) and _finite(vb[s])], dtype=float)
-    mean, half = mean_t(d)
-    return {
-        "metric": metric,
-        "n": len(d),
-        "of": len(set(va) & set(vb)),
-        "mean_diff": mean,
-        "low": mean - half,
-        "high": mean + half,
-        "higher": int(np.sum(d > 0)),
-        "lower": int(np.sum(d < 0)),
-        "ties": int(np.sum(d == 0)),
-    }
-
-
 def time_metrics(rows: list[dict]) -> list[str]:
     """The time-to-identification metrics any row has, sorted by name."""
     return sorted({k for r in rows for k in r["metrics"] if k.startswith("time_to_identify_")})
@@ -111,7 +94,9 @@ def time_metrics(rows: list[dict]) -> list[str]:
 def paired_against_reference(
     rows: list[dict], metrics: list[str] | None = None, reference: str = REFERENCE
 ) -> list[dict]:
-    """Each group minus ECM (the reference), per seed, on the trade-off's metrics."""
+    """Each group minus ECM (the reference) per seed on the trade-off's metrics: one entry per
+    (group, metric), ``{"group", "label", "metric", **PairedComparison}`` (mean difference, BCa
+    bootstrap interval, Wilcoxon p: :func:`idopt.study.statistics.compare`)."""
     groups = by_group(rows)
     ref = groups.get(reference)
     if ref is None:
@@ -123,23 +108,38 @@ def paired_against_reference(
             continue
         for metric in metrics:
             if any(metric in r["metrics"] for r in grows) and any(metric in r["metrics"] for r in ref):
-                out.append({"group": name, "label": group_label(grows[0]), **paired(ref, grows, metric)})
+                c = compare(ref, grows, metric)
+                out.append({"group": name, "label": group_label(grows[0]), "metric": metric, **c.as_dict()})
     return out
+
+
+PAIRED_HEADER = (
+    "group",
+    "metric",
+    "mean (group − ECM)",
+    "95 % CI (BCa bootstrap)",
+    "Wilcoxon p",
+    "seeds higher / lower / equal",
+)
+
+
+def paired_cells(e: dict) -> list[str]:
+    """One entry of :func:`paired_against_reference` as table cells (see PAIRED_HEADER)."""
+    return [
+        e["label"],
+        e["metric"],
+        f"{e['mean_diff']:.3g}" if _finite(e["mean_diff"]) else "-",
+        fmt_interval(e["boot_low"], e["boot_high"]),
+        fmt_p(e["p_wilcoxon"]),
+        f"{e['b_higher']} / {e['b_lower']} / {e['ties']} (n={e['n']})",
+    ]
 
 
 def paired_markdown(entries: list[dict]) -> str:
     if not entries:
         return ""
-    lines = [
-        "| group | metric | mean (group - ECM) | 95 % interval | seeds higher / lower / equal |",
-        "|---|---|---|---|---|",
-    ]
-    for e in entries:
-        interval = "-" if not _finite(e["low"]) else f"[{e['low']:.3g}, {e['high']:.3g}]"
-        lines.append(
-            f"| {e['label']} | {e['metric']} | {e['mean_diff']:.3g} | {interval} | "
-            f"{e['higher']} / {e['lower']} / {e['ties']} (n={e['n']}) |"
-        )
+    lines = ["| " + " | ".join(PAIRED_HEADER) + " |", "|---" * len(PAIRED_HEADER) + "|"]
+    lines += ["| " + " | ".join(paired_cells(e)) + " |" for e in entries]
     return "\n".join(lines) + "\n"
 
 
@@ -284,7 +284,7 @@ def pareto_figure(rows: list[dict]) -> go.Figure:
 
 def paired_pareto_figure(rows: list[dict], reference: str = REFERENCE) -> go.Figure | None:
     """The same trade-off as differences from ECM per seed (common random numbers): mean and 95 %
-    t interval of (group - ECM) in economic gap and in fraction correct. Left of 0 is cheaper than
+    BCa bootstrap interval of (group - ECM) in economic gap and in fraction correct. Left of 0 is cheaper than
     ECM, above 0 identifies more; the seed-to-seed noise of the comparison is the interval."""
     groups = by_group(rows)
     if reference not in groups:
@@ -297,7 +297,7 @@ def paired_pareto_figure(rows: list[dict], reference: str = REFERENCE) -> go.Fig
     for i, (name, grows) in enumerate(groups.items()):
         if name == reference:
             continue
-        dx, dy = paired(ref, grows, ECONOMICS), paired(ref, grows, IDENTIFICATION[0])
+        dx, dy = compare(ref, grows, ECONOMICS).as_dict(), compare(ref, grows, IDENTIFICATION[0]).as_dict()
         pts.append((fixed_alpha(grows), group_label(grows[0]), dx, dy, COLORS[i % len(COLORS)]))
     alpha_pts = sorted([p for p in pts if p[0] is not None], key=lambda p: float(p[0] or 0.0))
     if alpha_pts:
@@ -313,16 +313,16 @@ def paired_pareto_figure(rows: list[dict], reference: str = REFERENCE) -> go.Fig
                 error_x={
                     "type": "data",
                     "symmetric": False,
-                    "array": [p[2]["high"] - p[2]["mean_diff"] for p in alpha_pts],
-                    "arrayminus": [p[2]["mean_diff"] - p[2]["low"] for p in alpha_pts],
+                    "array": [p[2]["boot_high"] - p[2]["mean_diff"] for p in alpha_pts],
+                    "arrayminus": [p[2]["mean_diff"] - p[2]["boot_low"] for p in alpha_pts],
                     "thickness": 0.8,
                     "color": "#bbbbbb",
                 },
                 error_y={
                     "type": "data",
                     "symmetric": False,
-                    "array": [p[3]["high"] - p[3]["mean_diff"] for p in alpha_pts],
-                    "arrayminus": [p[3]["mean_diff"] - p[3]["low"] for p in alpha_pts],
+                    "array": [p[3]["boot_high"] - p[3]["mean_diff"] for p in alpha_pts],
+                    "arrayminus": [p[3]["mean_diff"] - p[3]["boot_low"] for p in alpha_pts],
                     "thickness": 0.8,
                     "color": "#bbbbbb",
                 },
@@ -341,19 +341,19 @@ def paired_pareto_figure(rows: list[dict], reference: str = REFERENCE) -> go.Fig
                 error_x={
                     "type": "data",
                     "symmetric": False,
-                    "array": [dx["high"] - dx["mean_diff"]],
-                    "arrayminus": [dx["mean_diff"] - dx["low"]],
+                    "array": [dx["boot_high"] - dx["mean_diff"]],
+                    "arrayminus": [dx["mean_diff"] - dx["boot_low"]],
                 },
                 error_y={
                     "type": "data",
                     "symmetric": False,
-                    "array": [dy["high"] - dy["mean_diff"]],
-                    "arrayminus": [dy["mean_diff"] - dy["low"]],
+                    "array": [dy["boot_high"] - dy["mean_diff"]],
+                    "arrayminus": [dy["mean_diff"] - dy["boot_low"]],
                 },
             )
         )
     fig.update_layout(
-        title=f"Paired with ECM over {len(ref)} seeds: mean and 95 % interval of (group - ECM)",
+        title=f"Paired with ECM over {len(ref)} seeds: mean and 95 % BCa interval of (group - ECM)",
         xaxis_title="economic gap - ECM's (phi units per cycle; < 0: cheaper)",
         yaxis_title="fraction correct - ECM's (> 0: identifies more)",
         height=520,

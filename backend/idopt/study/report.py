@@ -17,7 +17,9 @@ from plotly.subplots import make_subplots
 
 from idopt.engine.output import sanitize
 from idopt.study.metrics import HOLD_CYCLES, aggregate
+from idopt.study.pareto import PAIRED_HEADER as VS_REFERENCE_HEADER
 from idopt.study.pareto import paired_against_reference, pareto_points, trade_off_figures
+from idopt.study.pareto import paired_cells as vs_reference_cells
 from idopt.study.pareto import paired_markdown as against_reference_markdown
 from idopt.study.statistics import censoring_metric, event_metrics, fmt_interval, fmt_p, paired_table, survival_of
 
@@ -382,21 +384,11 @@ def _html_table(header: list[str] | tuple[str, ...], body: list[list[str]]) -> s
     return f"<table><tr>{head}</tr>{rows}</table>"
 
 
-def _interval(e: dict) -> str:
-    return "-" if math.isnan(e["low"]) else f"[{e['low']:.3g}, {e['high']:.3g}]"
-
-
 def _paired_html(paired: list[dict]) -> str:
     if not paired:
         return ""
-    body = "".join(
-        f"<tr><td>{html.escape(e['label'])}</td><td>{html.escape(e['metric'])}</td><td>{e['mean_diff']:.3g}</td>"
-        f"<td>{_interval(e)}</td><td>{e['higher']} / {e['lower']} / {e['ties']} (n={e['n']})</td></tr>"
-        for e in paired
-    )
-    return (
-        "<h2>Each group minus ECM, per seed (same noise)</h2><table><tr><th>group</th><th>metric</th>"
-        "<th>mean</th><th>95 % interval</th><th>seeds higher / lower / equal</th></tr>" + body + "</table>"
+    return "<h2>Each group minus ECM, per seed (same noise)</h2>" + _html_table(
+        VS_REFERENCE_HEADER, [vs_reference_cells(e) for e in paired]
     )
 
 
