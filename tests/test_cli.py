@@ -234,3 +234,54 @@ def test_study_takes_set_before_the_sweep(tmp_path, capsys):
     )
     rows = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
     assert len(rows) == 2 and all(r["trajectory"]["cycle"] == [1, 2] for r in rows)
+
+
+def test_score_of_several_runs_gives_their_common_window_economics(tmp_path, capsys, monkeypatch):
+    """`idopt score a.json b.json`: a seed's runs are compared over the cycles all of them operated
+    (as a study does); a run of another seed is its own window."""
+    files = {}
+    for name, seed, cycles in (("a", 2, 3), ("b", 2, 5), ("c", 3, 4)):
+        files[name] = tmp_path / f"{name}.json"
+        args = ["run", "cstr_paper", "--algorithm", "ecm", "--seed", str(seed), "--cycles", str(cycles), "--quiet"]
+        assert main([*args, "--out", str(files[name])]) == 0
+    capsys.readouterr()
+    assert main(["score", *(str(f) for f in files.values()), "--json"]) == 0
+    scored = {r["file"]: r["metrics"] for r in json.loads(capsys.readouterr().out)}
+    a, b, c = (scored[str(files[n])] for n in "abc")
+    gaps_b = [cycle["economic_gap"] for cycle in json.loads(files["b"].read_text())["cycles"]]
+    assert len(gaps_b) == 5 and a["common_window_cycles"] == b["common_window_cycles"] == 3
+    assert b["common_window_economic_gap"] == pytest.approx(sum(gaps_b[:3]) / 3, rel=1e-12)
+    assert b["common_window_economic_gap"] != pytest.approx(b["mean_economic_gap"], rel=1e-6)
+    assert a["common_window_economic_gap"] == pytest.approx(a["mean_economic_gap"], rel=1e-12)
+    assert c["common_window_cycles"] == 4
+    assert c["common_window_economic_gap"] == pytest.approx(c["mean_economic_gap"], rel=1e-12)
+    monkeypatch.setenv("COLUMNS", "200")  # the table: one row per metric, one column per file
+    assert main(["score", str(files["a"]), str(files["b"])]) == 0
+    table = capsys.readouterr().out
+    assert "common_window_economic_gap" in table and f"{b['common_window_economic_gap']:.4g}" in table
+
+
+def test_study_rescore_rewrites_the_outputs_from_the_stored_runs_only(tmp_path, capsys):
+    """--rescore runs nothing: the outputs come from the stored rows (whatever code stored them);
+    a missing run is a clear error."""
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("name: s\ncase: cstr\ncycles: 2\ncovariance: {estimate: {observations: 30}}\n")
+    out = tmp_path / "study"
+    study = ["study", str(scenario), "--algorithms", "baseline", "--seeds", "2", "--workers", "1", "--out", str(out)]
+    assert main(study) == 0
+    runs = sorted((out / "runs").glob("*.json"))
+    assert len(runs) == 2
+    row = json.loads(runs[0].read_text())
+    row["fingerprint"] = "stored-by-older-code"
+    row["metrics"]["fraction_correct"] = 0.123456
+    runs[0].write_text(json.dumps(row))
+    stamps = [p.stat().st_mtime_ns for p in runs]
+    capsys.readouterr()
+    assert main([*study, "--rescore"]) == 0
+    assert "0 run now, 2 already stored" in capsys.readouterr().out
+    assert [p.stat().st_mtime_ns for p in runs] == stamps
+    assert "0.123456" in (out / "metrics.csv").read_text()
+    assert "--rescore" in (out / "report.html").read_text()  # the report names the command that made it
+    runs[1].unlink()
+    assert main([*study, "--rescore"]) == 2
+    assert "not stored" in capsys.readouterr().err and "0.123456" in (out / "metrics.csv").read_text()

@@ -196,13 +196,17 @@ def cmd_study(args) -> int:
             reused_runs.append(reused)
             bar.update(job, advance=1, state=f"{row['group']} seed {row['seed']}{' (stored)' if reused else ''}")
 
-        rows = study.run(workers=args.workers, scheduler=args.scheduler, progress=tick)
+        if args.rescore:
+            try:
+                rows = study.stored_rows()
+            except FileNotFoundError as exc:
+                raise RunError(f"--rescore: {exc}") from None
+            for row in rows:
+                tick(row, True)
+        else:
+            rows = study.run(workers=args.workers, scheduler=args.scheduler, progress=tick)
     elapsed = time.perf_counter() - started
-    command = (
-        "idopt study " + " ".join(shlex.quote(a) for a in sys.argv[2:])
-        if sys.argv[1:2] == ["study"]
-        else f"idopt study {args.scenario}"
-    )
+    command = "idopt " + " ".join(shlex.quote(a) for a in args.argv)
     summary = write_outputs(study.out_dir, f"Study of {study.name}", command, rows)
     if sweep is not None:  # the same report for each value, beside the combined one
         for value in sweep.values:
@@ -323,28 +327,37 @@ def cmd_results(args) -> int:
 
 
 def cmd_score(args) -> int:
-    """The metrics of stored run files, as a study computes them."""
+    """The metrics of stored run files, as a study computes them: each run's own, and the
+    common-window economics across the given runs of the same scenario and seed."""
     import json
     import math
 
     from idopt.engine.output import read_result
-    from idopt.study.metrics import run_metrics
+    from idopt.study.metrics import run_metrics, with_common_window
+    from idopt.study.runner import compact_trajectory
 
-    rows: list[dict[str, Any]] = []
+    scored: list[dict[str, Any]] = []
     for path in args.runs:
         try:
             result = read_result(path)
         except (OSError, ValueError) as exc:
             raise RunError(f"{path}: not a run file ({exc.__class__.__name__}: {str(exc).splitlines()[0]})") from None
-        rows.append(
+        scored.append(
             {
                 "file": str(path),
                 "scenario": result.scenario,
                 "algorithm": result.algorithm,
                 "seed": result.seed,
                 "metrics": run_metrics(result, args.settle),
+                "trajectory": compact_trajectory(result),
             }
         )
+    # a study's common window is over the runs of one scenario at one seed; the files keep their order
+    windowed: dict[int, dict[str, Any]] = {}
+    for scenario in dict.fromkeys(r["scenario"] for r in scored):
+        same = [i for i, r in enumerate(scored) if r["scenario"] == scenario]
+        windowed.update(zip(same, with_common_window([scored[i] for i in same]), strict=True))
+    rows = [{k: v for k, v in windowed[i].items() if k != "trajectory"} for i in range(len(scored))]
     if args.json:
         Console().print_json(
             json.dumps(
@@ -361,11 +374,15 @@ def cmd_score(args) -> int:
         )
         return 0
     names = sorted({k for r in rows for k in r["metrics"]})
+    # one column per run, one row per metric: a run has ~20 metrics, a comparison a few runs
     table = Table(title="Metrics of stored runs")
-    for col in ("file", "algorithm", "seed", *names):
-        table.add_column(col)
+    table.add_column("file")
     for r in rows:
-        table.add_row(r["file"], r["algorithm"], str(r["seed"]), *[_fmt(r["metrics"].get(m)) for m in names])
+        table.add_column(r["file"], overflow="fold")
+    table.add_row("algorithm", *[r["algorithm"] for r in rows])
+    table.add_row("seed", *[str(r["seed"]) for r in rows])
+    for m in names:
+        table.add_row(m, *[_fmt(r["metrics"].get(m)) for r in rows])
     Console().print(table)
     return 0
 
@@ -575,7 +592,11 @@ def build_parser() -> argparse.ArgumentParser:
     settable(v)
     v.set_defaults(func=cmd_validate)
 
-    sc = sub.add_parser("score", help="the metrics of stored run files (idopt run --out)")
+    sc = sub.add_parser(
+        "score",
+        help="the metrics of stored run files (idopt run --out); with several runs of a seed, "
+        "also their common-window economics",
+    )
     sc.add_argument("runs", nargs="+", help="run files")
     sc.add_argument("--settle", type=int, default=20, help="cycles excluded from the late identification fraction")
     sc.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -593,6 +614,11 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--settle", type=int, default=20, help="cycles excluded from the late identification fraction")
     st.add_argument("--metrics", help="comma-separated metrics for the printed table (default: all)")
     st.add_argument("--per-seed", action="store_true", help="also print every run's metrics")
+    st.add_argument(
+        "--rescore",
+        action="store_true",
+        help="run nothing: rewrite the outputs from the runs stored in --out (their metrics as stored)",
+    )
     st.set_defaults(func=cmd_study)
 
     ab = sub.add_parser("ablate", help="walk from as_coded to paper one decision point at a time")
@@ -688,6 +714,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the command, as the outputs record it
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
     )

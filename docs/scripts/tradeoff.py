@@ -6,12 +6,14 @@ differences from ECM, the saturation per cycle), paired.md, pareto.csv, summary.
     python docs/scripts/tradeoff.py --seeds 1-10                    # what docs/exploration.md reports
     python docs/scripts/tradeoff.py --seeds 1 --set cycles=4 --out /tmp/t   # a smoke run (CI)
 
-Runs are stored per seed and reused, so more seeds can be added to a finished study.
+Runs are stored per seed and reused, so more seeds can be added to a finished study; ``--rescore``
+rewrites the outputs from the stored runs without running any (after a change to the tables).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -39,7 +41,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--alphas", help="the fixed alphas of the curve, comma-separated (default: ALPHAS)")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="passed to idopt study")
     p.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "studies")
+    p.add_argument("--rescore", action="store_true", help="run nothing: the outputs from the stored runs")
     args = p.parse_args(argv)
+    # the reports record the command: a path relative to where it ran, not this machine's absolute one
+    out = Path(os.path.relpath(args.out.resolve(), Path.cwd()))
     for case in args.cases.split(","):
         scenario, metrics = CASES[case]
         extra = [a for s in args.set for a in ("--set", s)]
@@ -57,9 +62,10 @@ def main(argv: list[str] | None = None) -> int:
                 "--sweep",
                 f"jsdr.alpha={args.alphas or ALPHAS[case]},{RULES}",
                 "--out",
-                str(args.out / f"{case}_tradeoff"),
+                str(out / f"{case}_tradeoff"),
                 "--metrics",
                 metrics,
+                *(["--rescore"] if args.rescore else []),
             ]
         )
         if code:

@@ -253,6 +253,24 @@ class Study:
         tmp.write_text(json.dumps(row))
         os.replace(tmp, path)  # atomic: a run is either fully stored or absent
 
+    def stored_rows(self) -> list[dict]:
+        """Every task's stored row, running nothing (re-scoring a finished study): each row keeps the
+        metrics it was stored with, whatever code stored it (no fingerprint check); the common-window
+        metrics across runs are recomputed. Raises ``FileNotFoundError`` naming the missing runs."""
+        rows, missing = [], []
+        for task in self.tasks():
+            try:
+                rows.append(json.loads(self._path(task).read_text()))
+            except (OSError, json.JSONDecodeError):
+                missing.append(task.key)
+        if missing:
+            more = f" and {len(missing) - 3} more" if len(missing) > 3 else ""
+            raise FileNotFoundError(
+                f"{len(missing)} of the study's runs are not stored in {self.out_dir / 'runs'}: "
+                f"{', '.join(missing[:3])}{more}"
+            )
+        return with_common_window(rows)
+
     def run(
         self, workers: int = 1, scheduler: str | None = None, progress: Callable[[dict, bool], None] | None = None
     ) -> list[dict]:
