@@ -9,8 +9,8 @@ import pytest
 from idopt.cases.cstr import MODEL_TABLES, CstrParameters
 from idopt.engine import Run
 from idopt.scenario import load_scenario, parse_scenario
-from idopt.study.ablation import STEPS, Ablation, endpoints, unwalked_fields, walk
-from idopt.study.ablation_report import ablation_markdown, confound_markdown
+from idopt.study.ablation import STEPS, Ablation, endpoints, recorded_streams, unwalked_fields, walk
+from idopt.study.ablation_report import ablation_markdown, confound_markdown, write_ablation
 from idopt.study.metrics import run_metrics
 
 
@@ -101,8 +101,8 @@ def _recorded(alg: str, group: str, setting: str, stream: str, shutdown: float) 
     }
 
 
-def test_an_ablation_on_the_recorded_streams_only_has_no_seeded_columns():
-    walk = {
+def _recorded_only_walk() -> dict:
+    return {
         "case": "subsea",
         "seeds": [],
         "steps": [
@@ -115,7 +115,10 @@ def test_an_ablation_on_the_recorded_streams_only_has_no_seeded_columns():
         ],
         "streams": {"ecm": "/x/subsea_recorded.json"},
     }
-    rows = [
+
+
+def _recorded_only_rows() -> list[dict]:
+    return [
         _recorded("ecm", "ecm | as_coded | recorded", "walk", "recorded", 160.0),
         _recorded("ecm", "ecm | noise | recorded", "walk", "recorded", 188.0),
         _recorded(
@@ -133,6 +136,10 @@ def test_an_ablation_on_the_recorded_streams_only_has_no_seeded_columns():
             160.0,
         ),
     ]
+
+
+def test_an_ablation_on_the_recorded_streams_only_has_no_seeded_columns():
+    walk, rows = _recorded_only_walk(), _recorded_only_rows()
     table = ablation_markdown(rows, walk)
     assert table.splitlines()[0] == "| algorithm | step (method.md #) | recorded stream |"
     assert "| ecm | noise (13): noise | shutdown 188, D1 +20, D2 +50 |" in table
@@ -140,3 +147,36 @@ def test_an_ablation_on_the_recorded_streams_only_has_no_seeded_columns():
     assert "seeds 1-" not in confound
     assert "| JSDR runs' settings | recorded stream subsea_jsdr_recorded | shutdown 211, D1 +20, D2 +50 |" in confound
     assert "| JSDR runs' settings | recorded stream subsea_recorded | shutdown 160," in confound  # the walk's start
+
+
+def test_the_written_walk_names_no_absolute_path(tmp_path):
+    """walk.json is committed (docs/results/): a recorded stream is named as in a scenario
+    (``reference:<path>``, wherever the reference folder is), any other file relative to the output."""
+    import json
+    from pathlib import Path
+
+    from idopt.scenario.loader import reference_dir
+
+    other = tmp_path / "noise" / "my_stream.json"
+    walk = {**_recorded_only_walk(), "streams": {**recorded_streams("subsea"), "baseline": str(other)}}
+    out = tmp_path / "results" / "ablation_subsea"
+    write_ablation(out, _recorded_only_rows(), walk, "idopt ablate subsea")
+    written = json.loads((out / "walk.json").read_text())
+
+    def strings(node):
+        if isinstance(node, dict):
+            for v in node.values():
+                yield from strings(v)
+        elif isinstance(node, list):
+            for v in node:
+                yield from strings(v)
+        elif isinstance(node, str):
+            yield node
+
+    assert not [s for s in strings(written) if Path(s).is_absolute() or str(tmp_path) in s]
+    assert written["streams"]["ecm"] == "reference:noise/subsea_recorded.json"
+    assert written["streams"]["jsdr"] == "reference:noise/subsea_jsdr_recorded.json"
+    assert Path(reference_dir()).resolve() / "noise/subsea_recorded.json" == Path(recorded_streams("subsea")["ecm"])
+    assert written["streams"]["baseline"] == "../../noise/my_stream.json"
+    assert (out / written["streams"]["baseline"]).resolve() == other.resolve()
+    assert walk["streams"]["ecm"].startswith("/")  # the caller's walk (the runs' own paths) is left as it was

@@ -39,3 +39,33 @@ def test_the_run_section_extrapolates_the_full_run_from_the_measured_seconds_per
     assert f"| subsea_headline | 4 | 12 | 50 | {full} | 20.0 | {20 * full} |" in text
     assert f"about **{20 * full / 3600:.1f} h**" in text
     assert "| cstr_code | not run |" in text and "no time to extrapolate from): ablation_subsea" in text
+
+
+def test_the_committed_outputs_name_no_absolute_path():
+    """docs/ is read on other machines: no JSON output there names a file by an absolute path."""
+    import json
+    from pathlib import Path
+
+    from idopt.settings import REPO_ROOT
+
+    def strings(node):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                yield k
+                yield from strings(v)
+        elif isinstance(node, list):
+            for v in node:
+                yield from strings(v)
+        elif isinstance(node, str):
+            yield node
+
+    # per-run files (a study's runs/) are never committed
+    files = sorted(f for f in (REPO_ROOT / "docs").rglob("*.json") if "runs" not in f.parts)
+    assert any(f.name == "walk.json" for f in files)
+    absolute = [
+        (f.relative_to(REPO_ROOT), s)
+        for f in files
+        for s in strings(json.loads(f.read_text()))
+        if Path(s).is_absolute()
+    ]
+    assert absolute == []

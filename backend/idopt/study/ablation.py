@@ -19,7 +19,6 @@ what decided the shutdown cycles of Fig. 9.
 from __future__ import annotations
 
 import copy
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -330,8 +329,3 @@ class Ablation(Study):
 def _alpha_walked(index: int, case: str) -> bool:
     keys = [s.key for s in STEPS[case]]
     return "alpha" in keys and index >= keys.index("alpha") + 1
-
-
-def write_walk(out_dir: Path, ablation: Ablation) -> None:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "walk.json").write_text(json.dumps(ablation.describe(), indent=1, default=str))

@@ -6,8 +6,10 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from pathlib import Path
 
+from idopt.scenario.loader import reference_dir
 from idopt.study.report import csv_cell
 from idopt.study.statistics import compare, fmt_interval, fmt_p, survival_of
 
@@ -179,6 +181,18 @@ def confound_markdown(rows: list[dict], walk: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def portable_path(path: str | Path, out_dir: Path) -> str:
+    """A file as a stored output names it, never by this machine's absolute path: a file of the
+    reference folder as ``reference:<path>`` (the scenarios' own notation, valid wherever
+    ``IDOPT_REFERENCE_DIR`` points, and in a copy of the output elsewhere), any other file relative
+    to the output folder."""
+    file = Path(path).resolve()
+    reference = Path(reference_dir()).resolve()
+    if reference in file.parents:
+        return "reference:" + file.relative_to(reference).as_posix()
+    return Path(os.path.relpath(file, out_dir.resolve())).as_posix()
+
+
 def write_ablation(out_dir: Path, rows: list[dict], walk: dict, command: str, seconds: float | None = None) -> str:
     """ablation.md (the tables), ablation.csv (every run's metrics), walk.json; returns the Markdown."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -199,7 +213,8 @@ def write_ablation(out_dir: Path, rows: list[dict], walk: dict, command: str, se
     ]
     md = "".join(text)
     (out_dir / "ablation.md").write_text(md)
-    (out_dir / "walk.json").write_text(json.dumps(walk, indent=1, default=str))
+    streams = {a: portable_path(path, out_dir) for a, path in walk.get("streams", {}).items()}
+    (out_dir / "walk.json").write_text(json.dumps({**walk, "streams": streams}, indent=1, default=str))
     metrics = sorted({k for r in rows for k in r["metrics"]})
     with (out_dir / "ablation.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
