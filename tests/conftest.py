@@ -21,6 +21,15 @@ REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "scenarios"
 
 
+def json_strings(node) -> list[str]:
+    """Every string of a JSON document (keys and values), depth first."""
+    if isinstance(node, dict):
+        return [s for k, v in node.items() for s in (k, *json_strings(v))]
+    if isinstance(node, list):
+        return [s for v in node for s in json_strings(v)]
+    return [node] if isinstance(node, str) else []
+
+
 def require_reference() -> Path:
     """The reference folder; skip (fail where IDOPT_REQUIRE_REFERENCE=1, as in CI) when absent."""
     path = reference_dir()

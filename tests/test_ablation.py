@@ -13,6 +13,8 @@ from idopt.study.ablation import STEPS, Ablation, endpoints, recorded_streams, u
 from idopt.study.ablation_report import ablation_markdown, confound_markdown, write_ablation
 from idopt.study.metrics import run_metrics
 
+from .conftest import json_strings
+
 
 @pytest.mark.parametrize("case", ["cstr", "subsea"])
 def test_the_walk_ends_at_the_paper_scenario(case, reference):
@@ -162,18 +164,7 @@ def test_the_written_walk_names_no_absolute_path(tmp_path):
     out = tmp_path / "results" / "ablation_subsea"
     write_ablation(out, _recorded_only_rows(), walk, "idopt ablate subsea")
     written = json.loads((out / "walk.json").read_text())
-
-    def strings(node):
-        if isinstance(node, dict):
-            for v in node.values():
-                yield from strings(v)
-        elif isinstance(node, list):
-            for v in node:
-                yield from strings(v)
-        elif isinstance(node, str):
-            yield node
-
-    assert not [s for s in strings(written) if Path(s).is_absolute() or str(tmp_path) in s]
+    assert not [s for s in json_strings(written) if Path(s).is_absolute() or str(tmp_path) in s]
     assert written["streams"]["ecm"] == "reference:noise/subsea_recorded.json"
     assert written["streams"]["jsdr"] == "reference:noise/subsea_jsdr_recorded.json"
     assert Path(reference_dir()).resolve() / "noise/subsea_recorded.json" == Path(recorded_streams("subsea")["ecm"])

@@ -6,6 +6,8 @@ from idopt.study.results import Job, _run_section, better
 from idopt.study.runner import Study, Sweep
 from idopt.study.statistics import paired_difference
 
+from .conftest import json_strings
+
 
 def test_a_claim_on_too_few_seeds_is_undecided_not_refuted():
     five = paired_difference([1, 2, 3, 4, 5], [0, 1, 2, 3, 4])  # b lower at every seed, exact p = 2/32
@@ -48,24 +50,13 @@ def test_the_committed_outputs_name_no_absolute_path():
 
     from idopt.settings import REPO_ROOT
 
-    def strings(node):
-        if isinstance(node, dict):
-            for k, v in node.items():
-                yield k
-                yield from strings(v)
-        elif isinstance(node, list):
-            for v in node:
-                yield from strings(v)
-        elif isinstance(node, str):
-            yield node
-
     # per-run files (a study's runs/) are never committed
     files = sorted(f for f in (REPO_ROOT / "docs").rglob("*.json") if "runs" not in f.parts)
     assert any(f.name == "walk.json" for f in files)
     absolute = [
         (f.relative_to(REPO_ROOT), s)
         for f in files
-        for s in strings(json.loads(f.read_text()))
+        for s in json_strings(json.loads(f.read_text()))
         if Path(s).is_absolute()
     ]
     assert absolute == []
