@@ -306,7 +306,7 @@ def _operating_cycles(trajectory: dict) -> set[int]:
     return {k for k, r in zip(trajectory["cycle"], running, strict=True) if r}
 
 
-def mean_ci(values: list[float]) -> dict:
+def mean_ci(values: list[float | None]) -> dict:
     """Mean, 95% t-interval half-width and count of the finite values (NaN = event absent)."""
     v = np.array([x for x in values if x is not None and not math.isnan(x)], dtype=float)
     n = len(v)

@@ -17,8 +17,8 @@ from collections.abc import Sequence
 import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
-from scipy import stats
 
+from idopt.study.metrics import mean_ci
 from idopt.study.statistics import compare, fmt_interval, fmt_p
 
 #: (metric, True if larger is better) on the identification axis of the Pareto chart
@@ -75,15 +75,10 @@ def median_not_reached(values: Sequence[float | None]) -> float:
     return med if math.isfinite(med) else math.nan
 
 
-def mean_t(values: np.ndarray) -> tuple[float, float]:
-    """Mean and 95 % t half-width (NaN with fewer than two values)."""
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
-    if len(v) == 0:
-        return math.nan, math.nan
-    if len(v) == 1:
-        return float(v[0]), math.nan
-    return float(v.mean()), float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / math.sqrt(len(v)))
+def mean_t(values: Sequence[float | None]) -> tuple[float, float]:
+    """Mean and 95 % t half-width of the defined values (:func:`idopt.study.metrics.mean_ci`)."""
+    stat = mean_ci(list(values))
+    return stat["mean"], stat["ci95"]
 
 
 def time_metrics(rows: list[dict]) -> list[str]:
@@ -148,17 +143,15 @@ def pareto_points(rows: list[dict]) -> list[dict]:
     metric (mean with 95 % t half-width; times as the median with never-held runs not reached)."""
     out = []
     for name, grows in by_group(rows).items():
-        loss = np.array([r["metrics"].get(ECONOMICS, math.nan) for r in grows], dtype=float)
         point = {
             "group": name,
             "label": group_label(grows[0]),
             "alpha": fixed_alpha(grows),
             "algorithm": grows[0]["algorithm"],
-            ECONOMICS: mean_t(loss),
+            ECONOMICS: mean_t([r["metrics"].get(ECONOMICS) for r in grows]),
             "seeds": [r["seed"] for r in grows],
         }
-        frac = np.array([r["metrics"].get(IDENTIFICATION[0], math.nan) for r in grows], dtype=float)
-        point[IDENTIFICATION[0]] = mean_t(frac)
+        point[IDENTIFICATION[0]] = mean_t([r["metrics"].get(IDENTIFICATION[0]) for r in grows])
         for t in time_metrics(rows):
             vals = [r["metrics"].get(t) for r in grows]
             point[t] = (median_not_reached(vals), sum(_finite(v) for v in vals))
