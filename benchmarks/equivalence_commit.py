@@ -43,7 +43,7 @@ if isinstance(result, dict):  # before issue 14: the run file's dict
     cycles_ = result["cycles"]
     u = [list(c["u_applied"].values()) for c in cycles_]
     identified = [c["identified"] for c in cycles_]
-    shutdown = result.get("summary", {}).get("shutdown_cycle")
+    shutdown = result["shutdown_cycle"]
 else:
     u = [list(c.u_applied.values()) for c in result.cycles]
     identified = [c.identified for c in result.cycles]
@@ -101,11 +101,13 @@ def main() -> int:
         "seed",
         "cycles",
         "max abs(u_now - u_old)",
+        "at cycle",
+        "relative to max abs(u_old)",
         "identified differs",
         "shutdown (now / old)",
     )
     print("| " + " | ".join(columns) + " |")
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     worst = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         old_root = unpack(args.commit, Path(tmp))
@@ -116,12 +118,15 @@ def main() -> int:
                     now = trajectory(REPO, name, algorithm, seed, args.cycles)
                     u_old, u_now = np.array(old["u"]), np.array(now["u"])
                     same_length = u_old.shape == u_now.shape
-                    du = float(np.max(np.abs(u_now - u_old))) if same_length else float("inf")
+                    gap = np.max(np.abs(u_now - u_old), axis=1) if same_length else None
+                    du = float(gap.max()) if gap is not None else float("inf")
+                    at = int(np.argmax(gap)) + 1 if gap is not None else None  # cycles count from 1
+                    relative = du / float(np.max(np.abs(u_old))) if same_length else float("inf")
                     worst = max(worst, du)
                     differs = sum(a != b for a, b in zip(now["identified"], old["identified"], strict=False))
                     print(
-                        f"| {name} | {algorithm} | {seed} | {len(u_now)} / {len(u_old)} | {du:.1e} | {differs} | "
-                        f"{now['shutdown']} / {old['shutdown']} |",
+                        f"| {name} | {algorithm} | {seed} | {len(u_now)} / {len(u_old)} | {du:.1e} | {at} "
+                        f"| {relative:.1e} | {differs} | {now['shutdown']} / {old['shutdown']} |",
                         flush=True,
                     )
     print(f"\nlargest input difference: {worst:.1e} (tolerance {args.tolerance:g})")
