@@ -5,6 +5,9 @@ from __future__ import annotations
 import logging
 from dataclasses import asdict, dataclass
 from enum import StrEnum
+from typing import Any
+
+from idopt.scenario.schema import MaintenanceSettings, ShutdownSettings
 
 log = logging.getLogger(__name__)
 
@@ -38,7 +41,9 @@ class Operation:
         can_repair: the engine controls the plant (a simulated one); an advised plant is never repaired.
     """
 
-    def __init__(self, shutdown, maintenance, horizon: int, can_repair: bool):
+    def __init__(
+        self, shutdown: ShutdownSettings | None, maintenance: MaintenanceSettings, horizon: int, can_repair: bool
+    ):
         self.shutdown_rule = shutdown
         self.maintenance = maintenance
         self.horizon = horizon
@@ -88,10 +93,10 @@ class Operation:
         log.info("cycle %d: maintenance, unit replaced", cycle, extra={"cycle": cycle})
         self.state = OperationState(repaired_at=cycle, repairs=self.state.repairs + 1)
 
-    def to_state(self) -> dict:
+    def to_state(self) -> dict[str, Any]:
         return {**asdict(self.state), "shutdown_cycles": list(self.shutdown_cycles)}
 
-    def restore(self, state: dict) -> None:
+    def restore(self, state: dict[str, Any]) -> None:
         state = dict(state)
         self.shutdown_cycles = list(state.pop("shutdown_cycles", []))
         self.state = OperationState(**state)

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Any
 
+import numpy as np
+from numpy.typing import ArrayLike
+
+from idopt.arrays import FloatArray
 from idopt.cases import CaseStudy
 from idopt.controller.economic import PlantOptimum
 from idopt.controller.policies import Decision
@@ -20,7 +24,7 @@ from idopt.engine.record import (
 from idopt.plant import Reading
 
 
-def named(names: list[str], values) -> dict[str, float]:
+def named(names: list[str], values: ArrayLike) -> dict[str, float]:
     """``{name: value}`` of a vector in the order of ``names``."""
     return {n: float(v) for n, v in zip(names, np.ravel(values), strict=True)}
 
@@ -56,14 +60,14 @@ class Recorder:
         belief: dict[str, float],
         belief_skipped: bool,
         decision: Decision,
-        u_next: np.ndarray,
-        mahalanobis2: np.ndarray,
-        alarms: list[dict],
+        u_next: FloatArray,
+        mahalanobis2: FloatArray,
+        alarms: list[dict[str, Any]],
         information: InformationRecord | None = None,
     ) -> CycleRecord:
         case, ins, outs = self.case, self.inputs, self.outputs
         obs, truth = reading.observation, reading.truth
-        fields: dict = {}
+        fields: dict[str, Any] = {}
         if truth is not None:
             fields["truth"] = TruthRecord(
                 state=truth.label,
@@ -104,7 +108,7 @@ class Recorder:
             **fields,
         )
 
-    def _optimum(self, plant_cycle: int, disturbance: np.ndarray) -> OptimumRecord | None:
+    def _optimum(self, plant_cycle: int, disturbance: FloatArray) -> OptimumRecord | None:
         """The true plant optimum at the plant's age and the cycle's disturbance (None if unsolved)."""
         if self.optimum is None:
             return None
@@ -114,7 +118,7 @@ class Recorder:
         y = self.optimum.model.output_matrix @ np.asarray(opt.x).ravel()
         return OptimumRecord(u=named(self.inputs, opt.u), phi=opt.phi, production=self.case.production(opt.u, y))
 
-    def _band(self, decision: Decision, u_k: np.ndarray) -> InputBand | None:
+    def _band(self, decision: Decision, u_k: FloatArray) -> InputBand | None:
         """The policy's range of targets at the inputs the filter makes of them."""
         if decision.target_band is None:
             return None
@@ -125,11 +129,11 @@ class Recorder:
         self,
         cycle: int,
         plant_cycle: int,
-        u: np.ndarray,
+        u: FloatArray,
         belief: dict[str, float],
         identified: str,
         message: str,
-        alarms: list[dict],
+        alarms: list[dict[str, Any]],
     ) -> CycleRecord:
         u_named = named(self.inputs, u)
         return CycleRecord(
@@ -145,11 +149,11 @@ class Recorder:
             alarms=[AlarmEvent(**a) for a in alarms],
         )
 
-    def shut_down(self, cycle: int, plant_cycle: int, alarms: list[dict]) -> CycleRecord:
+    def shut_down(self, cycle: int, plant_cycle: int, alarms: list[dict[str, Any]]) -> CycleRecord:
         """A cycle of a shut-down plant. With a simulated plant it records the optimum it forgoes: the economic
         gap is 0 - phi* (a stopped plant produces nothing, so its cost is 0)."""
         zero = named(self.inputs, np.zeros(len(self.inputs)))
-        fields: dict = {}
+        fields: dict[str, Any] = {}
         optimum = self._optimum(plant_cycle, self.case.disturbance_at(cycle))
         if optimum is not None:
             fields.update(optimum=optimum, economic_gap=0.0 - optimum.phi)
