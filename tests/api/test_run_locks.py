@@ -183,7 +183,8 @@ def test_two_services_on_one_database_cannot_both_step_a_run(tmp_path, postgres_
             # A steps it: B can neither pause nor stop it (A's worker would go on regardless)
             for action in ("pause", "stop"):
                 refused(b.post(f"/api/runs/{run_id}/{action}"), run_id)
-            assert run_of(b, run_id)["status"] == "running"
+            refused(b.patch(f"/api/runs/{run_id}", json={"pace": 5.0}), run_id)
+            assert run_of(b, run_id)["status"] == "running" and run_of(b, run_id)["pace"] == 0.05
             assert a.post(f"/api/runs/{run_id}/pause").status_code == 200
             # paused on A, which keeps the run (its worker, the lock): B cannot take it
             for action in ("resume", "start", "step", "stop"):

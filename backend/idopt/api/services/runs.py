@@ -337,6 +337,9 @@ class RunService:
         row = self.get(run_id)
         if row.status in TERMINAL:
             raise Conflict(f"run {run_id} is {row.status}")
+        if run_id not in self.workers and self.locks.held_elsewhere(run_id):
+            # the stepping server's worker keeps its own pace: the change belongs there
+            raise RunBusy(f"run {run_id} is being stepped by another server on this database; set its pace there")
         row = self.repo.set_pace(run_id, pace)
         worker = self.workers.get(run_id)
         if worker is not None:
