@@ -3,6 +3,7 @@ responsiveness meanwhile, on a real ``idopt serve``.
 
     python benchmarks/process_workers.py [--workers process|thread] [--runs 10] [--clients 50]
                                          [--scenario cstr_paper] [--algorithm ecm] [--seconds 30]
+                                         [--worker-niceness N]
 
 Phase 1: one run alone, as fast as possible; its committed cycles per second over the window.
 Phase 2: ``--runs`` runs at once (seeds 1..N) with ``--clients`` websocket clients spread over
@@ -111,7 +112,10 @@ async def main_async(args) -> None:
     )
     scenario_text = f"name: bench\ncycles: {LONG}\n{scenario_text}\n"
     with tempfile.TemporaryDirectory() as tmp:
-        server = Server(Path(tmp) / "data", env={"IDOPT_WORKERS": args.workers, "IDOPT_LOG_JSON": "false"}).start()
+        env = {"IDOPT_WORKERS": args.workers, "IDOPT_LOG_JSON": "false"}
+        if args.worker_niceness is not None:
+            env["IDOPT_WORKER_NICENESS"] = str(args.worker_niceness)
+        server = Server(Path(tmp) / "data", env=env).start()
         try:
             async with httpx.AsyncClient(base_url=server.url, timeout=60) as api:
                 (
@@ -170,6 +174,9 @@ def main() -> None:
     p.add_argument("--scenario", default="cstr_paper")
     p.add_argument("--algorithm", default="ecm")
     p.add_argument("--seconds", type=float, default=30.0)
+    p.add_argument(
+        "--worker-niceness", type=int, default=None, help="IDOPT_WORKER_NICENESS of the service (default: its own)"
+    )
     asyncio.run(main_async(p.parse_args()))
 
 

@@ -125,3 +125,19 @@ def test_runs_step_in_several_processes(running):
         ]
         wait_for(lambda: all(run_status(api, i)["cycles"] >= 2 for i in ids), 180, what="three runs stepping")
         assert len(worker_pids(server)) == 2  # the pool's size: the third run shares a process
+
+
+@pytest.mark.parametrize(("setting", "added"), [(None, 10), ("3", 3)])
+def test_the_pool_steps_below_the_services_priority(running, setting, added):
+    """The pool's processes run ``IDOPT_WORKER_NICENESS`` (default 10) nicer than the service, so
+    with every core stepping runs the event loop still gets the CPU at once."""
+    server = running(**({"IDOPT_WORKER_NICENESS": setting} if setting is not None else {}))
+    with httpx.Client(base_url=server.url, timeout=30) as api:
+        upload(api, QUICK_SUBSEA.format(cycles=400))
+        run_id = api.post(
+            "/api/runs", json={"scenario": "subsea_faults", "algorithm": "baseline", "pace": 4, "start": True}
+        ).json()["id"]
+        wait_for(lambda: run_status(api, run_id)["cycles"] >= 1, 180, what="the run's first cycle")
+        (worker,) = worker_pids(server)
+        service = os.getpriority(os.PRIO_PROCESS, server.proc.pid)
+        assert os.getpriority(os.PRIO_PROCESS, worker) == min(service + added, 19)

@@ -94,6 +94,13 @@ class ServiceSettings(Settings):
     worker_processes: int | None = Field(
         default=None, ge=1, le=64, description="processes of the pool; default one per core"
     )
+    worker_niceness: int = Field(
+        default=10,
+        ge=0,
+        le=19,
+        description="niceness the pool's processes add to their own (os.nice): the cycles take the CPU "
+        "the service's event loop and commits leave, so they cannot delay a request",
+    )
     storage_retry_seconds: float = Field(
         default=2.0, gt=0, le=300, description="seconds between retries of a commit that failed"
     )

@@ -60,7 +60,11 @@ def create_app(settings: ServiceSettings | None = None, lock: storage.WriterLock
                 held.release(clean=held.previous.clean if held.previous else True)
             raise
         broadcaster = Broadcaster(asyncio.get_running_loop(), settings.websocket_queue)
-        pool = ProcessPool(settings.worker_processes or 1, settings.log_json) if settings.workers == "process" else None
+        pool = (
+            ProcessPool(settings.worker_processes or 1, settings.log_json, settings.worker_niceness)
+            if settings.workers == "process"
+            else None
+        )
         factory: WorkerFactory = pool.factory if pool is not None else ThreadWorker
         app.state.db = db
         app.state.health = storage.StorageHealth()

@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import multiprocessing
+import os
 import signal
 import threading
 import time
@@ -63,11 +64,14 @@ class _Stepping:
         self.in_flight = False
 
 
-def worker_main(conn: Connection, log_json: bool) -> None:
+def worker_main(conn: Connection, log_json: bool, niceness: int = 0) -> None:
     """The loop of a worker process: apply commands, and step the run whose cycle is most
     overdue, one cycle at a time; exit when the service's end of the pipe closes (also when the
-    service is killed: the kernel closes it)."""
+    service is killed: the kernel closes it). ``niceness`` is added to the process's own."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its workers itself
+    # Below the service's priority: with every core busy stepping, the event loop still gets
+    # the CPU at once (benchmarks/process_workers.py: /healthz p95, and the cycles/s).
+    os.nice(niceness)
     from idopt.api import logs
 
     logs.configure(log_json)
@@ -147,7 +151,7 @@ class _Slot:
         self.pool, self.index = pool, index
         self.conn, child = _CONTEXT.Pipe(duplex=True)
         self.process = _CONTEXT.Process(
-            target=worker_main, args=(child, pool.log_json), daemon=True, name=f"idopt-worker-{index}"
+            target=worker_main, args=(child, pool.log_json, pool.niceness), daemon=True, name=f"idopt-worker-{index}"
         )
         self.process.start()
         child.close()
@@ -203,8 +207,8 @@ class ProcessPool:
     """``size`` worker processes; a new run goes to the one with the fewest runs. Processes start
     when the first run needs them."""
 
-    def __init__(self, size: int, log_json: bool = True) -> None:
-        self.size, self.log_json = size, log_json
+    def __init__(self, size: int, log_json: bool = True, niceness: int = 0) -> None:
+        self.size, self.log_json, self.niceness = size, log_json, niceness
         self._lock = threading.Lock()
         self._slots: list[_Slot | None] = [None] * size
         self._closed = False
