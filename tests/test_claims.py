@@ -126,6 +126,7 @@ def test_the_suite_runs_on_two_seeds_and_writes_the_document(tmp_path, reference
     assert main(["claims", "--seeds", "2", "--workers", "2", "--out", str(tmp_path / "runs"), "--doc", str(doc)]) == 0
     text = doc.read_text()
     assert text.startswith("# The paper's claims, checked")
+    assert "`idopt claims --seeds 2 --workers 2 --out " in text  # the command as given, not pytest's argv
     for claim in CLAIMS:
         line = next(ln for ln in text.splitlines() if ln.startswith(f"| **{claim.key}**"))
         cells = [c.strip() for c in line.split(" | ")]

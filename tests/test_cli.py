@@ -6,7 +6,7 @@ import pytest
 
 from idopt.cli import main
 
-from .conftest import SCENARIOS
+from .conftest import SCENARIOS, json_strings
 
 SMALL = ["--cycles", "4", "--quiet"]
 
@@ -192,6 +192,21 @@ def test_set_changes_a_field_and_the_run_file_holds_the_resolved_scenario(tmp_pa
     assert sc["filters"]["k_u"] == 0.5 and sc["nlp_start"] == "model_states"
     assert all([a["alpha"] for a in c["policy"]["alphas"]] == [0.3] for c in data["cycles"])
     # the file says exactly what produced it: running its scenario gives the same file
+    resolved.write_text(json.dumps(sc))
+    assert main(["run", str(resolved), "--no-timings", "--out", str(second), "--quiet"]) == 0
+    assert second.read_bytes() == first.read_bytes()
+
+
+def test_the_run_file_names_reference_files_wherever_the_reference_folder_is(tmp_path, reference):
+    """A run file is read on other machines: its scenario names the recorded noise and the
+    covariance as ``reference:<path>``, never by this machine's absolute path, and still repeats."""
+    first, second, resolved = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "resolved.json"
+    args = ["run", "cstr_as_coded", "--set", "cycles=2", "--no-timings", "--quiet"]
+    assert main([*args, "--out", str(first)]) == 0
+    sc = json.loads(first.read_text())["resolved_scenario"]
+    assert sc["noise"]["recorded"] == "reference:noise/cstr_recorded.json"
+    assert sc["covariance"]["file"].startswith("reference:")
+    assert [s for s in json_strings(sc) if s.startswith(str(reference.resolve()))] == []
     resolved.write_text(json.dumps(sc))
     assert main(["run", str(resolved), "--no-timings", "--out", str(second), "--quiet"]) == 0
     assert second.read_bytes() == first.read_bytes()

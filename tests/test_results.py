@@ -2,7 +2,7 @@
 
 from idopt.study.ablation import Ablation
 from idopt.study.evidence import FULL_COMMAND, FULL_SEEDS, JOBS, job_tasks
-from idopt.study.results import Job, _run_section, better
+from idopt.study.results import Job, _run_section, better, descriptive_metrics
 from idopt.study.runner import Study, Sweep
 from idopt.study.statistics import paired_difference
 
@@ -41,6 +41,24 @@ def test_the_run_section_extrapolates_the_full_run_from_the_measured_seconds_per
     assert f"| subsea_headline | 4 | 12 | 50 | {full} | 20.0 | {20 * full} |" in text
     assert f"about **{20 * full / 3600:.1f} h**" in text
     assert "| cstr_code | not run |" in text and "no time to extrapolate from): ablation_subsea" in text
+    assert "not the full run's" in text and "are that full run" not in text
+
+
+def test_the_run_section_says_so_when_every_job_ran_its_full_seed_count(tmp_path):
+    def job(spec, seeds):
+        timing = {"seeds": seeds, "runs": 4, "run_now": 4, "seconds": 8.0, "workers": 2}
+        return Job(spec.name, tmp_path, [], timing)
+
+    full = {spec.name: job(spec, FULL_SEEDS[spec.seeds]) for spec in JOBS}
+    assert "**These outputs are that full run**" in _run_section(full)
+    short = dict(full, subsea_headline=job(next(j for j in JOBS if j.name == "subsea_headline"), 20))
+    text = _run_section(short)
+    assert "are that full run" not in text and "not the full run's" in text
+
+
+def test_the_descriptive_table_keeps_the_key_metrics_in_their_order():
+    summary = {"ecm": {m: {} for m in ("seconds_per_cycle", "time_to_identify_D1", "fraction_correct", "saturation")}}
+    assert descriptive_metrics(summary) == ["time_to_identify_D1", "fraction_correct"]
 
 
 def test_the_committed_outputs_name_no_absolute_path():

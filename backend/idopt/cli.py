@@ -20,10 +20,11 @@ from idopt.engine import CycleRecord, Run, RunError, RunResult
 from idopt.engine.output import write_result
 from idopt.errors import InvalidInput, SolverFailure
 from idopt.estimator import CovarianceError
+from idopt.files import in_reference_notation
 from idopt.plant import PlantFailure, RecordedCycle, ReplayError
 from idopt.plant.recorded import read_observations, write_observations
 from idopt.scenario import ScenarioError, load_scenario
-from idopt.scenario.loader import parse_assignment, resolved_dict
+from idopt.scenario.loader import parse_assignment, reference_dir, resolved_dict
 from idopt.simulator.noise import RecordedNoiseError
 
 #: errors that are the user's input, reported in one line each with exit code 2
@@ -129,7 +130,7 @@ def resolved_run_scenario(run: Run) -> dict:
     data.update(algorithm=run.algorithm.value, seed=run.seed, cycles=run.horizon)
     if run.noise_source is not None:
         data["noise"]["recorded"] = str(Path(run.noise_source).resolve())
-    return data
+    return in_reference_notation(data, reference_dir())
 
 
 def _finish(args, run: Run, result: RunResult) -> int:
@@ -168,7 +169,6 @@ def _seeds(text: str) -> list[int]:
 
 
 def cmd_study(args) -> int:
-    import shlex
     import time
 
     from idopt.study import Study, Sweep, markdown_table, per_seed_table, sweep_folder, write_outputs
@@ -206,7 +206,7 @@ def cmd_study(args) -> int:
         else:
             rows = study.run(workers=args.workers, scheduler=args.scheduler, progress=tick)
     elapsed = time.perf_counter() - started
-    command = "idopt " + " ".join(shlex.quote(a) for a in args.argv)
+    command = _command_line(args)
     summary = write_outputs(study.out_dir, f"Study of {study.name}", command, rows)
     if sweep is not None:  # the same report for each value, beside the combined one
         for value in sweep.values:
@@ -231,7 +231,6 @@ def cmd_study(args) -> int:
 
 def cmd_ablate(args) -> int:
     """as_coded -> paper one decision point at a time (study/ablation.py)."""
-    import shlex
     import time
 
     from idopt.study.ablation import Ablation
@@ -258,11 +257,7 @@ def cmd_ablate(args) -> int:
 
         rows = ablation.run(workers=args.workers, scheduler=args.scheduler, progress=tick)
     elapsed = time.perf_counter() - started
-    command = (
-        "idopt ablate " + " ".join(shlex.quote(a) for a in sys.argv[2:])
-        if sys.argv[1:2] == ["ablate"]
-        else f"idopt ablate {args.case}"
-    )
+    command = _command_line(args)
     md = write_ablation(ablation.out_dir, rows, ablation.describe(), command, elapsed)
     Console().print(md, markup=False, highlight=False, soft_wrap=True)
     Console().print(
@@ -389,7 +384,6 @@ def cmd_score(args) -> int:
 
 def cmd_claims(args) -> int:
     """Every claim of the paper checked on both methods; writes the claims document."""
-    import shlex
 
     from idopt.study.claims_run import run_suite, studies
 
@@ -399,11 +393,7 @@ def cmd_claims(args) -> int:
         raise RunError(f"--seeds: {exc}") from None
     out, doc = Path(args.out), Path(args.doc)
     total = sum(len(s.tasks()) for _, _, s in studies(seeds, out))
-    command = (
-        "idopt claims " + " ".join(shlex.quote(a) for a in sys.argv[2:])
-        if sys.argv[1:2] == ["claims"]
-        else f"idopt claims --seeds {args.seeds}"
-    )
+    command = _command_line(args)
     with _progress(total) as bar:
         job = bar.add_task("claims", total=total, state="")
 
@@ -710,6 +700,14 @@ def build_parser() -> argparse.ArgumentParser:
     cert.add_argument("--days", type=int, default=365)
     cert.set_defaults(func=cmd_certificate)
     return p
+
+
+def _command_line(args) -> str:
+    """The command as the outputs record it: ``idopt`` and the arguments it was given (by the
+    shell or by a caller of :func:`main`), quoted for a shell."""
+    import shlex
+
+    return "idopt " + shlex.join(args.argv)
 
 
 def main(argv: list[str] | None = None) -> int:

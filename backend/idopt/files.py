@@ -10,7 +10,7 @@ folder) or the reference folder.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import Field, ValidationInfo
 
@@ -61,3 +61,22 @@ def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | N
     if resolved.stat().st_size > MAX_DATA_FILE_BYTES:
         raise ValueError(f"{path} is larger than {MAX_DATA_FILE_BYTES // (1024 * 1024)} MB")
     return str(resolved)
+
+
+def in_reference_notation(data: Any, reference_dir: str | Path) -> Any:
+    """``data`` (JSON-ready: dicts, lists, strings) with every absolute path of a file inside the
+    reference folder written ``reference:<path>``, the scenarios' own notation: a stored run or
+    scenario then names its files wherever ``IDOPT_REFERENCE_DIR`` points, not by this machine's
+    paths. Other strings are returned as they are."""
+    reference = Path(reference_dir).resolve()
+
+    def walk(node: Any) -> Any:
+        if isinstance(node, dict):
+            return {k: walk(v) for k, v in node.items()}
+        if isinstance(node, list):
+            return [walk(v) for v in node]
+        if isinstance(node, str) and Path(node).is_absolute() and _inside(Path(node).resolve(), reference):
+            return "reference:" + Path(node).resolve().relative_to(reference).as_posix()
+        return node
+
+    return walk(data)

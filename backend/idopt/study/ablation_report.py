@@ -9,6 +9,7 @@ import math
 import os
 from pathlib import Path
 
+from idopt.files import in_reference_notation
 from idopt.scenario.loader import reference_dir
 from idopt.study.report import csv_cell
 from idopt.study.statistics import compare, fmt_interval, fmt_p, survival_of
@@ -186,11 +187,10 @@ def portable_path(path: str | Path, out_dir: Path) -> str:
     reference folder as ``reference:<path>`` (the scenarios' own notation, valid wherever
     ``IDOPT_REFERENCE_DIR`` points, and in a copy of the output elsewhere), any other file relative
     to the output folder."""
-    file = Path(path).resolve()
-    reference = Path(reference_dir()).resolve()
-    if reference in file.parents:
-        return "reference:" + file.relative_to(reference).as_posix()
-    return Path(os.path.relpath(file, out_dir.resolve())).as_posix()
+    named = in_reference_notation(str(Path(path).resolve()), reference_dir())
+    if named.startswith("reference:"):
+        return named
+    return Path(os.path.relpath(named, out_dir.resolve())).as_posix()
 
 
 def write_ablation(out_dir: Path, rows: list[dict], walk: dict, command: str, seconds: float | None = None) -> str:

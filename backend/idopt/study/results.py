@@ -25,6 +25,7 @@ from idopt.study.report import (
     COLORS,
     fmt,
     markdown_table,
+    metric_names,
     paired_cells,
     paired_markdown,
     survival_figure,
@@ -602,15 +603,22 @@ def _run_section(jobs: dict[str, Job | None]) -> str:
             f"{per_run * full_runs:.0f} |"
         )
     note = f"Jobs not in this run (no time to extrapolate from): {', '.join(missing)}. " if missing else ""
+    full = not missing and all(
+        (job := jobs.get(spec.name)) is not None and job.timing.get("seeds") == FULL_SEEDS[spec.seeds] for spec in JOBS
+    )
+    extent = (
+        "**These outputs are that full run**: every job ran its full seed count. "
+        if full
+        else "The numbers below come from the seed counts in the *seeds* column, not the full run's. "
+    )
     return (
         "The full run issue 13 asks for (ablations and CSTR studies on 20 seeds, the subsea headline on 50, "
         "each sensitivity sweep on 10) is one command:\n\n"
         f"```bash\n{FULL_COMMAND}\n```\n\n"
-        "Extrapolated from this run's measured process-seconds per run (wall-clock × processes ÷ runs, on a "
-        f"2-core machine shared with other work): about **{total / 3600:.1f} h** on one process for the jobs "
-        f"measured. {note}"
-        "The numbers below come from the seed counts in the *seeds* column, not the full run's; where "
-        "few seeds cannot reach p < 0.05 a verdict says so.\n\n" + "\n".join(lines) + "\n"
+        f"{extent}Its time on one process, from this run's measured process-seconds per run (wall-clock × "
+        f"processes ÷ runs, on a 2-core machine shared with other work): about **{total / 3600:.1f} h** for "
+        f"the jobs measured. {note}"
+        "Where few seeds cannot reach p < 0.05 a verdict says so.\n\n" + "\n".join(lines) + "\n"
     )
 
 
@@ -728,8 +736,9 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
         out += [
             f"## {titles[name]}\n\n",
             f"`{job.timing.get('command', '')}`\n\n",
-            "Descriptive:\n\n",
-            markdown_table(summary),
+            f"Descriptive (the document's key metrics; all {len(metric_names(summary))} are in "
+            f"[results/{name}/summary.md](results/{name}/summary.md)):\n\n",
+            markdown_table(summary, descriptive_metrics(summary)),
             "\nKaplan-Meier:\n\n",
             survival_markdown(job.rows),
             "\nPaired:\n\n",
@@ -785,6 +794,12 @@ KEY_METRICS = (
     "mean_economic_gap",
     "total_production",
 )
+
+
+def descriptive_metrics(summary: dict) -> list[str]:
+    """The columns of a descriptive table: times to identify, the fractions correct and the key metrics."""
+    keep = set(KEY_METRICS) | {"fraction_correct", "common_window_economic_gap", "lost_production"}
+    return [m for m in metric_names(summary) if m in keep or m.startswith("time_to_identify_")]
 
 
 def _key_pairs(rows: list[dict]) -> list[dict]:
