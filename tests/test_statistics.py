@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from idopt.study.statistics import fmt_median, kaplan_meier, paired_difference, paired_ranks
+from idopt.study.statistics import comparison_pairs, fmt_median, kaplan_meier, paired_difference, paired_ranks
 
 
 def test_paired_difference_matches_the_t_interval_and_the_exact_wilcoxon_p():
@@ -78,3 +78,20 @@ def test_kaplan_meier_with_most_runs_censored_has_no_median():
 def test_kaplan_meier_without_censoring_is_the_empirical_survival():
     s = kaplan_meier([1, 2, 3, 4], [True] * 4)
     assert s.survival == pytest.approx([0.75, 0.5, 0.25, 0.0]) and s.median == 2.0
+
+
+def test_a_sweep_compares_the_values_within_an_algorithm_and_the_algorithms_at_each_value():
+    rows = [
+        {"group": f"{alg} s={v}", "algorithm": alg, "sweep_value": v, "seed": seed}
+        for alg in ("ecm", "jsdr")
+        for v in (0.005, 0.2)
+        for seed in (1, 2)
+    ]
+    assert comparison_pairs(rows) == [
+        ("ecm s=0.005", "ecm s=0.2"),
+        ("jsdr s=0.005", "jsdr s=0.2"),
+        ("ecm s=0.005", "jsdr s=0.005"),
+        ("ecm s=0.2", "jsdr s=0.2"),
+    ]
+    unswept = [{**r, "sweep_value": None, "group": r["algorithm"]} for r in rows if r["sweep_value"] == 0.2]
+    assert comparison_pairs(unswept) == [("ecm", "jsdr")]

@@ -14,6 +14,7 @@ pointwise log-log 95 % band and the median read off the curve and off the band's
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 from collections.abc import Sequence
@@ -325,17 +326,20 @@ def compare(rows_a: list[dict], rows_b: list[dict], metric: str) -> PairedCompar
 
 
 def comparison_pairs(rows: list[dict]) -> list[tuple[str, str]]:
-    """Which groups to compare: with a sweep, each value against the first one within an algorithm;
+    """Which groups to compare: with a sweep, each value against the first one within an algorithm,
+    then at each value every algorithm against the first (e.g. JSDR − ECM at one noise level);
     otherwise every pair of groups (in their order)."""
     groups = list(dict.fromkeys(r["group"] for r in rows))
     swept = any(r.get("sweep_value") is not None for r in rows)
     if not swept:
         return [(a, b) for i, a in enumerate(groups) for b in groups[i + 1 :]]
     by_alg: dict[str, list[str]] = {}
+    by_value: dict[str, list[str]] = {}
     for r in rows:
-        if r["group"] not in by_alg.setdefault(r["algorithm"], []):
-            by_alg[r["algorithm"]].append(r["group"])
-    return [(gs[0], b) for gs in by_alg.values() for b in gs[1:]]
+        for key, table in ((r["algorithm"], by_alg), (json.dumps(r["sweep_value"], sort_keys=True), by_value)):
+            if r["group"] not in table.setdefault(key, []):
+                table[key].append(r["group"])
+    return [(gs[0], b) for table in (by_alg, by_value) for gs in table.values() for b in gs[1:]]
 
 
 def compared_metrics(rows: list[dict]) -> list[str]:
