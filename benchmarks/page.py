@@ -73,18 +73,26 @@ LONGTASKS = """() => {
 
 
 PROFILE = """() => {
-    // Wall-clock time of each Plotly call (synchronous part: Plotly draws before it returns) per
-    // chart and call, and of each animation-frame callback (the page's whole frame).
+    // Wall-clock time of each Plotly call per chart and call (until it has drawn: Plotly.animate
+    // draws in the microtasks after it returns), and of each animation-frame callback (the page's
+    // frame, without the microtasks after it).
     const calls = window.__plotlyCalls = {};
     const frames = window.__frames = [];
-    for (const name of ['newPlot', 'react', 'extendTraces', 'redraw', 'relayout', 'restyle', 'update']) {
+    for (const name of ['newPlot', 'react', 'extendTraces', 'redraw', 'relayout', 'restyle', 'update', 'animate']) {
         const orig = window.Plotly[name];
         window.Plotly[name] = function (gd, ...rest) {
             const t0 = performance.now();
-            const out = orig.call(this, gd, ...rest);
             const fig = gd.closest && gd.closest('figure');
             const key = `${fig ? fig.dataset.testid : '?'} ${name}`;
-            (calls[key] = calls[key] || []).push(performance.now() - t0);
+            const record = () => (calls[key] = calls[key] || []).push(performance.now() - t0);
+            // animate draws in the microtasks after the call: its traces are drawn in the
+            // microtask that emits plotly_transitioning, so a microtask queued then ends it
+            if (name === 'animate') {
+                const drawing = () => { gd.removeListener('plotly_transitioning', drawing); queueMicrotask(record); };
+                gd.on('plotly_transitioning', drawing);
+            }
+            const out = orig.call(this, gd, ...rest);
+            if (name !== 'animate') record();
             return out;
         };
     }

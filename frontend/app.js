@@ -225,6 +225,7 @@ async function openView(kind, id, errorRegion) {
   });
   page.dashboard.build();
   page.dashboard.onShown = scheduleFrame;
+  page.dashboard.onDrawn = markDrawn;
   for (const rv of page.runs) rv.stream = new Stream(`/ws/runs/${rv.id}`, handlers(rv)).open();
   updateWatching();
   updateControls();
@@ -256,23 +257,28 @@ function frame() {
   renderHeader();
   renderReadoutPanel();
   updateControls();
-  const completed = dashboard ? dashboard.completed : performance.timeOrigin + performance.now();
-  if (page.pending.length && page.pending[0].received <= completed) {
-    // The cycles received before the dashboard's last finished round are drawn on every chart on
-    // screen: they are on screen at the next paint.
-    const drawn = performance.timeOrigin + performance.now();
-    const cut = page.pending.findIndex((t) => t.received > completed);
-    const batch = cut < 0 ? page.pending : page.pending.slice(0, cut);
-    page.pending = cut < 0 ? [] : page.pending.slice(cut);
-    for (const t of batch) t.drawn = drawn;
-    requestAnimationFrame(() => {
-      const painted = performance.timeOrigin + performance.now();
-      for (const t of batch) t.painted = painted;
-      page.timings.push(...batch);
-      if (page.timings.length > 5000) page.timings.splice(0, page.timings.length - 5000);
-    });
-  }
+  markDrawn();
   if (left || (dashboard && page.pending.length)) scheduleFrame();
+}
+
+/** The cycles received before the dashboard's last finished round are drawn on every chart on
+ * screen: they are on screen at the next paint. Called after each frame's drawing, and when a
+ * round that Plotly finished in the frame's microtasks completes (the same task: that paint). */
+function markDrawn() {
+  const dashboard = page.dashboard;
+  const completed = dashboard ? dashboard.completed : performance.timeOrigin + performance.now();
+  if (!page.pending.length || page.pending[0].received > completed) return;
+  const drawn = performance.timeOrigin + performance.now();
+  const cut = page.pending.findIndex((t) => t.received > completed);
+  const batch = cut < 0 ? page.pending : page.pending.slice(0, cut);
+  page.pending = cut < 0 ? [] : page.pending.slice(cut);
+  for (const t of batch) t.drawn = drawn;
+  requestAnimationFrame(() => {
+    const painted = performance.timeOrigin + performance.now();
+    for (const t of batch) t.painted = painted;
+    page.timings.push(...batch);
+    if (page.timings.length > 5000) page.timings.splice(0, page.timings.length - 5000);
+  });
 }
 
 // ---- header, readouts, stale marking ---------------------------------------------------------------

@@ -3,12 +3,16 @@
 //
 // Each chart is drawn once with Plotly.newPlot. New cycles are appended to the trace arrays Plotly
 // holds (decimated incrementally: every stride-th cycle and the newest; the stride doubles when a
-// trace would pass DRAW_LIMIT points, the only time the arrays are rebuilt) and drawn with one
-// Plotly.redraw. Every Plotly data update redraws the whole chart (Plotly's extendTraces and react
-// both end in a full replot), so the page keeps that replot cheap (few points, no per-point text)
-// and rare: only charts on screen are drawn, in rounds (every chart with something new, within a
-// frame budget) paced so that drawing takes at most MIN_SHARE of the main thread. Every layout
-// has a constant uirevision, so the operator's zoom and pan survive. Overlays (true state,
+// trace would pass DRAW_LIMIT points, the only time the arrays are rebuilt). Every Plotly data
+// update through redraw, extendTraces, restyle or react is a full replot (axes, legend, margins,
+// modebar); Plotly.animate without a transition and without a redraw only recomputes the defaults
+// and calc and redraws the traces, a third of that. So a cycle is drawn by animate while the new
+// points fall inside the axes' ranges (the axes are given headroom for that), and by a full
+// replot only when the figure around the traces changes: a point outside an autoranged axis, a
+// trace dropping its markers, a legend entry appearing (see Chart.update). Only charts on screen
+// are drawn, in rounds (every chart with something new, within a frame budget, a full replot in a
+// frame of its own) paced so that drawing takes at most MIN_SHARE of the main thread. Every
+// layout has a constant uirevision, so the operator's zoom and pan survive. Overlays (true state,
 // shutdowns, repairs) come from the records.
 //
 // A chart is a list of "series": a Plotly trace plus how to get its points from a run's records.
@@ -180,6 +184,7 @@ function fixedSeries(trace, x, y) {
 /** Append the points of records ``series.drawn``..``to`` to ``x``, ``y`` (the arrays Plotly holds):
  * every ``stride``-th record and always the newest. The newest, when off the stride, is a "tail"
  * point, replaced by the next append.
+ * Returns the index of the first point it wrote (the points from there on are new).
  * @param {Series} series @param {number[]} x @param {(number | null)[]} y @param {number} to @param {number} stride */
 function appendPoints(series, x, y, to, stride) {
   const k = series.sparse ? 1 : stride;
@@ -188,6 +193,7 @@ function appendPoints(series, x, y, to, stride) {
     y.pop();
     series.tail = false;
   }
+  const first = x.length;
   for (let i = series.drawn; i < to; i += 1) {
     const onStride = i % k === 0;
     if (!onStride && i !== to - 1) continue;
@@ -199,6 +205,7 @@ function appendPoints(series, x, y, to, stride) {
     }
   }
   series.drawn = to;
+  return first;
 }
 
 // ---- layout helpers -------------------------------------------------------------------------------
@@ -377,14 +384,24 @@ function overlayTraces(run, top, legend) {
 }
 
 /** Grey bands over the cycles the plant was shut down, for charts with several y axes (paper
- * coordinates): shapes without labels, the first named in the legend.
+ * coordinates): shapes without labels and not in the legend (while a shape is in the legend,
+ * Plotly replots the whole figure at every change of the shapes; without, it redraws the
+ * shapes alone). The legend names them by shutdownLegend.
  * @param {RunView} run */
 function shutdownShapes(run) {
-  return shutdownStretches(run).map((seg, i) => ({
+  return shutdownStretches(run).map((seg) => ({
     type: "rect", xref: "x", yref: "paper", x0: seg.from - 0.5, x1: seg.to + 0.5, y0: 0, y1: 1,
     fillcolor: SHUTDOWN_FILL, line: { width: 0 }, layer: "below", name: "plant shut down",
-    showlegend: i === 0, legendgroup: "shutdown", legendrank: 2000,
   }));
+}
+
+/** The legend's entry for shutdownShapes: a trace with no point, in the legend once the plant
+ * has been shut down. @param {RunView} run @returns {Series} */
+function shutdownLegend(run) {
+  return overlaySeries(run, {
+    type: "scatter", mode: "lines", name: "plant shut down", fill: "toself", fillcolor: SHUTDOWN_FILL,
+    line: { width: 0, color: SHUTDOWN_FILL }, legendrank: 2000, hoverinfo: "skip", meta: { overlay: "shutdown-legend" },
+  }, () => ({ x: [null], y: [null], showlegend: shutdownStretches(run).length > 0 }));
 }
 
 /** @param {number} y @param {string} yref @param {string} text @param {string} [dash] */
@@ -413,6 +430,62 @@ function untabModebar(el) {
   for (const a of el.querySelectorAll(".modebar-btn")) a.setAttribute("tabindex", "-1");
 }
 
+/** @typedef {(lo: number, hi: number, last: number) => number[]} Headroom  values an axis must include */
+
+/** Room above and below the data on an autoranged y axis, as a share of the data's span: the
+ * next cycles mostly fall inside the range, and draw without a full replot (see Chart.update). */
+const HEADROOM = 0.08;
+
+/** Set each autoranged y axis of ``layout`` to include HEADROOM of its data's span below and
+ * above the data of ``traces`` (Plotly's autorangeoptions.include), or what ``headroom[axis
+ * key](lo, hi, last x)`` says, for the axis's data from lo to hi up to cycle ``last x``.
+ * @param {Record<string, any>} layout @param {Record<string, any>[]} traces
+ * @param {Record<string, Headroom>} headroom */
+function withHeadroom(layout, traces, headroom) {
+  /** @type {Record<string, number[]>} axis key -> [lo, hi, last x] */
+  const span = {};
+  for (const t of traces) {
+    const key = `yaxis${(t.yaxis || "y").slice(1)}`;
+    if (!t.y || layout[key]?.autorange === false) continue;
+    t.y.forEach((/** @type {unknown} */ v, /** @type {number} */ j) => {
+      if (typeof v !== "number" || !Number.isFinite(v)) return;
+      const r = span[key] || (span[key] = [v, v, -Infinity]);
+      if (v < r[0]) r[0] = v;
+      if (v > r[1]) r[1] = v;
+      if (t.x[j] > r[2]) r[2] = t.x[j];
+    });
+  }
+  for (const [key, [lo, hi, last]] of Object.entries(span)) {
+    const d = hi - lo || Math.abs(hi) || 1;
+    const ax = layout[key] || (layout[key] = {});
+    const include = headroom[key] ? headroom[key](lo, hi, last) : [lo - HEADROOM * d, hi + HEADROOM * d];
+    ax.autorangeoptions = { ...ax.autorangeoptions, include };
+  }
+}
+
+/** Draw the traces' new data without a full replot: Plotly.animate with no transition and no
+ * redraw runs the defaults and calc of the figure and redraws the traces' SVG, not the axes,
+ * legend, margins or modebar (the axes keep their ranges: Chart.update replots when a point
+ * falls outside). Plotly draws in the microtasks after this call; the promise settles once it
+ * has (its "plotly_transitioning" event comes just before the traces are drawn, in the same
+ * microtask), or when Plotly drops the frame.
+ * @param {any} gd @returns {Promise<void>} */
+function animate(gd) {
+  return new Promise((resolve) => {
+    const done = () => {
+      gd.removeListener("plotly_transitioning", drawing);
+      resolve();
+    };
+    const drawing = () => queueMicrotask(done);
+    gd.on("plotly_transitioning", drawing);
+    const traces = gd.data.map((/** @type {unknown} */ _, /** @type {number} */ i) => i);
+    P().animate(gd, { data: traces.map(() => ({})), traces }, ANIMATE).catch(done);
+  });
+}
+
+/** No transition, no full redraw after it, and this frame replaces any queued one. */
+const ANIMATE = { transition: { duration: 0 }, frame: { duration: 0, redraw: false }, mode: "immediate" };
+
 class Chart {
   /**
    * @param {HTMLElement} el
@@ -430,14 +503,18 @@ class Chart {
     this.shapesKey = "";
     this.needsReset = true;
     this.created = false;
+    /** the points are in Plotly's arrays, and need a full replot (left for a frame of its own) */
+    this.fullDue = false;
     this.stride = 1;
     /** @type {(() => string) | null} the title, as of the records (read at every rebuild) */
     this.title = null;
+    /** @type {Record<string, Headroom>} a y axis's room other than HEADROOM (by layout key) */
+    this.headroom = {};
   }
 
-  /** Something to draw: new records or a reset. */
+  /** Something to draw: new records, a reset or a full replot left for a frame of its own. */
   dirty() {
-    return this.needsReset || !this.created || this.series.some((s) => s.available() !== s.drawn);
+    return this.needsReset || !this.created || this.fullDue || this.series.some((s) => s.available() !== s.drawn);
   }
 
   /** The stride that keeps every trace at most DRAW_LIMIT points: a power of two, so that a
@@ -474,6 +551,7 @@ class Chart {
     layout.shapes = [...layout.shapes, ...dyn];
     if (this.title) layout.title.text = this.title();
     this.stride = stride;
+    withHeadroom(layout, traces, this.headroom);
     if (!this.created) {
       P().newPlot(this.el, traces, layout, PLOT_CONFIG);
       this.created = true;
@@ -491,6 +569,7 @@ class Chart {
       traces.forEach((t, i) => Object.assign(this.el.data[i], t));
       this.el.layout.shapes = layout.shapes;
       this.el.layout.title.text = layout.title.text;
+      withHeadroom(this.el.layout, this.el.data, this.headroom);
       P().redraw(this.el);
     } else {
       P().react(this.el, traces, layout, PLOT_CONFIG);
@@ -498,40 +577,80 @@ class Chart {
     this.needsReset = false;
   }
 
-  /** Draw what is new with one Plotly call: the new points appended to the arrays Plotly holds
-   * (and the overlays' shapes, when they changed), then Plotly.redraw; the whole figure only
-   * after a reset, replaced records or a new stride. */
-  update() {
-    if (!this.dirty()) return;
+  /** Draw what is new: the new points appended to the arrays Plotly holds, then drawn either by
+   * Plotly.animate without a redraw (the traces' SVG only, from new defaults and calc: no axes,
+   * legend, margins or modebar, about a third of a full replot) or, when the figure around the
+   * traces must change, by Plotly.redraw: a point outside an autoranged axis, a trace that changes
+   * mode (drops its markers), an overlay that enters the legend (new shapes are drawn by a
+   * relayout of the shapes alone, a millisecond). The whole figure is rebuilt after a reset,
+   * replaced records or a new stride. A full replot or rebuild gets a frame of its own: unless
+   * ``alone``, it is left for the next call (returns false; the points wait in Plotly's arrays).
+   * Returns null when drawn, false when left, or a promise settled when Plotly has drawn
+   * (animate draws in the microtasks after this call, in the same task).
+   * @param {boolean} [alone]  nothing else has been drawn in this frame
+   * @returns {Promise<void> | null | false} */
+  update(alone = true) {
+    if (!this.dirty()) return null;
     if (this.needsReset || !this.created || this._stride() !== this.stride
       || this.series.some((s) => s.available() < s.drawn) || this.el.data?.length !== this.series.length) {
+      if (!alone) return false;
       this._rebuild();
-    } else {
-      const data = this.el.data;
-      this.series.forEach((s, i) => {
-        const n = s.available();
-        if (n === s.drawn) return;
-        if (s.whole) {
-          const w = s.whole();
-          const key = JSON.stringify(w);
-          if (key !== s.key) {
-            s.key = key;
-            Object.assign(data[i], w);
-          }
-          s.drawn = n;
-          return;
-        }
-        appendPoints(s, data[i].x, data[i].y, n, this.stride);
-        data[i].mode = modeFor(s, data[i].x.length);
-      });
-      const dyn = this.dynamicShapes();
-      const key = JSON.stringify(dyn);
-      if (key !== this.shapesKey) {
-        this.shapesKey = key;
-        this.el.layout.shapes = [...structuredClone(this.layout.shapes), ...dyn];
-      }
-      P().redraw(this.el);
+      this.fullDue = false;
+      return null;
     }
+    const data = this.el.data;
+    let full = this.fullDue;
+    this.series.forEach((s, i) => {
+      const n = s.available();
+      if (n === s.drawn) return;
+      if (s.whole) {
+        const w = s.whole();
+        const key = JSON.stringify(w);
+        if (key !== s.key) {
+          s.key = key;
+          full = full || (w.showlegend !== undefined && w.showlegend !== data[i].showlegend);
+          Object.assign(data[i], w);
+        }
+        s.drawn = n;
+        return;
+      }
+      const first = appendPoints(s, data[i].x, data[i].y, n, this.stride);
+      const mode = modeFor(s, data[i].x.length);
+      full = full || mode !== data[i].mode || this._outside(data[i], first);
+      data[i].mode = mode;
+    });
+    const dyn = this.dynamicShapes();
+    const key = JSON.stringify(dyn);
+    const shapes = key !== this.shapesKey ? [...structuredClone(this.layout.shapes), ...dyn] : null;
+    this.shapesKey = key;
+    if (full) {
+      if (shapes) this.el.layout.shapes = shapes;
+      this.fullDue = !alone;
+      if (!alone) return false;
+      withHeadroom(this.el.layout, data, this.headroom);
+      P().redraw(this.el);
+      return null;
+    }
+    if (shapes) P().relayout(this.el, { shapes }); // the shapes alone (none is in the legend)
+    return animate(this.el);
+  }
+
+  /** A point of ``trace`` from index ``from`` on lies outside the range of an axis Plotly
+   * autoranges (an axis the operator zoomed keeps the operator's range).
+   * @param {Record<string, any>} trace @param {number} from */
+  _outside(trace, from) {
+    const fl = this.el._fullLayout;
+    const xa = fl[`xaxis${(trace.xaxis || "x").slice(1)}`];
+    const ya = fl[`yaxis${(trace.yaxis || "y").slice(1)}`];
+    for (const [ax, v] of [[xa, trace.x], [ya, trace.y]]) {
+      if (!ax || !ax.autorange || ax.type !== "linear") continue;
+      const [a, b] = ax.range;
+      const lo = Math.min(a, b), hi = Math.max(a, b);
+      for (let j = from; j < v.length; j += 1) {
+        if (v[j] !== null && (v[j] < lo || v[j] > hi)) return true;
+      }
+    }
+    return false;
   }
 
   /** Points in trace i (as Plotly holds them). @param {number} [i] */
@@ -671,6 +790,7 @@ function inputsChart(el, runs, { compare, onHover }) {
       hovertemplate: `optimum ${inp.name} = %{y:.4g} ${inp.unit}<extra>cycle %{x}</extra>`,
     }, (r) => (running(r) && r.optimum ? num(r.optimum.u[inp.name]) : null)));
   });
+  if (!compare) series.push(shutdownLegend(first));
   finishRows(layout, inputs.length);
   return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)), onHover);
 }
@@ -760,8 +880,16 @@ function economicsChart(el, runs, { compare, onHover }) {
       }
     }
   });
+  if (!compare) series.push(shutdownLegend(first));
   finishRows(layout, rows.length);
-  return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)), onHover);
+  const chart = new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)), onHover);
+  // Cumulative production only grows: the axis reaches what the run would have produced by its
+  // horizon at the mean rate so far (the x axis spans the horizon too), replotted when passed.
+  const horizon = first.run.horizon;
+  if (rows.includes("production")) {
+    chart.headroom[axisKey(rows.indexOf("production"))] = (lo, hi, last) => [lo, last > 0 ? hi * Math.max(1, horizon / last) : hi];
+  }
+  return chart;
 }
 
 /** Constraint chart: each constraint's quantity against its limit (P_co against 10 MPa).
@@ -818,6 +946,7 @@ function constraintsChart(el, runs, { compare, onHover }) {
       }, value((r) => r.truth?.constraint_margins)));
     }
   });
+  if (!compare) series.push(shutdownLegend(first));
   finishRows(layout, cons.length);
   return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)), onHover);
 }
@@ -864,6 +993,12 @@ export class Dashboard {
     this.observer = null;
     /** @type {(() => void) | null} called when a chart comes into view (to draw it) */
     this.onShown = null;
+    /** @type {(() => void) | null} called when a round has drawn every chart (``completed``) */
+    this.onDrawn = null;
+    /** a chart's drawing is under way (Plotly draws it in this task's microtasks) */
+    this.drawing = false;
+    /** @param {Chart} c */
+    this._wanted = (c) => c.dirty() && (!c.created || this._onScreen(c));
     /** @type {Chart[]} the charts the current round has yet to draw */
     this.round = [];
     this.roundStart = 0;
@@ -966,28 +1101,57 @@ export class Dashboard {
    */
   update(budgetMs) {
     const t0 = performance.now();
-    const wanted = (/** @type {Chart} */ c) => c.dirty() && (!c.created || this._onScreen(c));
+    if (this.drawing) return true;
     if (!this.round.length) {
-      if (!this.charts.some(wanted)) {
+      if (!this.charts.some(this._wanted)) {
         this.completed = performance.timeOrigin + t0;
         return false;
       }
       if (t0 < this.roundDue) return true;
-      this.round = this.charts.filter(wanted);
+      this.round = this.charts.filter(this._wanted);
       this.roundStart = t0;
       this.roundCost = 0;
     }
+    this._draw(t0, budgetMs);
+    return this.drawing || this.round.length > 0 || this.charts.some(this._wanted);
+  }
+
+  /** Draw the round's charts one after the other while this frame's work (since ``t0``) is within
+   * ``budgetMs``; a chart Plotly draws in microtasks continues the round from there (same task).
+   * A chart that needs a full replot (Chart.update) is drawn first in a frame, so that no task
+   * holds a replot and other charts' drawing.
+   * @param {number} t0 @param {number} budgetMs @param {boolean} [drew]  a chart drawn this frame */
+  _draw(t0, budgetMs, drew = false) {
     while (this.round.length && performance.now() - t0 <= budgetMs) {
       const c = /** @type {Chart} */ (this.round.shift());
+      if (!this._wanted(c)) continue;
       const t1 = performance.now();
-      if (wanted(c)) c.update();
+      const pending = c.update(!drew);
+      if (pending === false) {
+        this.round.unshift(c); // the next frame
+        return;
+      }
+      drew = true;
+      if (pending) {
+        this.drawing = true;
+        const next = () => {
+          this.drawing = false;
+          this.roundCost += performance.now() - t1;
+          if (this.charts.includes(c)) this._draw(t0, budgetMs, true);
+        };
+        pending.then(next, (/** @type {unknown} */ exc) => {
+          console.error("chart update failed", exc);
+          next();
+        });
+        return;
+      }
       this.roundCost += performance.now() - t1;
     }
     if (!this.round.length) {
       this.completed = performance.timeOrigin + this.roundStart;
       this.roundDue = this.roundStart + this.roundCost / MIN_SHARE;
+      if (this.onDrawn) this.onDrawn();
     }
-    return this.round.length > 0 || this.charts.some(wanted);
   }
 
   /** Records drawn in each belief chart (its first model's series), by run id. */

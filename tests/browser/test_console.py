@@ -14,7 +14,16 @@ import httpx
 import pytest
 
 from .conftest import SCREENSHOTS, new_ui
-from .test_page import DRAWN, expect, open_page, show_alarms, show_process, tid, wait_state
+from .test_page import (
+    DRAWN,
+    assert_charts_drawn_honestly,
+    expect,
+    open_page,
+    show_alarms,
+    show_process,
+    tid,
+    wait_state,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -72,6 +81,8 @@ def test_true_state_band_follows_the_plant_through_repairs(ui):
     after = repaired[0]
     assert drawn[after] == "H"  # the schedule by run cycle says D2 here: the old band was wrong
     assert band["shapes"] == repaired  # a dashed 'unit replaced' line at each repair
+    # the cycles that came live (the page opened mid-run) lie inside the axes, drawn to the newest
+    assert_charts_drawn_honestly(ui)
     ui.screenshot("06_subsea_repairs_true_state")
 
 

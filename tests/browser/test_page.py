@@ -6,6 +6,7 @@ Each test fails on any JavaScript error on the page and on any request that leav
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 
@@ -108,6 +109,46 @@ def axis_titles(ui, testid: str) -> list[str]:
     }""",
         testid,
     )
+
+
+#: Problems of the charts as drawn, [] when none: a point Plotly holds outside its axis's range
+#: (the page draws new cycles without a replot while they fall inside the axes' ranges, and must
+#: replot when one does not), and a line whose SVG path does not end at its newest point (what
+#: Plotly holds is on screen).
+CHART_PROBLEMS = r"""() => [...document.querySelectorAll('figure.chart .plot')].filter(gd => gd.data && gd._fullLayout)
+    .flatMap(gd => {
+        const fig = gd.closest('figure').dataset.testid, fl = gd._fullLayout, bad = [];
+        const axis = (t, l) => fl[l + 'axis' + ((t[l + 'axis'] || l).slice(1))];
+        gd.data.forEach((t, i) => {
+            const ya = axis(t, 'y'), xa = axis(t, 'x');
+            const lo = Math.min(...ya.range), hi = Math.max(...ya.range);
+            (t.y || []).forEach((v, j) => {
+                if (typeof v === 'number' && !t.stackgroup && (v < lo || v > hi))
+                    bad.push(`${fig}: ${t.name} y=${v} at x=${t.x[j]} outside [${lo}, ${hi}]`);
+            });
+            const n = (t.x || []).length;
+            if (!String(t.mode).includes('lines') || n < 2 || t.y[n - 1] === null || t.y[n - 2] === null) return;
+            const g = [...gd.querySelectorAll('.scatterlayer .trace')].find(e => e.__data__[0].trace.index === i);
+            const lines = g ? [...g.querySelectorAll('path.js-line')] : [];  // one per stretch without a gap
+            const d = lines.length && lines[lines.length - 1].getAttribute('d');
+            if (!d) return;
+            const last = [...d.matchAll(/[ML]([-\d.e]+),([-\d.e]+)/g)].pop();
+            if (!last || Math.abs(Number(last[1]) - xa.c2p(t.x[n - 1])) > 1.5)
+                bad.push(`${fig}: ${t.name}'s line ends at ${last && last[1]} px, `
+                    + `its newest point x=${t.x[n - 1]} is at ${xa.c2p(t.x[n - 1])} px`);
+        });
+        return bad;
+    })"""
+
+
+def assert_charts_drawn_honestly(ui, timeout: float = 15_000) -> None:
+    """Every point Plotly holds lies inside its axes, and every line is drawn to its newest point
+    (within ``timeout``: a chart on screen draws what it holds within a frame or two)."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    with contextlib.suppress(PlaywrightTimeout):  # the problems are reported below
+        ui.page.wait_for_function(f"() => ({CHART_PROBLEMS})().length === 0", timeout=timeout)
+    assert ui.page.evaluate(CHART_PROBLEMS) == []
 
 
 def test_comparison_group_fills_three_belief_charts(ui):
@@ -404,6 +445,9 @@ def test_reload_mid_run_back_fills_the_charts(ui):
     # every record received is drawn (the chart catches up within a render)
     grown = wait_state(ui, "(s, arg) => s.runs[0].records === s.beliefPoints[arg[0]]", [run_id])
     assert grown["connection"] == "open"
+    # the cycles that came live were drawn without a replot each, inside the axes, to the newest
+    wait_state(ui, f"s => {DRAWN}")
+    assert_charts_drawn_honestly(ui)
     ui.screenshot("03_reload_back_filled")
     expect()(page.locator(tid("toggle-button"))).to_have_text("Pause")
     page.click(tid("stop-button"))
