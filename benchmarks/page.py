@@ -199,6 +199,12 @@ def main() -> int:
                 page.goto(f"{srv.url}/?run={run['id']}")
                 page.wait_for_function("() => document.body.dataset.ready === 'true'", timeout=60_000)
                 page.wait_for_function("() => window.idoptPage.state().connection === 'open'", timeout=60_000)
+                # the page's first drawing (the charts of the run's snapshot) is over before the run
+                # starts: the figures are the run's, from the first cycle to the last
+                page.wait_for_function(
+                    "() => window.idoptPage.state().charts.every(c => c.created && !(c.dirty && c.onScreen))",
+                    timeout=60_000,
+                )
                 page.evaluate(LONGTASKS)
                 if args.profile:
                     page.evaluate(PROFILE)

@@ -526,9 +526,12 @@ class Chart {
     return k;
   }
 
-  /** The whole figure from the records (first draw, a snapshot, records replaced, a new stride). */
+  /** The whole figure from the records (first draw, a snapshot, records replaced, a new stride).
+   * Returns null when drawn, or a promise settled when Plotly has drawn (see animate).
+   * @returns {Promise<void> | null} */
   _rebuild() {
     const stride = this._stride();
+    /** @type {Record<string, any>[]} */
     const traces = this.series.map((s) => {
       if (s.whole) {
         const w = s.whole();
@@ -546,6 +549,7 @@ class Chart {
       return { ...s.trace, mode: modeFor(s, x.length), x, y };
     });
     const dyn = this.dynamicShapes();
+    const shapesKept = JSON.stringify(dyn) === this.shapesKey;
     this.shapesKey = JSON.stringify(dyn);
     const layout = structuredClone(this.layout);
     layout.shapes = [...layout.shapes, ...dyn];
@@ -563,10 +567,16 @@ class Chart {
       this.el.on("plotly_afterplot", () => untabModebar(this.el));
       untabModebar(this.el);
     } else if (!this.needsReset && this.el.data?.length === traces.length) {
-      // A new stride (or records replaced): the same figure with other points. Replacing the
-      // arrays Plotly holds and redrawing costs what a cycle's update costs; react diffs the
-      // whole figure first.
-      traces.forEach((t, i) => Object.assign(this.el.data[i], t));
+      // A new stride (or records replaced): the same figure with other points. The arrays Plotly
+      // holds are replaced (react would diff the whole figure first), and drawn by animate when
+      // nothing around the traces changes (a new stride: a subset of the points, within the
+      // ranges), else by a full replot.
+      const data = this.el.data;
+      const same = shapesKept && layout.title.text === this.el.layout.title.text
+        && traces.every((t, i) => t.mode === data[i].mode && t.showlegend === data[i].showlegend);
+      traces.forEach((t, i) => Object.assign(data[i], t));
+      this.needsReset = false;
+      if (same && !data.some((/** @type {Record<string, any>} */ t) => this._outside(t, 0))) return animate(this.el);
       this.el.layout.shapes = layout.shapes;
       this.el.layout.title.text = layout.title.text;
       withHeadroom(this.el.layout, this.el.data, this.headroom);
@@ -575,6 +585,7 @@ class Chart {
       P().react(this.el, traces, layout, PLOT_CONFIG);
     }
     this.needsReset = false;
+    return null;
   }
 
   /** Draw what is new: the new points appended to the arrays Plotly holds, then drawn either by
@@ -594,9 +605,8 @@ class Chart {
     if (this.needsReset || !this.created || this._stride() !== this.stride
       || this.series.some((s) => s.available() < s.drawn) || this.el.data?.length !== this.series.length) {
       if (!alone) return false;
-      this._rebuild();
       this.fullDue = false;
-      return null;
+      return this._rebuild();
     }
     const data = this.el.data;
     let full = this.fullDue;

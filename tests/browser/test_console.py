@@ -86,6 +86,24 @@ def test_true_state_band_follows_the_plant_through_repairs(ui):
     ui.screenshot("06_subsea_repairs_true_state")
 
 
+def test_a_new_stride_is_drawn_inside_the_axes(ui):
+    """Past 400 cycles the page draws every other cycle (the stride doubles, the arrays Plotly holds
+    are replaced, and drawn without a full replot): what it holds is still inside the axes and on
+    screen to the newest cycle, and the cycles that follow are drawn too."""
+    with _client(ui) as client:
+        run = client.post(
+            "/api/runs", json={"scenario": "subsea_repairs", "algorithm": "baseline", "pace": None, "start": True}
+        ).json()
+    open_page(ui, f"/?run={run['id']}")
+    wait_state(ui, "s => s.runs[0].records >= 440", timeout=300_000)
+    ui.page.click(tid("stop-button"))
+    state = wait_state(ui, f"s => s.runs[0].status === 'stopped' && {DRAWN}")
+    (drawn,) = state["beliefPoints"].values()
+    (plotted,) = state["beliefPlotted"].values()
+    assert drawn == state["runs"][0]["records"] >= 440 and drawn / 2 <= plotted < drawn / 2 + 2, state
+    assert_charts_drawn_honestly(ui)
+
+
 def test_api_docs_render_offline(ui):
     """Swagger UI and ReDoc from the service's own files: the guard aborts any other request."""
     page = ui.page
