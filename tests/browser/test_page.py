@@ -448,6 +448,18 @@ def test_reload_mid_run_back_fills_the_charts(ui):
     # the cycles that came live were drawn without a replot each, inside the axes, to the newest
     wait_state(ui, f"s => {DRAWN}")
     assert_charts_drawn_honestly(ui)
+    # ... and hover on one of them: the readouts show that cycle's record
+    point = page.evaluate("""() => {
+        const fig = document.querySelector('[data-testid="inputs-chart"]');
+        fig.scrollIntoView({block: 'center'});
+        const gd = fig.querySelector('.plot'), fl = gd._fullLayout;
+        const t = gd.data.find(t => t.name === 'applied' && (t.yaxis || 'y') === 'y');
+        const j = t.x.length - 1, xa = fl.xaxis, ya = fl.yaxis, box = gd.getBoundingClientRect();
+        return {cycle: t.x[j], x: box.left + xa._offset + xa.c2p(t.x[j]), y: box.top + ya._offset + ya.c2p(t.y[j])};
+    }""")
+    page.mouse.move(point["x"], point["y"])
+    expect()(page.locator(tid("readouts"))).to_contain_text(f"cycle {point['cycle']} (under the mouse)")
+    page.mouse.move(5, 5)
     ui.screenshot("03_reload_back_filled")
     expect()(page.locator(tid("toggle-button"))).to_have_text("Pause")
     page.click(tid("stop-button"))
