@@ -528,8 +528,9 @@ class Chart {
 
   /** The whole figure from the records (first draw, a snapshot, records replaced, a new stride).
    * Returns null when drawn, or a promise settled when Plotly has drawn (see animate).
+   * @param {boolean} [replot]  a full replot is due in any case (Chart.update left one)
    * @returns {Promise<void> | null} */
-  _rebuild() {
+  _rebuild(replot = false) {
     const stride = this._stride();
     /** @type {Record<string, any>[]} */
     const traces = this.series.map((s) => {
@@ -572,7 +573,7 @@ class Chart {
       // nothing around the traces changes (a new stride: a subset of the points, within the
       // ranges), else by a full replot.
       const data = this.el.data;
-      const same = shapesKept && layout.title.text === this.el.layout.title.text
+      const same = !replot && shapesKept && layout.title.text === this.el.layout.title.text
         && traces.every((t, i) => t.mode === data[i].mode && t.showlegend === data[i].showlegend);
       traces.forEach((t, i) => Object.assign(data[i], t));
       this.needsReset = false;
@@ -605,8 +606,9 @@ class Chart {
     if (this.needsReset || !this.created || this._stride() !== this.stride
       || this.series.some((s) => s.available() < s.drawn) || this.el.data?.length !== this.series.length) {
       if (!alone) return false;
+      const due = this.fullDue;
       this.fullDue = false;
-      return this._rebuild();
+      return this._rebuild(due);
     }
     const data = this.el.data;
     let full = this.fullDue;
