@@ -13,7 +13,7 @@ page watches it at 1366x768. Measured in the page:
     python benchmarks/page.py [--pace 8] [--scenario subsea_repairs] [--algorithm ecm] [--cycles N] [--profile]
 
   ``--profile`` also times, in the page, every Plotly call (per chart and call) and every animation
-  frame callback, and prints where the main thread's time went.
+  frame callback, prints where the main thread's time went, and the Plotly calls each long task held.
   ``--trace`` records Chromium's timeline (devtools.timeline) and a V8 CPU profile of the page and
   prints the renderer main thread's tasks by CPU (thread) time, which a loaded machine does not
   inflate as it inflates their wall-clock time, its time by kind (script, style, layout, paint,
@@ -77,6 +77,7 @@ PROFILE = """() => {
     // draws in the microtasks after it returns), and of each animation-frame callback (the page's
     // frame, without the microtasks after it).
     const calls = window.__plotlyCalls = {};
+    const spans = window.__plotlySpans = [];  // [start, ms, 'chart call'], to match with long tasks
     const frames = window.__frames = [];
     for (const name of ['newPlot', 'react', 'extendTraces', 'redraw', 'relayout', 'restyle', 'update', 'animate']) {
         const orig = window.Plotly[name];
@@ -84,7 +85,11 @@ PROFILE = """() => {
             const t0 = performance.now();
             const fig = gd.closest && gd.closest('figure');
             const key = `${fig ? fig.dataset.testid : '?'} ${name}`;
-            const record = () => (calls[key] = calls[key] || []).push(performance.now() - t0);
+            const record = () => {
+                const ms = performance.now() - t0;
+                (calls[key] = calls[key] || []).push(ms);
+                spans.push([t0, ms, key]);
+            };
             // animate draws in the microtasks after the call: its traces are drawn in the
             // microtask that emits plotly_transitioning, so a microtask queued then ends it
             if (name === 'animate') {
@@ -95,6 +100,13 @@ PROFILE = """() => {
             if (name !== 'animate') record();
             return out;
         };
+    }
+    // Full replots as Plotly runs them (_doPlot emits plotly_beforeplot): a replot whose automargin
+    // moves a margin runs _doPlot twice.
+    const passes = window.__doPlot = {};
+    for (const fig of document.querySelectorAll('figure.chart')) {
+        const gd = fig.querySelector('.plot'), key = fig.dataset.testid;
+        if (gd && gd.on) gd.on('plotly_beforeplot', () => { passes[key] = (passes[key] || 0) + 1; });
     }
     const raf = window.requestAnimationFrame.bind(window);
     window.requestAnimationFrame = (cb) => raf((ts) => {
@@ -219,6 +231,7 @@ def main() -> int:
                     trace_file = Path(tmp) / "trace.json"
                     browser.start_tracing(page=page, path=str(trace_file), categories=["devtools.timeline", "toplevel"])
                 load0 = psutil.getloadavg()[0]
+                run_started = page.evaluate("performance.now()")
                 started = time.monotonic()
                 assert client.post(f"/api/runs/{run['id']}/start").status_code == 200
                 page.wait_for_function(
@@ -241,7 +254,8 @@ def main() -> int:
                 tasks = page.evaluate("window.__longtasks")
                 timings = page.evaluate("window.idoptPage.timings()")
                 state = page.evaluate("window.idoptPage.state()")
-                profile = page.evaluate("[window.__plotlyCalls, window.__frames]") if args.profile else None
+                profiled = "[window.__plotlyCalls, window.__frames, window.__plotlySpans, window.__doPlot]"
+                profile = page.evaluate(profiled) if args.profile else None
                 browser.close()
         finally:
             srv.stop()
@@ -269,10 +283,16 @@ def main() -> int:
         f"load average {load0:.1f} at the start, {load1:.1f} at the end ({psutil.cpu_count()} cores)"
     )
     if profile:
-        calls, frames = profile
-        print(f"animation frames: {summary(frames)}")
+        calls, frames, spans, passes = profile
+        print(f"animation frames: {summary(frames)}; full replots (_doPlot passes) per chart: {passes}")
         for key in sorted(calls, key=lambda k: -sum(calls[k])):
             print(f"  {key:32s} {summary(calls[key])}")
+        # what each long task held: the Plotly calls that overlap it
+        for t in tasks:
+            end = t["start"] + t["duration"]
+            held = [f"{k} {ms:.0f} ms" for st, ms, k in spans if st < end and st + ms > t["start"]]
+            into = (t["start"] - run_started) / 1000
+            print(f"  long task {t['duration']:.0f} ms, {into:.1f} s into the run: {held or 'no Plotly call'}")
     if args.trace:
         # A task's wall-clock duration includes the time the machine gave the other processes; its
         # thread time (tdur, CPU) does not: on a loaded machine the second is the page's own cost.

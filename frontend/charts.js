@@ -9,7 +9,7 @@
 // and calc and redraws the traces, a third of that. So a cycle is drawn by animate while the new
 // points fall inside the axes' ranges (the axes are given headroom for that), and by a full
 // replot only when the figure around the traces changes: a point outside an autoranged axis, a
-// trace dropping its markers, a legend entry appearing (see Chart.update). Only charts on screen
+// legend entry appearing (see Chart.update). Only charts on screen
 // are drawn, in rounds (every chart with something new, within a frame budget, a full replot in a
 // frame of its own) paced so that drawing takes at most MIN_SHARE of the main thread. Every
 // layout has a constant uirevision, so the operator's zoom and pan survive. Overlays (true state,
@@ -64,14 +64,16 @@ export const DRAW_LIMIT = 400;
 /** A chart is redrawn at most every (drawing time of the charts on screen / MIN_SHARE) ms: drawing
  * takes at most this share of the main thread, and a slow machine draws less often, not later. */
 const MIN_SHARE = 0.5;
-/** A line drawn with markers loses them past this many points: at a few pixels apart they add
- * nothing to the line, and each is an SVG node that Plotly redraws (half the cost of a chart). */
+/** A run longer than this many cycles draws its lines without markers, from its first cycle: the
+ * x axis spans the run's horizon, so the markers would be a few pixels apart or less, adding
+ * nothing to the line, and each is an SVG node that Plotly redraws (half the cost of a chart);
+ * decided once per chart, since dropping them later takes a full replot (the legend shows them). */
 const MARKER_LIMIT = 80;
 
-/** A series' mode for ``n`` points: past MARKER_LIMIT its ``longMode``, a line without markers.
- * @param {Series} series @param {number} n */
-function modeFor(series, n) {
-  if (n <= MARKER_LIMIT) return series.trace.mode;
+/** A series' mode in a run of ``horizon`` cycles: past MARKER_LIMIT its ``longMode``, a line
+ * without markers. @param {Series} series @param {number} horizon */
+function modeFor(series, horizon) {
+  if (horizon <= MARKER_LIMIT) return series.trace.mode;
   return series.longMode || (series.trace.mode === "lines+markers" ? "lines" : series.trace.mode);
 }
 
@@ -125,7 +127,7 @@ const constrainedName = (name) => name.replace(/_(min|max|lower|upper)$/, "");
  * @property {() => number} available
  * @property {(i: number) => [number, number | null] | null} point
  * @property {boolean} [sparse]  few points (labels): never decimated
- * @property {string} [longMode]  the trace's mode past MARKER_LIMIT points (default: no markers)
+ * @property {string} [longMode]  the trace's mode in a run past MARKER_LIMIT cycles (default: no markers)
  * @property {boolean} [tail]  the last point drawn is the newest record's, off the stride
  * @property {() => Record<string, any>} [whole]  an overlay: all its points ({x, y, ...: the
  *   trace's arrays}) from all the records (few points, replaced when they change)
@@ -491,13 +493,15 @@ class Chart {
    * @param {HTMLElement} el
    * @param {Record<string, any>} layout  the constant part; shapes = layout.shapes + dynamicShapes()
    * @param {Series[]} series
+   * @param {number} horizon  the run's cycles (the x axis spans them; see MARKER_LIMIT)
    * @param {() => Record<string, any>[]} [dynamicShapes]
    * @param {(cycle: number | null) => void} [onHover]
    */
-  constructor(el, layout, series, dynamicShapes = () => [], onHover = undefined) {
+  constructor(el, layout, series, horizon, dynamicShapes = () => [], onHover = undefined) {
     this.el = /** @type {any} */ (el);
     this.layout = layout;
     this.series = series;
+    this.horizon = horizon;
     this.dynamicShapes = dynamicShapes;
     this.onHover = onHover;
     this.shapesKey = "";
@@ -547,7 +551,7 @@ class Chart {
       s.drawn = 0;
       s.tail = false;
       appendPoints(s, x, y, s.available(), stride);
-      return { ...s.trace, mode: modeFor(s, x.length), x, y };
+      return { ...s.trace, mode: modeFor(s, this.horizon), x, y };
     });
     const dyn = this.dynamicShapes();
     const shapesKept = JSON.stringify(dyn) === this.shapesKey;
@@ -592,8 +596,8 @@ class Chart {
   /** Draw what is new: the new points appended to the arrays Plotly holds, then drawn either by
    * Plotly.animate without a redraw (the traces' SVG only, from new defaults and calc: no axes,
    * legend, margins or modebar, about a third of a full replot) or, when the figure around the
-   * traces must change, by Plotly.redraw: a point outside an autoranged axis, a trace that changes
-   * mode (drops its markers), an overlay that enters the legend (new shapes are drawn by a
+   * traces must change, by Plotly.redraw: a point outside an autoranged axis, an overlay that
+   * enters the legend (new shapes are drawn by a
    * relayout of the shapes alone, a millisecond). The whole figure is rebuilt after a reset,
    * replaced records or a new stride. A full replot or rebuild gets a frame of its own: unless
    * ``alone``, it is left for the next call (returns false; the points wait in Plotly's arrays).
@@ -627,9 +631,7 @@ class Chart {
         return;
       }
       const first = appendPoints(s, data[i].x, data[i].y, n, this.stride);
-      const mode = modeFor(s, data[i].x.length);
-      full = full || mode !== data[i].mode || this._outside(data[i], first);
-      data[i].mode = mode;
+      full = full || this._outside(data[i], first);
     });
     const dyn = this.dynamicShapes();
     const key = JSON.stringify(dyn);
@@ -741,7 +743,7 @@ function beliefChart(el, run, { title, legend = true, onHover }) {
     tickvals: [0, 0.25, 0.5, 0.75, 1, IDENTIFIED_Y, ...(hasTruth ? [1.16] : [])],
     ticktext: ["0", "0.25", "0.5", "0.75", "1", "identified", ...(hasTruth ? ["true state"] : [])],
   });
-  const chart = new Chart(el, layout, series, undefined, onHover);
+  const chart = new Chart(el, layout, series, run.run.horizon, undefined, onHover);
   chart.title = title;
   return chart;
 }
@@ -804,7 +806,7 @@ function inputsChart(el, runs, { compare, onHover }) {
   });
   if (!compare) series.push(shutdownLegend(first));
   finishRows(layout, inputs.length);
-  return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)), onHover);
+  return new Chart(el, layout, series, first.run.horizon, () => (compare ? [] : shutdownShapes(first)), onHover);
 }
 
 /** @param {HTMLElement} el @param {RunView[]} runs @param {{compare: boolean, onHover?: (c: number | null) => void}} opts */
@@ -819,6 +821,9 @@ function economicsChart(el, runs, { compare, onHover }) {
   const doms = rowDomains(rows.length, 0.13);
   const layout = baseLayout(compare ? "Economics of the three algorithms" : "Economics",
     rows.length * 195 + 110, first.run.horizon);
+  // Room for two-line axis titles and labels such as -0.0015: automargin pushes the margin only
+  // past this, and a push is a second full replot (when the range's labels change width).
+  layout.margin.l = 104;
   /** @type {Series[]} */
   const series = [];
   rows.forEach((row, k) => {
@@ -894,7 +899,7 @@ function economicsChart(el, runs, { compare, onHover }) {
   });
   if (!compare) series.push(shutdownLegend(first));
   finishRows(layout, rows.length);
-  const chart = new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)), onHover);
+  const chart = new Chart(el, layout, series, first.run.horizon, () => (compare ? [] : shutdownShapes(first)), onHover);
   // Cumulative production only grows: the axis reaches what the run would have produced by its
   // horizon at the mean rate so far (the x axis spans the horizon too), replotted when passed.
   const horizon = first.run.horizon;
@@ -960,7 +965,7 @@ function constraintsChart(el, runs, { compare, onHover }) {
   });
   if (!compare) series.push(shutdownLegend(first));
   finishRows(layout, cons.length);
-  return new Chart(el, layout, series, () => (compare ? [] : shutdownShapes(first)), onHover);
+  return new Chart(el, layout, series, first.run.horizon, () => (compare ? [] : shutdownShapes(first)), onHover);
 }
 
 // ---- the dashboard ------------------------------------------------------------------------------
