@@ -14,7 +14,16 @@ import httpx
 import pytest
 
 from .conftest import SCREENSHOTS, new_ui
-from .test_page import DRAWN, expect, open_page, show_alarms, show_process, tid, wait_state
+from .test_page import (
+    DRAWN,
+    assert_charts_drawn_honestly,
+    expect,
+    open_page,
+    show_alarms,
+    show_process,
+    tid,
+    wait_state,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -72,7 +81,27 @@ def test_true_state_band_follows_the_plant_through_repairs(ui):
     after = repaired[0]
     assert drawn[after] == "H"  # the schedule by run cycle says D2 here: the old band was wrong
     assert band["shapes"] == repaired  # a dashed 'unit replaced' line at each repair
+    # the cycles that came live (the page opened mid-run) lie inside the axes, drawn to the newest
+    assert_charts_drawn_honestly(ui)
     ui.screenshot("06_subsea_repairs_true_state")
+
+
+def test_a_new_stride_is_drawn_inside_the_axes(ui):
+    """Past 400 cycles the page draws every other cycle (the stride doubles, the arrays Plotly holds
+    are replaced, and drawn without a full replot): what it holds is still inside the axes and on
+    screen to the newest cycle, and the cycles that follow are drawn too."""
+    with _client(ui) as client:
+        run = client.post(
+            "/api/runs", json={"scenario": "subsea_repairs", "algorithm": "baseline", "pace": None, "start": True}
+        ).json()
+    open_page(ui, f"/?run={run['id']}")
+    wait_state(ui, "s => s.runs[0].records >= 440", timeout=300_000)
+    ui.page.click(tid("stop-button"))
+    state = wait_state(ui, f"s => s.runs[0].status === 'stopped' && {DRAWN}")
+    (drawn,) = state["beliefPoints"].values()
+    (plotted,) = state["beliefPlotted"].values()
+    assert drawn == state["runs"][0]["records"] >= 440 and drawn / 2 <= plotted < drawn / 2 + 2, state
+    assert_charts_drawn_honestly(ui)
 
 
 def test_api_docs_render_offline(ui):
