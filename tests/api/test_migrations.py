@@ -118,6 +118,18 @@ def flat(record: dict) -> dict:
 DEFAULTS = (None, {}, [], 0)
 
 
+def pytest_close(expected, rel: float = 1e-12):
+    """``expected`` with every float wrapped in ``pytest.approx(rel=rel)``, at every depth, so that
+    ``==`` compares the structure and every other value exactly and the floats to ``rel``."""
+    if isinstance(expected, dict):
+        return {k: pytest_close(v, rel) for k, v in expected.items()}
+    if isinstance(expected, list):
+        return [pytest_close(v, rel) for v in expected]
+    if isinstance(expected, float):
+        return pytest.approx(expected, rel=rel, abs=1e-300)
+    return expected
+
+
 def same(new, old, added_ok: bool = False) -> bool:
     """Equal, but for fields added since 58fcff7 at their defaults (with ``added_ok``: at any value)."""
 
@@ -245,11 +257,13 @@ def test_the_paused_run_of_main_resumes_on_its_trajectory(tmp_path, monkeypatch)
     # (alarm events aside: 58fcff7's alarm tracker had no delays; its stored state resumes into today's
     # rules, which an uninterrupted run applies from cycle 1)
     not_then = ("seconds", "health", "nlp", "iterations", "information", "alarms", "belief_monitor_only", "production")
-    assert [strip(c, not_then) for c in cycles[:3]] == [strip(u, not_then) for u in uninterrupted[:3]]
-    # ... and the run went on exactly as if uninterrupted
-    assert [strip(c, ("seconds", "alarms")) for c in cycles[3:]] == [
-        strip(c, ("seconds", "alarms")) for c in uninterrupted[3:]
-    ]
+    # Those cycles were computed on another machine: its floating-point kernels may differ from this
+    # one's in the last bit (seen: 0.07429785943346968 against ...67), so floats agree to 1e-12.
+    assert [strip(c, not_then) for c in cycles[:3]] == pytest_close([strip(u, not_then) for u in uninterrupted[:3]])
+    # ... and the run went on as if uninterrupted
+    assert [strip(c, ("seconds", "alarms")) for c in cycles[3:]] == pytest_close(
+        [strip(c, ("seconds", "alarms")) for c in uninterrupted[3:]]
+    )
 
 
 def test_a_database_that_is_not_idopts_is_refused_untouched(tmp_path):
