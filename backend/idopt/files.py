@@ -63,20 +63,24 @@ def resolve_data_file(value: str | Path | None, info: ValidationInfo) -> str | N
     return str(resolved)
 
 
+def reference_name(path: str | Path, reference_dir: str | Path) -> str | None:
+    """``reference:<path>`` for an absolute path of a file inside the reference folder (the
+    scenarios' own notation, valid wherever ``IDOPT_REFERENCE_DIR`` points); None for any other."""
+    if not Path(path).is_absolute():
+        return None
+    file, reference = Path(path).resolve(), Path(reference_dir).resolve()
+    return "reference:" + file.relative_to(reference).as_posix() if _inside(file, reference) else None
+
+
 def in_reference_notation(data: Any, reference_dir: str | Path) -> Any:
     """``data`` (JSON-ready: dicts, lists, strings) with every absolute path of a file inside the
-    reference folder written ``reference:<path>``, the scenarios' own notation: a stored run or
-    scenario then names its files wherever ``IDOPT_REFERENCE_DIR`` points, not by this machine's
-    paths. Other strings are returned as they are."""
-    reference = Path(reference_dir).resolve()
-
-    def walk(node: Any) -> Any:
-        if isinstance(node, dict):
-            return {k: walk(v) for k, v in node.items()}
-        if isinstance(node, list):
-            return [walk(v) for v in node]
-        if isinstance(node, str) and Path(node).is_absolute() and _inside(Path(node).resolve(), reference):
-            return "reference:" + Path(node).resolve().relative_to(reference).as_posix()
-        return node
-
-    return walk(data)
+    reference folder written as :func:`reference_name` names it: a stored run or scenario then names
+    its files wherever ``IDOPT_REFERENCE_DIR`` points, not by this machine's paths. Other strings
+    are returned as they are."""
+    if isinstance(data, dict):
+        return {k: in_reference_notation(v, reference_dir) for k, v in data.items()}
+    if isinstance(data, list):
+        return [in_reference_notation(v, reference_dir) for v in data]
+    if isinstance(data, str):
+        return reference_name(data, reference_dir) or data
+    return data

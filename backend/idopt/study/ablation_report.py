@@ -9,7 +9,7 @@ import math
 import os
 from pathlib import Path
 
-from idopt.files import in_reference_notation
+from idopt.files import reference_name
 from idopt.scenario.loader import reference_dir
 from idopt.study.report import csv_cell
 from idopt.study.statistics import compare, fmt_interval, fmt_p, survival_of
@@ -187,10 +187,8 @@ def portable_path(path: str | Path, out_dir: Path) -> str:
     reference folder as ``reference:<path>`` (the scenarios' own notation, valid wherever
     ``IDOPT_REFERENCE_DIR`` points, and in a copy of the output elsewhere), any other file relative
     to the output folder."""
-    named = in_reference_notation(str(Path(path).resolve()), reference_dir())
-    if named.startswith("reference:"):
-        return named
-    return Path(os.path.relpath(named, out_dir.resolve())).as_posix()
+    file = Path(path).resolve()
+    return reference_name(file, reference_dir()) or Path(os.path.relpath(file, out_dir.resolve())).as_posix()
 
 
 def write_ablation(out_dir: Path, rows: list[dict], walk: dict, command: str, seconds: float | None = None) -> str:

@@ -585,7 +585,7 @@ def _run_section(jobs: dict[str, Job | None]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     total = 0.0
-    missing = []
+    missing, short = [], []
     for spec in JOBS:
         job = jobs.get(spec.name)
         full_n = FULL_SEEDS[spec.seeds]
@@ -595,6 +595,8 @@ def _run_section(jobs: dict[str, Job | None]) -> str:
             missing.append(spec.name)
             lines.append(f"| {spec.name} | not run | - | {full_n} | {full_runs} | - | - |")
             continue
+        if t.get("seeds") != full_n:
+            short.append(spec.name)
         # process-seconds: a job measured on N processes took about N times its wall-clock of one
         per_run = t["seconds"] * int(t.get("workers") or 1) / t["run_now"]
         total += per_run * full_runs
@@ -603,12 +605,9 @@ def _run_section(jobs: dict[str, Job | None]) -> str:
             f"{per_run * full_runs:.0f} |"
         )
     note = f"Jobs not in this run (no time to extrapolate from): {', '.join(missing)}. " if missing else ""
-    full = not missing and all(
-        (job := jobs.get(spec.name)) is not None and job.timing.get("seeds") == FULL_SEEDS[spec.seeds] for spec in JOBS
-    )
     extent = (
         "**These outputs are that full run**: every job ran its full seed count. "
-        if full
+        if not missing and not short
         else "The numbers below come from the seed counts in the *seeds* column, not the full run's. "
     )
     return (

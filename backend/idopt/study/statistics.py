@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import TypeGuard
 
@@ -333,13 +333,19 @@ def comparison_pairs(rows: list[dict]) -> list[tuple[str, str]]:
     swept = any(r.get("sweep_value") is not None for r in rows)
     if not swept:
         return [(a, b) for i, a in enumerate(groups) for b in groups[i + 1 :]]
-    by_alg: dict[str, list[str]] = {}
-    by_value: dict[str, list[str]] = {}
+    by_algorithm = _groups_by(rows, lambda r: r["algorithm"])
+    by_value = _groups_by(rows, lambda r: json.dumps(r["sweep_value"], sort_keys=True))
+    return [(gs[0], b) for gs in (*by_algorithm, *by_value) for b in gs[1:]]
+
+
+def _groups_by(rows: list[dict], key: Callable[[dict], str]) -> list[list[str]]:
+    """The groups of ``rows`` that share ``key``, each list in the rows' order."""
+    table: dict[str, list[str]] = {}
     for r in rows:
-        for key, table in ((r["algorithm"], by_alg), (json.dumps(r["sweep_value"], sort_keys=True), by_value)):
-            if r["group"] not in table.setdefault(key, []):
-                table[key].append(r["group"])
-    return [(gs[0], b) for table in (by_alg, by_value) for gs in table.values() for b in gs[1:]]
+        groups = table.setdefault(key(r), [])
+        if r["group"] not in groups:
+            groups.append(r["group"])
+    return list(table.values())
 
 
 def compared_metrics(rows: list[dict]) -> list[str]:
