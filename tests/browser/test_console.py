@@ -47,19 +47,25 @@ def _finished_run(ui, body: dict) -> dict:
     raise AssertionError(f"run {run['id']} did not finish")
 
 
-def test_true_state_band_follows_the_plant_through_repairs(ui):
-    """Issue 17: in subsea_repairs the unit is replaced 10 cycles after each shutdown; the band
-    above the belief must show the renewed plant (from the records' true_state), where the
-    scenario's schedule by run cycle says D2 for ever after cycle 201."""
+def _watch_repairs_run(ui, records: int) -> tuple[dict, dict]:
+    """Start a subsea_repairs baseline run as fast as it goes, watch it on the page until it has
+    ``records`` cycles, stop it there; returns the run and the page's state once all is drawn."""
     with _client(ui) as client:
         run = client.post(
             "/api/runs", json={"scenario": "subsea_repairs", "algorithm": "baseline", "pace": None, "start": True}
         ).json()
     open_page(ui, f"/?run={run['id']}")
-    # Past the first shutdown and repair (about cycle 190 + 10): stop there, the rest is more of the same.
-    wait_state(ui, "s => s.runs[0].records >= 240", timeout=300_000)
+    wait_state(ui, f"s => s.runs[0].records >= {records}", timeout=300_000)
     ui.page.click(tid("stop-button"))
-    wait_state(ui, f"s => s.runs[0].status === 'stopped' && {DRAWN}")
+    return run, wait_state(ui, f"s => s.runs[0].status === 'stopped' && {DRAWN}")
+
+
+def test_true_state_band_follows_the_plant_through_repairs(ui):
+    """Issue 17: in subsea_repairs the unit is replaced 10 cycles after each shutdown; the band
+    above the belief must show the renewed plant (from the records' true_state), where the
+    scenario's schedule by run cycle says D2 for ever after cycle 201."""
+    # Past the first shutdown and repair (about cycle 190 + 10): stop there, the rest is more of the same.
+    run, _ = _watch_repairs_run(ui, 240)
     with _client(ui) as client:
         records = client.get(f"/api/runs/{run['id']}/cycles").json()
     repaired = [r["cycle"] for r in records[1:] if r["plant_cycle"] == 1]
@@ -90,14 +96,7 @@ def test_a_new_stride_is_drawn_inside_the_axes(ui):
     """Past 400 cycles the page draws every other cycle (the stride doubles, the arrays Plotly holds
     are replaced, and drawn without a full replot): what it holds is still inside the axes and on
     screen to the newest cycle, and the cycles that follow are drawn too."""
-    with _client(ui) as client:
-        run = client.post(
-            "/api/runs", json={"scenario": "subsea_repairs", "algorithm": "baseline", "pace": None, "start": True}
-        ).json()
-    open_page(ui, f"/?run={run['id']}")
-    wait_state(ui, "s => s.runs[0].records >= 440", timeout=300_000)
-    ui.page.click(tid("stop-button"))
-    state = wait_state(ui, f"s => s.runs[0].status === 'stopped' && {DRAWN}")
+    _, state = _watch_repairs_run(ui, 440)
     (drawn,) = state["beliefPoints"].values()
     (plotted,) = state["beliefPlotted"].values()
     assert drawn == state["runs"][0]["records"] >= 440 and drawn / 2 <= plotted < drawn / 2 + 2, state
