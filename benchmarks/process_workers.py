@@ -8,8 +8,10 @@ responsiveness meanwhile, on a real ``idopt serve``.
 Phase 1: one run alone, as fast as possible; its committed cycles per second over the window.
 Phase 2: ``--runs`` runs at once (seeds 1..N) with ``--clients`` websocket clients spread over
 them, each reading every message; the total committed cycles per second over the window, and
-``/healthz`` timed every 50 ms from another connection. Targets (issue 18): total >= 1.6 x one
-run's, ``/healthz`` p95 < 50 ms. For each window it also prints the CPU time the server and its
+``/healthz`` timed every 50 ms twice: from a process of its own that does nothing else (the
+service's latency: what the target is about) and from the benchmark's event loop beside the 50
+clients (which adds the time that loop spends on their messages). Targets (issue 18): total >=
+1.6 x one run's, ``/healthz`` p95 < 50 ms. For each window it also prints the CPU time the server and its
 pool processes used (from /proc) per second of wall clock: the cores the service got, which on
 a shared machine bounds what either phase can reach.
 """
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import multiprocessing
 import os
 import statistics
 import sys
@@ -105,6 +108,27 @@ async def probe(url: str, stop: asyncio.Event, latencies: list[float]) -> None:
             await asyncio.sleep(0.05)
 
 
+def probe_alone(url: str, stop, out) -> None:
+    """``/healthz`` every 50 ms from a process that does nothing else, until ``stop`` is set; the
+    latencies (s) go to the queue ``out``."""
+    latencies: list[float] = []
+    with httpx.Client(timeout=30) as http:
+        while not stop.is_set():
+            started = time.perf_counter()
+            http.get(f"{url}/healthz").raise_for_status()
+            latencies.append(time.perf_counter() - started)
+            time.sleep(0.05)
+    out.put(latencies)
+
+
+def percentiles(name: str, seconds: list[float]) -> str:
+    lat = np.array(seconds) * 1000
+    return (
+        f"/healthz {name} ({len(lat)} requests): p50 {np.percentile(lat, 50):.1f} ms, "
+        f"p95 {np.percentile(lat, 95):.1f} ms, max {lat.max():.1f} ms"
+    )
+
+
 async def main_async(args) -> None:
     scenario_text = (Path(__file__).resolve().parents[1] / "scenarios" / f"{args.scenario}.yaml").read_text()
     scenario_text = "\n".join(
@@ -141,25 +165,29 @@ async def main_async(args) -> None:
                     await api.post(f"/api/runs/{rid}/start")
                 latencies: list[float] = []
                 prober = asyncio.create_task(probe(server.url, stop, latencies))
+                spawn = multiprocessing.get_context("spawn")
+                stop_alone, alone_out = spawn.Event(), spawn.Queue()
+                prober_alone = spawn.Process(target=probe_alone, args=(server.url, stop_alone, alone_out))
+                prober_alone.start()
                 await asyncio.sleep(0.5)
                 total, total_cores = await throughput(api, run_ids, args.seconds, server.proc.pid)
                 stop.set()
+                stop_alone.set()
                 await asyncio.gather(prober, *watchers)
+                latencies_alone = await asyncio.to_thread(alone_out.get, timeout=60)
+                prober_alone.join(10)
                 for rid in run_ids:
                     await api.post(f"/api/runs/{rid}/stop")
         finally:
             server.stop()
-    lat = np.array(latencies) * 1000
     print(f"workers: {args.workers}; scenario {args.scenario}, {args.algorithm}; window {args.seconds:g} s")
     print(f"one run alone:                 {one:.1f} cycles/s (the service used {one_cores:.2f} cores)")
     print(
         f"{args.runs} runs + {args.clients} websockets:   {total:.1f} cycles/s in total "
         f"({total / one:.2f}x one run's; target >= 1.6x; the service used {total_cores:.2f} cores)"
     )
-    print(
-        f"/healthz meanwhile ({len(lat)} requests): p50 {np.percentile(lat, 50):.1f} ms, "
-        f"p95 {np.percentile(lat, 95):.1f} ms, max {lat.max():.1f} ms (target p95 < 50 ms)"
-    )
+    print(percentiles("from a process of its own", latencies_alone) + " (target p95 < 50 ms)")
+    print(percentiles("from the clients' event loop", latencies))
     print(
         f"websocket messages received: {sum(counts)} (min per client {min(counts)}, "
         f"median {statistics.median(counts):.0f})"

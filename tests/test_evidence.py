@@ -37,6 +37,9 @@ def test_pipeline_on_two_seeds_writes_the_results_document(reference, tmp_path):
     assert len(rows) == 6 and {r["algorithm"] for r in rows} == {"baseline", "ecm", "jsdr"}
 
     docs = tmp_path / "docs"
+    for folder in (docs, tmp_path / "docs2"):  # what docs/scripts/tradeoff.py writes
+        (folder / "studies").mkdir(parents=True)
+        (folder / "studies" / "exploring.md").write_text("### CSTR, noise σ = 0.005, 1 seeds\n")
     path = write_results(out, docs, png=png)
     text = path.read_text()
     for heading in (
@@ -48,7 +51,7 @@ def test_pipeline_on_two_seeds_writes_the_results_document(reference, tmp_path):
         "## Subsea, paper method",
         "## Sensitivity",
         "### Markov transition probability",
-        "## When does exploring pay?",
+        "## When does exploring pay?\n\n### CSTR, noise σ = 0.005",
     ):
         assert heading in text, heading
     assert "Wilcoxon" in text and "Kaplan-Meier" in text and "| holds" not in text.split("## The paper")[0]

@@ -152,13 +152,20 @@ def test_the_documented_trade_off_pipeline_runs_end_to_end(tmp_path):
     spec = importlib.util.spec_from_file_location("tradeoff", path)
     tradeoff = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tradeoff)
-    assert tradeoff.main(["--seeds", "1", "--alphas", "0.5", "--set", "cycles=3", "--out", str(tmp_path)]) == 0
-    for case in ("cstr", "subsea"):
-        folder = tmp_path / f"{case}_tradeoff"
+    argv = ["--seeds", "1", "--alphas", "0.5", "--noise", "0.05", "--set", "cycles=3", "--out", str(tmp_path)]
+    assert tradeoff.main(argv) == 0
+    studies = [f"{case}_tradeoff{suffix}" for case in ("cstr", "subsea") for suffix in ("", "_sigma0.05")]
+    for folder in (tmp_path / name for name in studies):
         with (folder / "pareto.csv").open() as fh:
             labels = [r["label"] for r in csv.DictReader(fh)]
         assert sorted(labels) == sorted(
             ["baseline", "ecm", "alpha=0.5", "min_value", "value_of_information", "value_of_information (horizon=200)"]
         )
         assert "| alpha=0.5 |" in (folder / "paired.md").read_text()
-        assert "Identification against economic loss" in (folder / "report.html").read_text()
+        report = (folder / "report.html").read_text()
+        assert "Identification against economic loss" in report
+        assert ("noise.sigma=0.05" in report) == folder.name.endswith("_sigma0.05")
+        assert 'src="../plotly.min.js"></script>' in report and len(report) < 1_000_000  # one shared plotly.js
+    assert (tmp_path / "plotly.min.js").stat().st_size > 1_000_000
+    summary = (tmp_path / "exploring.md").read_text()
+    assert summary.count("### ") == 4 and "### CSTR, noise σ = 0.05, 1 seeds" in summary

@@ -207,7 +207,7 @@ def cmd_study(args) -> int:
             rows = study.run(workers=args.workers, scheduler=args.scheduler, progress=tick)
     elapsed = time.perf_counter() - started
     command = _command_line(args)
-    summary = write_outputs(study.out_dir, f"Study of {study.name}", command, rows)
+    summary = write_outputs(study.out_dir, f"Study of {study.name}", command, rows, args.plotly_js)
     if sweep is not None:  # the same report for each value, beside the combined one
         for value in sweep.values:
             subset = [r for r in rows if r["sweep_value"] == value or not study.swept(r["algorithm"])]
@@ -604,6 +604,11 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--settle", type=int, default=20, help="cycles excluded from the late identification fraction")
     st.add_argument("--metrics", help="comma-separated metrics for the printed table (default: all)")
     st.add_argument("--per-seed", action="store_true", help="also print every run's metrics")
+    st.add_argument(
+        "--plotly-js",
+        metavar="URL",
+        help="report.html loads plotly.js from URL (e.g. ../plotly.min.js) instead of embedding it",
+    )
     st.add_argument(
         "--rescore",
         action="store_true",

@@ -393,8 +393,16 @@ def _paired_html(paired: list[dict]) -> str:
 
 
 def write_report(
-    path: Path, title: str, command: str, rows: list[dict], summary: dict, paired: list[dict] | None = None
+    path: Path,
+    title: str,
+    command: str,
+    rows: list[dict],
+    summary: dict,
+    paired: list[dict] | None = None,
+    plotly_js: str | None = None,
 ) -> None:
+    """report.html: plotly.js embedded (self-contained, about 4.6 MB), or loaded from the URL
+    ``plotly_js`` (one shared copy for the studies committed under docs/)."""
     metrics = metric_names(summary)
     delays = [m for m in metrics if m.startswith("time_to_identify_")]
     figs = [_belief_figure(rows)]
@@ -418,7 +426,10 @@ def write_report(
         + "</tr>"
         for m in metrics
     )
-    parts = [pio.to_html(f, include_plotlyjs=(i == 0), full_html=False) for i, f in enumerate(figs)]
+    parts = [
+        pio.to_html(f, include_plotlyjs=(plotly_js or True) if i == 0 else False, full_html=False)
+        for i, f in enumerate(figs)
+    ]
     paired_html = ""
     if paired:
         paired_html = (
@@ -438,16 +449,16 @@ event: Kaplan-Meier median [95 % interval] (events/runs).</p>
 """)
 
 
-def write_outputs(out_dir: Path, title: str, command: str, rows: list[dict]) -> dict:
+def write_outputs(out_dir: Path, title: str, command: str, rows: list[dict], plotly_js: str | None = None) -> dict:
     """Write metrics.csv, summary.json (``groups``: the aggregate, ``paired``: the paired comparisons),
-    summary.md and report.html; return the aggregate."""
+    summary.md and report.html (plotly.js from the URL ``plotly_js``, else embedded); return the aggregate."""
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = aggregate(rows)
     paired = paired_table(rows)
     write_csv(out_dir / "metrics.csv", rows)
     (out_dir / "summary.json").write_text(json.dumps(sanitize({"groups": summary, "paired": paired}), indent=1))
     (out_dir / "summary.md").write_text(summary_markdown(rows, summary, paired))
-    write_report(out_dir / "report.html", title, command, rows, summary, paired)
+    write_report(out_dir / "report.html", title, command, rows, summary, paired, plotly_js)
     vs_ecm = paired_against_reference(rows)
     if vs_ecm:
         (out_dir / "paired.md").write_text(against_reference_markdown(vs_ecm))

@@ -40,8 +40,8 @@ from idopt.study.statistics import (
     survival_of,
 )
 
-#: where another issue's findings go (issue 12: "When does exploring pay?"); its pipeline writes this file
-EXPLORING_SECTION = "exploring/section.md"
+#: the section "When does exploring pay?", relative to the docs folder: docs/scripts/tradeoff.py writes it
+EXPLORING_SECTION = "studies/exploring.md"
 
 
 # -- reading stored outputs -------------------------------------------------------------------
@@ -763,15 +763,11 @@ def write_results(evidence: Path, docs: Path, png: bool = True) -> Path:
             if j.name == "sensitivity_markov_p":
                 out += [fig.get("sensitivity_markov_p", ""), "\n\n"]
     out.append("## When does exploring pay?\n\n")
-    section = evidence / EXPLORING_SECTION
-    if section.is_file() and section.resolve() != (docs / "results" / EXPLORING_SECTION).resolve():
-        (docs / "results" / EXPLORING_SECTION).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(section, docs / "results" / EXPLORING_SECTION)
+    section = docs / EXPLORING_SECTION
     out.append(
         section.read_text()
         if section.is_file()
-        else "_Issue 12's findings (exploration rule, realised information gain, trade-off sweeps over a fixed α "
-        f"and the Pareto chart) go here: its pipeline writes `{EXPLORING_SECTION}` in the evidence folder._\n"
+        else f"_Not yet made here: `python docs/scripts/tradeoff.py` writes `{EXPLORING_SECTION}`._\n"
     )
     for name, job in jobs.items():
         if job is not None:
