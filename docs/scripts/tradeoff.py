@@ -27,8 +27,12 @@ import plotly.offline
 
 from idopt.cli import main as idopt
 
-#: the fixed alphas of each case's curve (the subsea case's runs are 4x longer: a coarser curve)
-ALPHAS = {"cstr": ",".join(f"{a / 100:g}" for a in range(0, 100, 5)), "subsea": "0,0.25,0.5,0.75,0.95"}
+#: the fixed alphas of each case's curve (the subsea case's runs are 4x longer, and every alpha from 0.25
+#: on applies ECM's input there: its curve is 0.05 apart only up to 0.25)
+ALPHAS = {
+    "cstr": ",".join(f"{a / 100:g}" for a in range(0, 100, 5)),
+    "subsea": "0,0.05,0.1,0.15,0.2,0.25,0.5,0.75,0.95",
+}
 #: the curve at the other noise levels
 ALPHAS_AT_NOISE = {"cstr": "0,0.1,0.2,0.5,0.8,0.95", "subsea": "0,0.25,0.5,0.75,0.95"}
 #: noise.sigma besides the scenario's own (CSTR 0.02 mol/L absolute, subsea 0.005 relative): the CSTR's

@@ -12,7 +12,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from idopt.api.security import PAGE_CSP
 
-from .conftest import CSTR_SHORT, upload
+from .conftest import CSTR_SHORT, receive_json, upload
 
 EVIL = {"origin": "http://evil.example"}
 BASE = "name: b\ncase: cstr\nmethod: paper\n"
@@ -65,7 +65,7 @@ def test_state_changing_requests_must_be_json(client, run):
 def test_a_foreign_page_cannot_open_a_stream(client, run):
     for path in (f"/ws/runs/{run['id']}", "/ws/alarms"):
         with pytest.raises(WebSocketDisconnect) as refused, client.websocket_connect(path, headers=EVIL) as ws:
-            ws.receive_json()  # refused before the handshake: no hello, no snapshot
+            receive_json(ws, "the refusal of a foreign Origin")  # refused before the handshake: no hello
         assert refused.value.code == 1008
 
 
@@ -75,7 +75,7 @@ def test_dns_rebinding_is_refused(client, run):
     assert r.status_code == 421 and "loopback" in r.json()["detail"]
     assert client.post(f"/api/runs/{run['id']}/start", headers={"host": "attacker.example:8000"}).status_code == 421
     with pytest.raises(WebSocketDisconnect), client.websocket_connect("ws://attacker.example/ws/alarms") as ws:
-        ws.receive_json()
+        receive_json(ws, "the refusal of a foreign Host")
     for host in ("localhost:8000", "127.0.0.1", "[::1]:8000", "idopt.localhost"):
         assert client.get("/healthz", headers={"host": host}).status_code == 200, host
 
@@ -172,14 +172,14 @@ def test_a_nul_in_a_comment_is_refused(client, run):
 def test_huge_ids_and_seqs_are_refused_cleanly(client, run):
     assert client.get(f"/api/runs/{2**70}").status_code == 422
     with pytest.raises(WebSocketDisconnect) as closed, client.websocket_connect(f"/ws/runs/{2**70}") as ws:
-        ws.receive_json()
-        ws.receive_json()
+        receive_json(ws, "the hello of an unknown run")
+        receive_json(ws, "the 4404 close of an unknown run")
     assert closed.value.code == 4404
     with (
         pytest.raises(WebSocketDisconnect) as closed,
         client.websocket_connect(f"/ws/runs/{run['id']}?resume_from={10**30}") as ws,
     ):
-        ws.receive_json()
+        receive_json(ws, "the policy close of a resume_from out of range")
     assert closed.value.code == 1008  # the query does not validate: a policy close, not a crash
 
 

@@ -95,10 +95,10 @@ JOBS: tuple[Job, ...] = (
 
 #: the seed counts issue 13 asks for (the full run): ablations and CSTR studies, the subsea headline, sweeps
 FULL_SEEDS = {"main": 20, "headline": 50, "sensitivity": 10}
-#: the command of the full run (docs/results.md quotes it with its extrapolated time)
+#: the command of the full run, as it ran on a 2-core machine (docs/results.md quotes it with its time)
 FULL_COMMAND = (
     f"idopt evidence --seeds {FULL_SEEDS['main']} --headline-seeds {FULL_SEEDS['headline']} "
-    f"--sensitivity-seeds {FULL_SEEDS['sensitivity']} --workers 1 --out out/evidence && "
+    f"--sensitivity-seeds {FULL_SEEDS['sensitivity']} --workers 2 --out out/evidence && "
     "idopt results out/evidence"
 )
 

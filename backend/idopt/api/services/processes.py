@@ -128,6 +128,7 @@ def _apply(conn: Connection, runs: dict[int, _Stepping], message: tuple[Any, ...
 def _step(conn: Connection, runs: dict[int, _Stepping], run_id: int) -> None:
     run = runs[run_id]
     current_run.set(run_id)
+    started = time.monotonic()
     try:
         outcome = step_engine(run.engine)
     except Exception as exc:
@@ -136,7 +137,7 @@ def _step(conn: Connection, runs: dict[int, _Stepping], run_id: int) -> None:
         del runs[run_id]
         conn.send(("failed", run_id, f"cycle {cycle}: {exc}"))
         return
-    run.commands.stepped()
+    run.commands.stepped(started)
     run.in_flight = True
     if outcome.finished:
         del runs[run_id]

@@ -176,11 +176,14 @@ class Commands:
             return None
         return max(0.0, self.due - now) if self.pace else 0.0
 
-    def stepped(self) -> None:
-        """A cycle was stepped: use a single step up, and set when the next is due."""
+    def stepped(self, started: float) -> None:
+        """A cycle that began at ``started`` (time.monotonic(), s) was stepped: use a single step
+        up, and set when the next is due. The pace is a rate: cycles begin 1/pace apart, so the
+        time a cycle takes is not added to the pause between cycles (a pace of 8 gave 6.5 cycles/s
+        when it was); a cycle slower than 1/pace is followed at once, never by a burst."""
         if self.steps > 0 and not self.running:
             self.steps -= 1
-        self.due = time.monotonic() + (1.0 / self.pace if self.pace else 0.0)
+        self.due = started + (1.0 / self.pace if self.pace else 0.0)
 
 
 class ThreadWorker:
@@ -241,6 +244,7 @@ class ThreadWorker:
             self.host.worker_ended(run_id, RunStatus.failed, f"could not start: {exc}")
             return
         while self._next_cycle():
+            started = time.monotonic()
             try:
                 outcome = step(engine)
             except Exception as exc:
@@ -248,7 +252,7 @@ class ThreadWorker:
                 self.host.worker_ended(run_id, RunStatus.failed, f"cycle {engine.cycle}: {exc}")
                 return
             with self._cond:
-                self._commands.stepped()
+                self._commands.stepped(started)
             try:
                 self.host.commit_cycle(run_id, outcome)
             except CommitAbandoned:
