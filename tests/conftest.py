@@ -67,3 +67,41 @@ def scenario():
         return load_scenario(SCENARIOS / f"{name}.yaml")
 
     return load
+
+
+def assert_rescores(path: Path, result) -> None:
+    """The run file at ``path`` re-scores (``idopt score``: metrics from the file alone) to the
+    metrics of the live ``result`` it was written from, to 1e-12 (timings left out)."""
+    import math
+
+    from idopt.engine.output import read_result
+    from idopt.engine.record import RunResult
+    from idopt.study.metrics import TIMING_METRICS, run_metrics
+
+    live = run_metrics(result if isinstance(result, RunResult) else RunResult.model_validate(result))
+    scored = run_metrics(read_result(path))
+    for name, value in live.items():
+        if name in TIMING_METRICS:
+            continue
+        again = scored.get(name)
+        same = (again is None or math.isnan(again)) if math.isnan(value) else again == pytest.approx(value, rel=1e-12)
+        assert same, f"{path}: {name} is {value} live and {again} re-scored from the file"
+
+
+@pytest.fixture(autouse=True)
+def _every_run_file_rescores(monkeypatch):
+    """Issue 19: every run file a test writes (``idopt run --out``) is re-scored from the file as it
+    is written, and must give the live run's metrics; the test that wrote it fails otherwise."""
+    import idopt.cli
+    from idopt.engine import output
+
+    def write_and_rescore(path, result, drop_timings: bool = False) -> None:
+        output.write_result(path, result, drop_timings)
+        assert_rescores(Path(path), result)
+        RESCORED.append(Path(path))
+
+    monkeypatch.setattr(idopt.cli, "write_result", write_and_rescore)
+
+
+#: run files re-scored by _every_run_file_rescores in this session (tests/test_cli.py reads it)
+RESCORED: list[Path] = []

@@ -153,6 +153,24 @@ def test_score_of_a_run_file_equals_the_live_metrics(tmp_path, capsys, scenario,
         assert (scored[name] is None) if math.isnan(value) else scored[name] == pytest.approx(value, rel=1e-12), name
 
 
+def test_every_run_file_a_test_writes_is_rescored_and_a_changed_file_is_caught(tmp_path, capsys):
+    """The suite-wide check (tests/conftest._every_run_file_rescores) runs on each run file a test
+    writes, and fails where the file does not give the live run's metrics."""
+    from idopt import Run, load_scenario
+    from tests.conftest import RESCORED, assert_rescores
+
+    out = tmp_path / "run.json"
+    assert main(["run", "cstr_paper", "--algorithm", "ecm", "--cycles", "4", "--quiet", "--out", str(out)]) == 0
+    assert RESCORED[-1] == out
+    live = Run(load_scenario("cstr_paper"), algorithm="ecm", seed=1, cycles=4).run()
+    assert_rescores(out, live)
+    data = json.loads(out.read_text())
+    data["cycles"][2]["economic_gap"] += 1e-3  # the economics of one cycle, changed
+    out.write_text(json.dumps(data))
+    with pytest.raises(AssertionError, match="economic_gap"):
+        assert_rescores(out, live)
+
+
 def test_score_refuses_a_file_that_is_not_a_run(tmp_path, capsys):
     bad = tmp_path / "x.json"
     bad.write_text('{"cycles": 3}')

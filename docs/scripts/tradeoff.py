@@ -126,14 +126,19 @@ def _holm(p_values: list[float]) -> list[float]:
     return adjusted
 
 
-def _difference(row: dict, p_holm: float) -> str:
-    """``mean [BCa low, high], p = .. (Holm ..)``, and in bold where the interval excludes 0 and the
-    Holm-adjusted Wilcoxon p is below 0.05: a difference beyond the seed-to-seed noise."""
-    mean, low, high = (float(row[k]) for k in ("mean_diff", "boot_low", "boot_high"))
+def _difference(row: dict, p_holm: float, relative: bool = False) -> str:
+    """``mean [BCa low, high], p = .. (Holm ..)`` (``relative``: also the mean as a % of ECM's), in
+    bold where the interval excludes 0 and the Holm-adjusted Wilcoxon p is below 0.05: a
+    difference beyond the seed-to-seed noise, however small."""
+    mean, low, high, ecm = (float(row[k]) for k in ("mean_diff", "boot_low", "boot_high", "mean_a"))
     if int(row["ties"]) == int(row["n"]):
         return f"0 (equal at all {row['n']} seeds)"
     counts = f"{row['b_higher']} / {row['b_lower']} / {row['ties']}"
-    text = f"{mean:+.3g} [{low:.3g}, {high:.3g}], p = {float(row['p_wilcoxon']):.3g} (Holm {p_holm:.2g}; {counts})"
+    pct = 100 * mean / ecm if relative and ecm else None
+    share = "" if pct is None else f" = {pct:+.0f} %" if abs(pct) >= 100 else f" = {pct:+.2g} %"
+    text = (
+        f"{mean:+.3g}{share} [{low:.3g}, {high:.3g}], p = {float(row['p_wilcoxon']):.3g} (Holm {p_holm:.2g}; {counts})"
+    )
     return f"**{text}**" if (low > 0 or high < 0) and p_holm < 0.05 else text
 
 
@@ -145,7 +150,8 @@ def write_summary(out: Path, cases: list[str], command: list[str] | None) -> Pat
     lines = [
         "_Written by `python docs/scripts/tradeoff.py" + "".join(f" {a}" for a in (command or [])) + "` from the "
         "studies' `paired.csv` and `summary.json` (docs/studies/). Each row is a group minus ECM, paired per seed "
-        "(the same noise for every group at a seed): mean [95 % BCa bootstrap interval], Wilcoxon signed-rank p "
+        "(the same noise for every group at a seed): mean (for the gap also as a % of ECM's) [95 % BCa bootstrap "
+        "interval], Wilcoxon signed-rank p "
         "and, in brackets, the p adjusted by Holm over the study's groups and the seeds higher / lower / equal. "
         "**Bold**: the interval excludes 0 and the adjusted p is below 0.05, a difference beyond the seed-to-seed "
         "noise. Lower economic gap is better, higher fraction correct is better. The discussion is in "
@@ -180,7 +186,7 @@ def write_summary(out: Path, cases: list[str], command: list[str] | None) -> Pat
                 saturation = stats.get("saturation", {}).get("mean")
                 label = next(r["label"] for r in rows if r["group"] == group)
                 lines.append(
-                    f"| {label} | {_difference(*holm[group, 'mean_economic_gap'])} "
+                    f"| {label} | {_difference(*holm[group, 'mean_economic_gap'], relative=True)} "
                     f"| {_difference(*holm[group, 'fraction_correct'])} "
                     f"| {'-' if explores is None else f'{explores:.3g}'} "
                     f"| {'-' if saturation is None else f'{saturation:.6g}'} |\n"
