@@ -116,8 +116,9 @@ def main() -> None:
     for name in args.scenarios.split(","):
         run, problem, solves = record(name, args.cycles)
         solvers = {
-            label: ca.nlpsol(label.replace(" ", "_"), "ipopt", problem.nlp._problem, {**BASE_IPOPT_OPTIONS, **options})
-            for label, (options, _) in VARIANTS.items()
+            # CasADi names: a letter, then letters, digits and single underscores
+            label: ca.nlpsol(f"variant{i}", "ipopt", problem.nlp._problem, {**BASE_IPOPT_OPTIONS, **options})
+            for i, (label, (options, _)) in enumerate(VARIANTS.items())
         }
         figures: dict[str, list] = {label: [] for label in VARIANTS}
         for _ in range(args.rounds):
