@@ -4,6 +4,7 @@ on a Dask LocalCluster (2 worker processes), and how a study's time grows with i
     python benchmarks/study_throughput.py                          # cstr_paper, 3 algorithms
     python benchmarks/study_throughput.py --scenario subsea_paper --seeds 2 --growth 1,2,4
     python benchmarks/study_throughput.py --only growth --growth 1,2,4,8,16
+    python benchmarks/study_throughput.py --scenario subsea_paper --only throughput --seeds 50 --on dask
 
 Every study starts in an empty folder (nothing resumed) and is timed whole: its worker
 processes' start-up, every run, and the stored results. The growth fit is time = a + b * runs
@@ -48,6 +49,9 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=4, help="seeds of the throughput studies")
     ap.add_argument("--growth", default="1,2,4,8", help="seeds of the growth studies (2 worker processes)")
     ap.add_argument("--only", choices=("throughput", "growth"), default=None)
+    ap.add_argument(
+        "--on", default="1,2,dask", help="the throughput studies' schedulers: 1 or 2 local processes, dask (2)"
+    )
     args = ap.parse_args()
     algorithms = args.algorithms.split(",")
     print(
@@ -56,11 +60,12 @@ def main() -> None:
     )
     if args.only != "growth":
         print("\n| workers | runs | seconds | runs/s |\n|---|---|---|---|")
-        for label, kwargs in (
-            ("1 process", {"workers": 1}),
-            ("2 processes", {"workers": 2}),
-            ("Dask LocalCluster, 2 processes", {"dask": True}),
-        ):
+        schedulers = {
+            "1": ("1 process", {"workers": 1}),
+            "2": ("2 processes", {"workers": 2}),
+            "dask": ("Dask LocalCluster, 2 processes", {"dask": True}),
+        }
+        for label, kwargs in (schedulers[name] for name in args.on.split(",")):
             seconds, runs = timed_study(args.scenario, algorithms, args.seeds, **kwargs)
             print(f"| {label} | {runs} | {seconds:.1f} | {runs / seconds:.2f} |", flush=True)
     if args.only != "throughput":

@@ -57,7 +57,11 @@ def _watch_repairs_run(ui, records: int) -> tuple[dict, dict]:
     open_page(ui, f"/?run={run['id']}")
     wait_state(ui, f"s => s.runs[0].records >= {records}", timeout=300_000)
     ui.page.click(tid("stop-button"))
-    return run, wait_state(ui, f"s => s.runs[0].status === 'stopped' && {DRAWN}")
+    # every record the page holds drawn in the belief chart: DRAWN alone also passes while a chart
+    # is off screen, and a clean CI run once saw 456 of 457 drawn after the stop
+    ui.page.locator(tid("belief-chart")).scroll_into_view_if_needed()
+    drawn_all = "Object.values(s.beliefPoints)[0] === s.runs[0].records"
+    return run, wait_state(ui, f"s => s.runs[0].status === 'stopped' && {DRAWN} && {drawn_all}")
 
 
 def test_true_state_band_follows_the_plant_through_repairs(ui):
