@@ -69,23 +69,31 @@ def scenario():
     return load
 
 
-def assert_rescores(path: Path, result) -> None:
-    """The run file at ``path`` re-scores (``idopt score``: metrics from the file alone) to the
-    metrics of the live ``result`` it was written from, to 1e-12 (timings left out)."""
+def assert_same_metrics(live: dict, scored: dict, where: str) -> None:
+    """Every metric of ``live`` (a run's, as a study computes them) is in ``scored`` to 1e-12, a NaN
+    as NaN or None (JSON's spelling of it); timings are left out."""
     import math
 
-    from idopt.engine.output import read_result
-    from idopt.engine.record import RunResult
-    from idopt.study.metrics import TIMING_METRICS, run_metrics
+    from idopt.study.metrics import TIMING_METRICS
 
-    live = run_metrics(result if isinstance(result, RunResult) else RunResult.model_validate(result))
-    scored = run_metrics(read_result(path))
     for name, value in live.items():
         if name in TIMING_METRICS:
             continue
-        again = scored.get(name)
+        assert name in scored, f"{where}: {name} is missing"
+        again = scored[name]
         same = (again is None or math.isnan(again)) if math.isnan(value) else again == pytest.approx(value, rel=1e-12)
-        assert same, f"{path}: {name} is {value} live and {again} re-scored from the file"
+        assert same, f"{where}: {name} is {value} live and {again} re-scored"
+
+
+def assert_rescores(path: Path, result) -> None:
+    """The run file at ``path`` re-scores (``idopt score``: metrics from the file alone) to the
+    metrics of the live ``result`` it was written from."""
+    from idopt.engine.output import read_result
+    from idopt.engine.record import RunResult
+    from idopt.study.metrics import run_metrics
+
+    live = run_metrics(result if isinstance(result, RunResult) else RunResult.model_validate(result))
+    assert_same_metrics(live, run_metrics(read_result(path)), str(path))
 
 
 @pytest.fixture(autouse=True)

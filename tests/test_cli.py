@@ -133,10 +133,9 @@ def test_study_sweep_writes_a_report_per_value(tmp_path, capsys):
 @pytest.mark.parametrize(("scenario", "algorithm"), [("cstr_paper", "jsdr"), ("subsea_paper", "baseline")])
 def test_score_of_a_run_file_equals_the_live_metrics(tmp_path, capsys, scenario, algorithm):
     """`idopt score` re-scores a stored run file to the metrics a study computes from the live run."""
-    import math
-
     from idopt import Run, load_scenario
-    from idopt.study.metrics import TIMING_METRICS, run_metrics
+    from idopt.study.metrics import run_metrics
+    from tests.conftest import assert_same_metrics
 
     out = tmp_path / "run.json"
     assert (
@@ -147,23 +146,19 @@ def test_score_of_a_run_file_equals_the_live_metrics(tmp_path, capsys, scenario,
     assert main(["score", str(out), "--json"]) == 0
     scored = json.loads(capsys.readouterr().out)[0]["metrics"]
     live = run_metrics(Run(load_scenario(scenario), algorithm=algorithm, seed=2, cycles=6).run())
-    for name, value in live.items():
-        if name in TIMING_METRICS:
-            continue
-        assert (scored[name] is None) if math.isnan(value) else scored[name] == pytest.approx(value, rel=1e-12), name
+    assert_same_metrics(live, scored, "idopt score")
 
 
 def test_every_run_file_a_test_writes_is_rescored_and_a_changed_file_is_caught(tmp_path, capsys):
     """The suite-wide check (tests/conftest._every_run_file_rescores) runs on each run file a test
     writes, and fails where the file does not give the live run's metrics."""
-    from idopt import Run, load_scenario
+    from idopt.engine.output import read_result
     from tests.conftest import RESCORED, assert_rescores
 
     out = tmp_path / "run.json"
     assert main(["run", "cstr_paper", "--algorithm", "ecm", "--cycles", "4", "--quiet", "--out", str(out)]) == 0
-    assert RESCORED[-1] == out
-    live = Run(load_scenario("cstr_paper"), algorithm="ecm", seed=1, cycles=4).run()
-    assert_rescores(out, live)
+    assert RESCORED[-1] == out  # the check ran on it, against the live run, and passed
+    live = read_result(out)  # that run, as the check found it in the file
     data = json.loads(out.read_text())
     data["cycles"][2]["economic_gap"] += 1e-3  # the economics of one cycle, changed
     out.write_text(json.dumps(data))

@@ -26,6 +26,7 @@ from pathlib import Path
 import plotly.offline
 
 from idopt.cli import main as idopt
+from idopt.study.statistics import fmt_interval
 
 #: the fixed alphas of each case's curve (the subsea case's runs are 4x longer, and every alpha from 0.25
 #: on applies ECM's input there: its curve is 0.05 apart only up to 0.25)
@@ -136,9 +137,8 @@ def _difference(row: dict, p_holm: float, relative: bool = False) -> str:
     counts = f"{row['b_higher']} / {row['b_lower']} / {row['ties']}"
     pct = 100 * mean / ecm if relative and ecm else None
     share = "" if pct is None else f" = {pct:+.0f} %" if abs(pct) >= 100 else f" = {pct:+.2g} %"
-    text = (
-        f"{mean:+.3g}{share} [{low:.3g}, {high:.3g}], p = {float(row['p_wilcoxon']):.3g} (Holm {p_holm:.2g}; {counts})"
-    )
+    p = float(row["p_wilcoxon"])
+    text = f"{mean:+.3g}{share} {fmt_interval(low, high)}, p = {p:.3g} (Holm {p_holm:.2g}; {counts})"
     return f"**{text}**" if (low > 0 or high < 0) and p_holm < 0.05 else text
 
 
@@ -180,11 +180,11 @@ def write_summary(out: Path, cases: list[str], command: list[str] | None) -> Pat
                 of_metric = [r for r in rows if r["metric"] == metric]
                 for r, p_holm in zip(of_metric, _holm([float(r["p_wilcoxon"]) for r in of_metric]), strict=True):
                     holm[r["group"], metric] = (r, p_holm)
-            for group in dict.fromkeys(r["group"] for r in rows):
+            labels = {r["group"]: r["label"] for r in rows}  # in the rows' order
+            for group, label in labels.items():
                 stats = groups[group]
                 explores = stats.get("exploration_cycles", {}).get("mean")
                 saturation = stats.get("saturation", {}).get("mean")
-                label = next(r["label"] for r in rows if r["group"] == group)
                 lines.append(
                     f"| {label} | {_difference(*holm[group, 'mean_economic_gap'], relative=True)} "
                     f"| {_difference(*holm[group, 'fraction_correct'])} "
